@@ -1,0 +1,265 @@
+"""Explicit central differences for ``M u'' + C u' + K u = f(t)`` with a lumped (diagonal) M.
+
+Velocities live at half steps (leapfrog form of the central difference method):
+
+    v_{n+1/2} = v_{n-1/2} + dt M^-1 ( f(t_n) - K (u_n + beta v_{n-1/2}) - C_d v_{n-1/2} )
+    u_{n+1}   = u_n + dt v_{n+1/2}
+
+``C = alpha M + beta K + C_d``: Rayleigh damping (alpha M is diagonal and goes into C_d with the
+absorbing layer's graded damping and the Lysmer dashpots); the beta K term costs no extra
+operator application because it rides on the internal force of ``u_n + beta v_{n-1/2}``. Where
+beta differs between materials, ``K u + sum_e beta_e K_e v`` takes a second application of the
+same operator with ``beta_e K_e`` (exact, twice the cost).
+
+Damping terms use the lagged velocity v_{n-1/2}, so the scheme stays explicit. For one mode
+(omega, damping c = alpha + beta omega^2 per unit mass) the amplification matrix has
+``det = 1 - c dt`` and ``trace = 2 - c dt - omega^2 dt^2``; the Jury conditions give
+
+    omega^2 dt^2 + 2 c dt <= 4,   i.e.   dt <= (2 / omega) (sqrt(1 + xi^2) - xi),  xi = c/(2 omega).
+
+For a system this is ``4 M - 2 dt C - dt^2 K >= 0``; with ``C = C_d + sum_e beta_e K_e`` it is the
+undamped condition for the modified pair ``K' = sum_e (1 + 2 beta_e / dt) K_e`` and
+``M' = M - dt C_d / 2``, which :func:`damped_stable_time_step` solves by bisection using the
+operator's rigorous element bound (``operator.element_omega_max``).
+
+Recording at step n: ``u_n``, ``v_n = (v_{n-1/2} + v_{n+1/2}) / 2`` and
+``a_n = (v_{n+1/2} - v_{n-1/2}) / dt`` (the central-difference velocity and acceleration).
+
+Dirichlet and symmetry constraints are per-component masks (1 free, 0 fixed) folded into
+``M^-1``: a fixed dof starts at zero and never moves.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from vtts_jax.soil.loads import Load
+from vtts_jax.soil.mesh_types import ExtrudedMesh
+from vtts_jax.soil.receivers import PointWeights
+
+
+class SystemArrays(eqx.Module):
+    """Everything the step needs that depends on the materials (a differentiable pytree).
+
+    Attributes:
+        ke: (nq, 24, 24) element stiffness per section quad [N/m].
+        ke_beta: (nq, 24, 24) ``beta_q * Ke`` [N s/m] when beta differs between materials,
+            else None.
+        beta: () Rayleigh stiffness coefficient [s] used when it is the same everywhere.
+        inv_mass: (3, n2, nxn) ``mask / m`` [1/kg] (0 at fixed dofs).
+        damping: (3, n2, nxn) diagonal damping C_d [N s/m] (alpha M + layer + dashpots).
+        mass: (n2, nxn) lumped nodal mass [kg].
+        mask: (3, n2, nxn) 1 for a free dof, 0 for a fixed one.
+    """
+
+    ke: jax.Array
+    ke_beta: jax.Array | None
+    beta: jax.Array
+    inv_mass: jax.Array
+    damping: jax.Array
+    mass: jax.Array
+    mask: jax.Array
+
+
+class State(eqx.Module):
+    """Displacement u_n [m] and the velocity v_{n-1/2} [m/s], canonical layout (3, n2, nxn)."""
+
+    u: jax.Array
+    v: jax.Array
+
+
+def zero_state(mesh: ExtrudedMesh, dtype=jnp.float32) -> State:
+    z = jnp.zeros(mesh.field_shape, dtype)
+    return State(z, z)
+
+
+def constraint_mask(
+    mesh: ExtrudedMesh,
+    *,
+    symmetry_x0: bool = False,
+    fixed_bottom: bool = False,
+    dtype=jnp.float32,
+) -> jax.Array:
+    """Per-component mask (3, n2, nxn): 1 free, 0 fixed.
+
+    * half model (``mesh.symmetric_y0``): u_y = 0 on the plane y = 0 (symmetry);
+    * ``symmetry_x0`` (quarter model, e.g. Lamb): u_x = 0 on the plane x = x_min;
+    * ``fixed_bottom``: all components zero on the bottom face (a rigid base).
+    """
+    mask = np.ones(mesh.field_shape)
+    y = mesh.section_nodes[:, 0]
+    z = mesh.section_nodes[:, 1]
+    size = float(np.ptp(mesh.section_nodes, axis=0).max())
+    tol = 1e-9 * max(size, 1.0)
+    if mesh.symmetric_y0:
+        mask[1, np.abs(y) < tol, :] = 0.0
+    if symmetry_x0:
+        mask[0, :, 0] = 0.0
+    if fixed_bottom:
+        mask[:, np.abs(z - z.min()) < tol, :] = 0.0
+    return jnp.asarray(mask, dtype)
+
+
+def damped_stable_time_step(
+    mesh: ExtrudedMesh,
+    ke: np.ndarray,
+    mass: np.ndarray,
+    damping: np.ndarray,
+    beta_q: np.ndarray,
+    rho_q: np.ndarray | None = None,
+    iters: int = 40,
+) -> tuple[float, float]:
+    """(dt_damped, dt_undamped) [s]: the stable step with Rayleigh beta K and diagonal damping.
+
+    Solves ``dt = 2 / omega_max(K'(dt), M'(dt))`` (see the module docstring) by bisection, with
+    ``omega_max`` the operator's rigorous element bound; ``damping`` (3, n2, nxn) is C_d, of which
+    the largest component per node is used (conservative). Not traced.
+    """
+    from vtts_jax.soil.operator import element_omega_max
+
+    ke = np.asarray(ke, dtype=np.float64)
+    mass = np.asarray(mass, dtype=np.float64)
+    c_node = np.asarray(damping, dtype=np.float64).max(axis=0)
+    beta_q = np.broadcast_to(np.asarray(beta_q, dtype=np.float64), (ke.shape[0],))
+
+    def dt_limit(dt: float) -> float:
+        m_mod = mass - 0.5 * dt * c_node
+        if np.any(m_mod <= 0):
+            return 0.0
+        k_mod = ke * (1.0 + 2.0 * beta_q / dt)[:, None, None] if dt > 0 else ke
+        return float(2.0 / element_omega_max(mesh, k_mod, m_mod, rho_q).max())
+
+    dt0 = dt_limit(0.0)
+    if not np.any(beta_q > 0) and not np.any(c_node > 0):
+        return dt0, dt0
+    lo, hi = 0.0, dt0
+    for _ in range(iters):
+        mid = 0.5 * (lo + hi)
+        if mid <= dt_limit(mid):
+            lo = mid
+        else:
+            hi = mid
+    return lo, dt0
+
+
+def make_step(
+    internal_force: Callable[[jax.Array, jax.Array], jax.Array],
+    dt: float,
+    loads: Load | None,
+    receivers: PointWeights | None,
+) -> Callable[[SystemArrays, State, jax.Array], tuple[State, tuple]]:
+    """One central-difference step ``step(sys, state, n) -> (state', (u_r, v_r, a_r))``.
+
+    ``n`` is the step index (t_n = n dt); the records are the receivers' (P, 3) displacement,
+    velocity and acceleration at t_n (empty tuple without receivers).
+    """
+
+    def step(sys: SystemArrays, state: State, n):
+        u, v = state.u, state.v
+        dtype = u.dtype
+        t = n.astype(dtype) * jnp.asarray(dt, dtype)
+        if sys.ke_beta is None:
+            ku = internal_force(u + sys.beta.astype(dtype) * v, sys.ke)
+        else:
+            ku = internal_force(u, sys.ke) + internal_force(v, sys.ke_beta)
+        r = -ku - sys.damping * v
+        if loads is not None:
+            idx, vals = loads.nodal(t)
+            r = r.reshape(-1).at[idx].add(vals.astype(dtype)).reshape(r.shape)
+        v_new = v + jnp.asarray(dt, dtype) * sys.inv_mass * r
+        u_new = u + jnp.asarray(dt, dtype) * v_new
+        if receivers is None:
+            rec = ()
+        else:
+            rec = (
+                receivers.sample(u),
+                receivers.sample(0.5 * (v + v_new)),
+                receivers.sample((v_new - v) / jnp.asarray(dt, dtype)),
+            )
+        return State(u_new, v_new), rec
+
+    return step
+
+
+def make_chunk(
+    step: Callable,
+    chunk_steps: int,
+    snapshot_every: int = 0,
+    snapshot_nodes: np.ndarray | None = None,
+) -> Callable:
+    """``chunk(sys, state, n0) -> (state', records, snapshots)``: ``chunk_steps`` steps from n0.
+
+    records: the step's records stacked along a leading time axis (chunk_steps, ...).
+    snapshots: u at ``snapshot_nodes`` (section nodes, all x) every ``snapshot_every`` steps,
+    (chunk_steps // snapshot_every, 3, n_nodes, nxn), or None.
+    """
+    if snapshot_every and chunk_steps % snapshot_every:
+        raise ValueError("chunk_steps must be a multiple of snapshot_every")
+
+    def chunk(sys, state, n0):
+        def body(s, n):
+            return step(sys, s, n)
+
+        if not snapshot_every:
+            state, recs = jax.lax.scan(body, state, n0 + jnp.arange(chunk_steps))
+            return state, recs, None
+        n_groups = chunk_steps // snapshot_every
+        nodes = jnp.asarray(snapshot_nodes)
+
+        def group(s, g0):
+            snap = s.u[:, nodes, :]
+            s, recs = jax.lax.scan(body, s, g0 + jnp.arange(snapshot_every))
+            return s, (recs, snap)
+
+        state, (recs, snaps) = jax.lax.scan(
+            group, state, n0 + snapshot_every * jnp.arange(n_groups)
+        )
+        recs = jax.tree_util.tree_map(lambda a: a.reshape((-1,) + a.shape[2:]), recs)
+        return state, recs, snaps
+
+    return chunk
+
+
+def run_checkpointed(
+    step: Callable,
+    sys: SystemArrays,
+    state: State,
+    n_steps: int,
+    chunk_steps: int,
+    checkpoint: bool = True,
+) -> tuple[State, tuple]:
+    """Run ``n_steps`` steps as a scan over chunks of ``chunk_steps`` (pure, differentiable).
+
+    With ``checkpoint`` each chunk is a ``jax.checkpoint``: reverse mode stores the state at
+    every chunk boundary and recomputes one chunk at a time, so its memory grows like
+    ``n_steps / chunk_steps + chunk_steps`` states (smallest near chunk_steps = sqrt(n_steps))
+    instead of ``n_steps``. The last chunk is padded; records beyond n_steps are dropped (the
+    returned state is then the state after the padded steps).
+    """
+    n_chunks = -(-n_steps // chunk_steps)
+
+    def chunk(s, n0):
+        return jax.lax.scan(lambda c, n: step(sys, c, n), s, n0 + jnp.arange(chunk_steps))
+
+    if checkpoint:
+        chunk = jax.checkpoint(chunk)
+    state, recs = jax.lax.scan(chunk, state, chunk_steps * jnp.arange(n_chunks))
+    recs = jax.tree_util.tree_map(lambda a: a.reshape((-1,) + a.shape[2:])[:n_steps], recs)
+    return state, recs
+
+
+def discrete_energy(
+    mass: jax.Array, u: jax.Array, v_minus: jax.Array, v_plus: jax.Array, ku: jax.Array
+) -> jax.Array:
+    """The leapfrog's conserved energy ``1/2 v_{n-1/2}^T M v_{n+1/2} + 1/2 u_n^T K u_n`` [J].
+
+    For the undamped, unloaded scheme this quantity is exactly constant (the kinetic part is the
+    product of the two staggered velocities, not the square of their average); ``mass`` is
+    (n2, nxn), the fields canonical, ``ku`` = K u_n.
+    """
+    return 0.5 * jnp.sum(mass[None] * v_minus * v_plus) + 0.5 * jnp.sum(u * ku)

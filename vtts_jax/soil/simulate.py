@@ -1,0 +1,432 @@
+"""The soil model's Python API: set up a mesh + materials + loads + receivers, run it.
+
+:class:`SoilSolver` does the static setup once (point location, absorbing-layer geometry,
+constraint masks, the stable time step, the jitted chunk function) and then offers
+
+* :meth:`SoilSolver.run` -- the forward run: an outer Python loop over chunks of a jitted
+  ``lax.scan`` (the same compiled chunk every time), a progress line, the receiver histories
+  (and optional surface snapshots) written to disk atomically after every chunk, so an
+  interrupted run keeps what it had;
+* :meth:`SoilSolver.records` -- a pure, differentiable function of the materials giving the
+  receiver histories, with ``jax.checkpoint`` on chunks for reverse mode in bounded memory;
+* :meth:`SoilSolver.system` -- the material-dependent arrays (stiffness, mass, damping).
+
+:func:`simulate` wraps the two steps for a one-off run.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from vtts_jax.config import ConfigError
+from vtts_jax.io import write_npz
+from vtts_jax.progress import Progress
+from vtts_jax.soil.absorbing import AbsorbingSpec, absorbing_damping, absorbing_geometry
+from vtts_jax.soil.explicit import (
+    State,
+    SystemArrays,
+    constraint_mask,
+    damped_stable_time_step,
+    make_chunk,
+    make_step,
+    run_checkpointed,
+    zero_state,
+)
+from vtts_jax.soil.loads import Load, LoadSet
+from vtts_jax.soil.materials import MaterialTable, rayleigh_coefficients
+from vtts_jax.soil.mesh_types import ExtrudedMesh
+from vtts_jax.soil.operator import lumped_mass, make_internal_force, section_stiffness
+from vtts_jax.soil.receivers import PointWeights, ReceiverRecord, locate_points
+
+#: Default Rayleigh frequencies [Hz] (see docs/soil_solver.md for the choice).
+RAYLEIGH_HZ = (5.0, 40.0)
+
+
+@dataclass
+class SimulationResult:
+    """Receiver histories and run information (numpy, SI).
+
+    displacement, velocity, acceleration: (n_rec, n_t, 3); t: (n_t,) [s]; coords (n_rec, 3) [m];
+    load: (n_t,) force of the first load [N]; load_xyz: (3,) its point of application at t = 0
+    [m]; loads: (n_loads, n_t); loads_xyz: (n_loads, n_t, 3) (moving loads move).
+    """
+
+    t: np.ndarray
+    coords: np.ndarray
+    displacement: np.ndarray
+    velocity: np.ndarray
+    acceleration: np.ndarray
+    load: np.ndarray
+    load_xyz: np.ndarray
+    loads: np.ndarray
+    loads_xyz: np.ndarray
+    dt: float
+    dt_stable: float
+    dt_undamped: float
+    n_steps: int
+    steps_done: int
+    wall_time: float
+    compile_time: float
+    complete: bool
+    snapshots: dict[str, np.ndarray] | None = None
+    info: dict[str, Any] = field(default_factory=dict)
+
+
+class SoilSolver:
+    """Static setup of one soil model; see the module docstring.
+
+    Args:
+        mesh: the extruded mesh.
+        materials: the material table (concrete values: they set the stable time step).
+        loads: a :class:`~vtts_jax.soil.loads.Load` or a sequence of them (built on ``mesh``).
+        receivers: (P, 3) points [m] (or None); ``receiver_keys`` name them in errors.
+        dt: time step [s] or "auto" (= ``cfl`` x the stable step); a dt above the stable
+            step is refused with a ConfigError naming ``time.dt``.
+        absorbing: the absorbing boundary settings (``AbsorbingSpec(enabled=False)``: none).
+        rayleigh_hz: (f1, f2) [Hz], the two frequencies where the Rayleigh damping ratio
+            equals each material's damping_ratio.
+        symmetry_x0: quarter model: u_x = 0 on x = x_min (and no absorbing layer there).
+        fixed_bottom: u = 0 on the bottom face.
+        formulation: element formulation passed to ``operator.section_stiffness``.
+        dtype: float32 (default) or float64 (inside ``jax.enable_x64``).
+        beta_mode: "auto" (one operator call when all materials have the same Rayleigh beta),
+            "uniform" or "per_element" (exact for any betas, two operator calls).
+        chunk_steps: steps per compiled chunk.
+        snapshot_every: record u on the "surface" node set every this many steps (0: off).
+    """
+
+    def __init__(
+        self,
+        mesh: ExtrudedMesh,
+        materials: MaterialTable,
+        *,
+        loads: Load | Sequence[Load] | None = None,
+        receivers: np.ndarray | None = None,
+        receiver_keys: Sequence[str] | None = None,
+        dt: float | str = "auto",
+        cfl: float = 0.9,
+        absorbing: AbsorbingSpec | None = None,
+        rayleigh_hz: tuple[float, float] = RAYLEIGH_HZ,
+        symmetry_x0: bool = False,
+        fixed_bottom: bool = False,
+        formulation: str = "incompatible",
+        dtype: Any = None,
+        beta_mode: str = "auto",
+        chunk_steps: int = 200,
+        snapshot_every: int = 0,
+        internal_force: Callable | None = None,
+    ):
+        self.mesh = mesh
+        self.dtype = jnp.dtype(jnp.float32 if dtype is None else dtype)
+        self.absorbing = absorbing if absorbing is not None else AbsorbingSpec()
+        self.rayleigh_hz = (float(rayleigh_hz[0]), float(rayleigh_hz[1]))
+        self.symmetry_x0 = symmetry_x0
+        self.fixed_bottom = fixed_bottom
+        self.formulation = formulation
+        if beta_mode not in ("auto", "uniform", "per_element"):
+            raise ValueError(f"beta_mode must be auto, uniform or per_element, got {beta_mode!r}")
+        if isinstance(loads, Load):
+            loads = [loads]
+        self.loads = LoadSet(list(loads)) if loads else None
+        if receivers is not None:
+            pts = np.atleast_2d(np.asarray(receivers, dtype=float))
+            keys = receiver_keys or [f"receivers[{i}]" for i in range(len(pts))]
+            self.receivers: PointWeights | None = locate_points(mesh, pts, keys)
+        else:
+            self.receivers = None
+        self.geom = (
+            absorbing_geometry(mesh, self.absorbing, symmetry_x0)
+            if self.absorbing.enabled
+            else None
+        )
+        self.mask = constraint_mask(
+            mesh, symmetry_x0=symmetry_x0, fixed_bottom=fixed_bottom, dtype=self.dtype
+        )
+        self.internal_force = internal_force or make_internal_force(mesh, dtype=self.dtype)
+        self.chunk_steps = int(chunk_steps)
+        self.snapshot_every = int(snapshot_every)
+        if self.snapshot_every:
+            # whole snapshot groups per chunk
+            self.chunk_steps = max(1, round(self.chunk_steps / self.snapshot_every)) * (
+                self.snapshot_every
+            )
+        used = np.unique(mesh.section_material)
+        _, beta_all = rayleigh_coefficients(np.asarray(materials.damping_ratio), *self.rayleigh_hz)
+        beta_used = np.asarray(beta_all)[used]
+        equal = bool(np.allclose(beta_used, beta_used[0], rtol=1e-12, atol=0.0))
+        self.uniform_beta = beta_mode == "uniform" or (beta_mode == "auto" and equal)
+        self.n_used_materials = int(used.size)
+
+        # stable step from concrete values (float64 numpy)
+        self.materials = materials
+        # one compiled call instead of many eager dispatches of small ops
+        sys0 = jax.jit(self.system)(materials)
+        _, beta_q = self._beta_q(materials)
+        self.dt_stable, self.dt_undamped = damped_stable_time_step(
+            mesh,
+            np.asarray(sys0.ke),
+            np.asarray(sys0.mass),
+            np.asarray(sys0.damping),
+            np.asarray(beta_q),
+            rho_q=np.asarray(materials.density)[mesh.section_material],
+        )
+        if isinstance(dt, str):
+            if dt != "auto":
+                raise ConfigError(f"config key 'time.dt' = {dt!r}: give a number [s] or 'auto'")
+            self.dt = cfl * self.dt_stable
+        else:
+            dt = float(dt)
+            if not dt > 0:
+                raise ConfigError(f"config key 'time.dt' = {dt!r} is out of range: must be > 0")
+            if dt > self.dt_stable:
+                raise ConfigError(
+                    f"config key 'time.dt' = {dt:g} s is above the stable limit "
+                    f"{self.dt_stable:.6g} s of this mesh and materials (explicit central "
+                    f"differences; undamped limit {self.dt_undamped:.6g} s, reduced by Rayleigh "
+                    "beta K and the absorbing layer): allowed (0, "
+                    f"{self.dt_stable:.6g}], or use dt = 'auto'"
+                )
+            self.dt = dt
+        self._sys0 = sys0
+        self._step = make_step(self.internal_force, self.dt, self.loads, self.receivers)
+        self._chunk = None
+
+    # -- material-dependent arrays ---------------------------------------------------------
+    def _beta_q(self, materials: MaterialTable):
+        q = self.mesh.section_material
+        alpha, beta = rayleigh_coefficients(materials.damping_ratio, *self.rayleigh_hz)
+        return jnp.asarray(alpha)[q], jnp.asarray(beta)[q]
+
+    def system(
+        self, materials: MaterialTable, per_element_beta: bool | None = None
+    ) -> SystemArrays:
+        """Stiffness, mass and damping arrays for ``materials`` (pure, differentiable)."""
+        dt_ = self.dtype
+        q = self.mesh.section_material
+        lam, mu = materials.lame()
+        cp, cs = materials.wave_speeds()
+        rho_q = jnp.asarray(materials.density, dt_)[q]
+        lam_q, mu_q = jnp.asarray(lam, dt_)[q], jnp.asarray(mu, dt_)[q]
+        alpha_q, beta_q = self._beta_q(materials)
+        alpha_q, beta_q = alpha_q.astype(dt_), beta_q.astype(dt_)
+        ke = section_stiffness(self.mesh, lam_q, mu_q, self.formulation).astype(dt_)
+        mass = lumped_mass(self.mesh, rho_q).astype(dt_)
+        damping = jnp.broadcast_to(
+            lumped_mass(self.mesh, rho_q * alpha_q).astype(dt_)[None], self.mesh.field_shape
+        )
+        if self.geom is not None:
+            damping = damping + absorbing_damping(
+                self.mesh,
+                self.absorbing,
+                self.geom,
+                mass,
+                rho_q,
+                jnp.asarray(cp, dt_)[q],
+                jnp.asarray(cs, dt_)[q],
+            )
+        per_element = (not self.uniform_beta) if per_element_beta is None else per_element_beta
+        if per_element:
+            ke_beta, beta = beta_q[:, None, None] * ke, jnp.zeros((), dt_)
+        else:
+            ke_beta, beta = None, beta_q[0]
+        inv_mass = self.mask / mass[None]
+        return SystemArrays(ke, ke_beta, beta, inv_mass, damping * self.mask, mass, self.mask)
+
+    # -- differentiable run ----------------------------------------------------------------
+    def records(
+        self,
+        materials: MaterialTable,
+        n_steps: int,
+        *,
+        chunk_steps: int | None = None,
+        checkpoint: bool = True,
+        state: State | None = None,
+    ) -> ReceiverRecord:
+        """Receiver histories (n_steps, P, 3) as a pure function of ``materials``.
+
+        Differentiable (``jax.grad`` of a misfit of these w.r.t. the material table). The
+        time step is the one fixed at setup. With several materials, beta is applied per
+        element here whatever ``beta_mode`` (exact derivatives w.r.t. each damping ratio).
+        ``chunk_steps`` defaults to ~sqrt(n_steps), the memory optimum of checkpointing.
+        """
+        if self.receivers is None:
+            raise ValueError("records() needs receivers")
+        per_element = self.n_used_materials > 1 or not self.uniform_beta
+        sys = self.system(materials, per_element_beta=per_element)
+        chunk = chunk_steps or max(1, int(round(np.sqrt(n_steps))))
+        state = zero_state(self.mesh, self.dtype) if state is None else state
+        _, (u, v, a) = run_checkpointed(self._step, sys, state, n_steps, chunk, checkpoint)
+        return ReceiverRecord(u, v, a)
+
+    # -- forward run -------------------------------------------------------------------------
+    def n_steps_for(self, duration: float) -> int:
+        """Number of steps covering ``duration`` [s] (t_n = n dt, n = 0 .. n_steps - 1)."""
+        return int(np.floor(duration / self.dt + 1e-9)) + 1
+
+    def run(
+        self,
+        n_steps: int,
+        *,
+        out_dir: str | Path | None = None,
+        progress: bool = True,
+        callback: Callable[[dict[str, Any]], None] | None = None,
+        state: State | None = None,
+        materials: MaterialTable | None = None,
+    ) -> SimulationResult:
+        """Run ``n_steps`` steps from rest (or ``state``) in chunks; see the module docstring.
+
+        After every chunk the receiver record so far is written atomically to
+        ``out_dir/receivers.npz`` (and the surface snapshots to ``surface_snapshots.npz``),
+        then ``callback({"chunk", "steps_done", "n_steps", "t"})`` is called. An exception in
+        the callback (e.g. KeyboardInterrupt) ends the run after those files were written,
+        and is re-raised.
+        """
+        sys = self._sys0 if materials is None else self.system(materials)
+        state = zero_state(self.mesh, self.dtype) if state is None else state
+        nodes = self.mesh.node_sets.get("surface") if self.snapshot_every else None
+        if self.snapshot_every and nodes is None:
+            raise ValueError("snapshots need a 'surface' node set in the mesh")
+        chunk_fn = jax.jit(make_chunk(self._step, self.chunk_steps, self.snapshot_every, nodes))
+        t0 = time.perf_counter()
+        compiled = chunk_fn.lower(sys, state, jnp.asarray(0, jnp.int32)).compile()
+        compile_time = time.perf_counter() - t0
+        n_chunks = -(-n_steps // self.chunk_steps)
+        recs: list[tuple[np.ndarray, ...]] = []
+        snaps: list[np.ndarray] = []
+        bar = Progress(n_steps, "vtts soil", enabled=progress)
+        t_start = time.perf_counter()
+        done = 0
+        complete = False
+        out = Path(out_dir) if out_dir is not None else None
+        try:
+            for c in range(n_chunks):
+                n0 = jnp.asarray(c * self.chunk_steps, jnp.int32)
+                state, rec, snap = compiled(sys, state, n0)
+                take = min(self.chunk_steps, n_steps - done)
+                if rec:
+                    recs.append(tuple(np.asarray(r)[:take] for r in rec))
+                if snap is not None:
+                    n_snap = -(-take // self.snapshot_every)
+                    snaps.append(np.asarray(snap)[:n_snap])
+                done += take
+                bar.update(take)
+                if out is not None:
+                    partial = self._result(recs, snaps, done, n_steps, 0.0, compile_time, False)
+                    self.write_records(out, partial)
+                if callback is not None:
+                    callback(
+                        {"chunk": c, "steps_done": done, "n_steps": n_steps, "t": done * self.dt}
+                    )
+            complete = True
+        finally:
+            wall = time.perf_counter() - t_start
+            self.last_state = state
+        res = self._result(recs, snaps, done, n_steps, wall, compile_time, complete)
+        if out is not None:
+            self.write_records(out, res)
+        return res
+
+    def _result(self, recs, snaps, done, n_steps, wall, compile_time, complete) -> SimulationResult:
+        p = 0 if self.receivers is None else self.receivers.n_points
+        if recs:
+            u, v, a = (np.concatenate([r[k] for r in recs], axis=0) for k in range(3))
+            u, v, a = (np.transpose(x, (1, 0, 2)) for x in (u, v, a))
+        else:
+            u = v = a = np.zeros((p, done, 3))
+        t = np.arange(done) * self.dt
+        loads, loads_xyz = self.load_histories(t)
+        snapshots = None
+        if snaps:
+            nodes = self.mesh.node_sets["surface"]
+            s = np.concatenate(snaps, axis=0)
+            snapshots = {
+                "t": np.arange(s.shape[0]) * self.snapshot_every * self.dt,
+                "u": s,
+                "section_nodes": self.mesh.section_nodes[nodes],
+                "x_nodes": self.mesh.x_nodes,
+            }
+        return SimulationResult(
+            t=t,
+            coords=np.zeros((0, 3)) if self.receivers is None else self.receivers.coords,
+            displacement=u,
+            velocity=v,
+            acceleration=a,
+            load=loads[0] if len(loads) else np.zeros(done),
+            load_xyz=loads_xyz[0, 0] if len(loads) and done else np.zeros(3),
+            loads=loads,
+            loads_xyz=loads_xyz,
+            dt=self.dt,
+            dt_stable=self.dt_stable,
+            dt_undamped=self.dt_undamped,
+            n_steps=n_steps,
+            steps_done=done,
+            wall_time=wall,
+            compile_time=compile_time,
+            complete=complete,
+            snapshots=snapshots,
+        )
+
+    def load_histories(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(n_loads, n_t) forces [N] and (n_loads, n_t, 3) points [m] of every load at ``t``."""
+        if self.loads is None or t.size == 0:
+            return np.zeros((0, t.size)), np.zeros((0, t.size, 3))
+        tt = jnp.asarray(t, self.dtype)
+        amp = jax.vmap(self.loads.amplitudes)(tt)  # (n_t, n_loads)
+        pos = jax.vmap(self.loads.positions)(tt)  # (n_t, n_loads, 3)
+        return np.asarray(amp).T, np.transpose(np.asarray(pos), (1, 0, 2))
+
+    @staticmethod
+    def write_records(out: Path, res: SimulationResult) -> None:
+        """Write receivers.npz (and surface_snapshots.npz) atomically."""
+        write_npz(
+            out / "receivers.npz",
+            t=res.t,
+            coords=res.coords,
+            displacement=res.displacement,
+            velocity=res.velocity,
+            acceleration=res.acceleration,
+            load=res.load,
+            load_xyz=res.load_xyz,
+            loads=res.loads,
+            loads_xyz=res.loads_xyz,
+            dt=res.dt,
+            steps_done=res.steps_done,
+            n_steps=res.n_steps,
+            complete=res.complete,
+        )
+        if res.snapshots is not None:
+            write_npz(out / "surface_snapshots.npz", **res.snapshots)
+
+
+def simulate(
+    mesh: ExtrudedMesh,
+    materials: MaterialTable,
+    *,
+    n_steps: int | None = None,
+    duration: float | None = None,
+    out_dir: str | Path | None = None,
+    progress: bool = False,
+    callback: Callable[[dict[str, Any]], None] | None = None,
+    **solver_kwargs: Any,
+) -> SimulationResult:
+    """One forward run: ``SoilSolver(mesh, materials, **solver_kwargs).run(...)``.
+
+    Give ``n_steps`` or ``duration`` [s]. See :class:`SoilSolver` for the keyword arguments
+    (loads, receivers, dt, absorbing, rayleigh_hz, symmetry_x0, dtype, chunk_steps, ...).
+    """
+    solver = SoilSolver(mesh, materials, **solver_kwargs)
+    if n_steps is None:
+        if duration is None:
+            raise ValueError("give n_steps or duration")
+        n_steps = solver.n_steps_for(duration)
+    res = solver.run(n_steps, out_dir=out_dir, progress=progress, callback=callback)
+    res.info["solver"] = solver
+    return res
