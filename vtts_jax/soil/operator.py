@@ -1,0 +1,251 @@
+"""Matrix-free hex8 elasticity on an extruded mesh: element stiffness, lumped mass, K u, stable dt.
+
+Every 3D element is a section quad extruded by ``mesh.dx``; all x-slabs of one quad share one
+24x24 stiffness matrix ``Ke[q]`` (local dof ``3 * local_node + component``, local nodes 0..3 at
+the lower x-plane and 4..7 at the upper one, as ``mesh_types``). Nodal vector fields use the
+canonical layout ``(3, n_section_nodes, n_x_nodes)`` with x innermost.
+
+Equations and sources: docs/soil_operator.md.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from vtts_jax.soil import hex8
+from vtts_jax.soil.mesh_types import ExtrudedMesh
+
+FORMULATIONS = ("full", "incompatible")
+
+
+def _float_dtype(*arrays):
+    """The arrays' common dtype, float32 if they are not floating (ints, bools)."""
+    dtype = jnp.result_type(*arrays)
+    return dtype if jnp.issubdtype(dtype, jnp.floating) else jnp.dtype(jnp.float32)
+
+
+def _geometry_parts(mesh: ExtrudedMesh) -> tuple[dict[str, np.ndarray], np.ndarray]:
+    """Element parts for the distinct quad shapes of ``mesh`` and each quad's shape id."""
+    rep, shape_id = hex8.unique_shapes(mesh)
+    parts = hex8.element_parts(hex8.quad_coordinates(mesh)[rep], mesh.dx)
+    return parts, shape_id
+
+
+def section_stiffness(
+    mesh: ExtrudedMesh, lam_q, mu_q, formulation: str = "incompatible"
+) -> jax.Array:
+    """Element stiffness of every section quad extruded by ``mesh.dx``.
+
+    Args:
+        mesh: the extruded mesh (geometry is static numpy).
+        lam_q, mu_q: (nq,) Lame parameters of each section quad [Pa] (gather them from
+            ``MaterialTable.lame()`` with ``mesh.section_material``); may be traced.
+        formulation: "full" (2x2x2 Gauss; locks in bending) or "incompatible" (Wilson-Taylor
+            incompatible modes, statically condensed to 24x24; no shear/bending locking).
+
+    Returns:
+        Ke: (nq, 24, 24) [N/m] in the dtype of ``lam_q`` (promoted with ``mu_q``), symmetric.
+        Differentiable with respect to ``lam_q`` and ``mu_q``.
+    """
+    if formulation not in FORMULATIONS:
+        raise ValueError(f"formulation must be one of {FORMULATIONS}, got {formulation!r}")
+    lam_q = jnp.asarray(lam_q)
+    mu_q = jnp.asarray(mu_q)
+    dtype = _float_dtype(lam_q, mu_q)
+    lam_q, mu_q = lam_q.astype(dtype), mu_q.astype(dtype)
+    nq = mesh.n_section_quads
+    if lam_q.shape != (nq,) or mu_q.shape != (nq,):
+        raise ValueError(f"lam_q and mu_q must have shape ({nq},)")
+    parts, shape_id = _geometry_parts(mesh)
+
+    def combine(name: str) -> jax.Array:
+        # gather the per-shape geometric part to quads, then scale by the per-quad modulus
+        pl = jnp.asarray(parts[name + "_lam"], dtype)[shape_id]
+        pm = jnp.asarray(parts[name + "_mu"], dtype)[shape_id]
+        return lam_q[:, None, None] * pl + mu_q[:, None, None] * pm
+
+    kuu = combine("uu")
+    if formulation == "full":
+        return kuu
+    kua = combine("ua")
+    kaa = combine("aa")
+    # static condensation of the 9 internal (incompatible) dofs: Ke = Kuu - Kua Kaa^-1 Kau
+    sol = jnp.linalg.solve(kaa, jnp.swapaxes(kua, 1, 2))
+    ke = kuu - kua @ sol
+    return 0.5 * (ke + jnp.swapaxes(ke, 1, 2))
+
+
+def lumped_mass(mesh: ExtrudedMesh, rho_q) -> jax.Array:
+    """Row-sum lumped nodal mass [kg], shape (n_section_nodes, n_x_nodes).
+
+    ``rho_q`` (nq,) is the density of each section quad [kg/m^3]. Each element gives node a the
+    mass ``rho * integral of N_a dV`` (= volume * rho / 8 for a parallelepiped). Differentiable
+    with respect to ``rho_q``.
+    """
+    rho_q = jnp.asarray(rho_q)
+    dtype = _float_dtype(rho_q)
+    shares = hex8.quad_node_shares(mesh)  # (nq, 4) [m^2]
+    per_length = jax.ops.segment_sum(
+        (rho_q.astype(dtype)[:, None] * jnp.asarray(shares, dtype)).ravel(),
+        jnp.asarray(np.asarray(mesh.section_quads).ravel()),
+        num_segments=mesh.n_section_nodes,
+    )  # [kg/m] per section node
+    wx = np.full(mesh.n_x_nodes, mesh.dx)
+    wx[0] = wx[-1] = mesh.dx / 2.0
+    return per_length[:, None] * jnp.asarray(wx, dtype)[None, :]
+
+
+# --------------------------------------------------------------------------------------------
+# internal force K u
+
+
+def _internal_force_naive(mesh: ExtrudedMesh, dtype) -> Callable:
+    """Gather (nq, 24, nx) element columns, batched matmul, segment-sum scatter, pad-add in x."""
+    quads = jnp.asarray(np.asarray(mesh.section_quads), jnp.int32)
+    seg = jnp.asarray(np.asarray(mesh.section_quads).ravel(), jnp.int32)
+    n2, nq = mesh.n_section_nodes, mesh.n_section_quads
+
+    def f(u, ke):
+        u = u.astype(dtype)
+        ug = u[:, quads, :]  # (3, nq, 4, nxn)
+        ue = jnp.stack([ug[..., :-1], ug[..., 1:]], axis=0)  # (2 face, 3, nq, 4, nx)
+        ue = jnp.transpose(ue, (2, 0, 3, 1, 4)).reshape(nq, 24, -1)  # dof 3*(4f+k)+c
+        fe = jnp.einsum("qab,qbi->qai", ke.astype(dtype), ue)
+        fe = fe.reshape(nq, 2, 4, 3, -1)
+        fn = jnp.pad(fe[:, 0], ((0, 0), (0, 0), (0, 0), (0, 1))) + jnp.pad(
+            fe[:, 1], ((0, 0), (0, 0), (0, 0), (1, 0))
+        )  # (nq, 4, 3, nxn)
+        out = jax.ops.segment_sum(fn.reshape(nq * 4, 3, -1), seg, num_segments=n2)
+        return jnp.transpose(out, (1, 0, 2))
+
+    return f
+
+
+LAYOUTS = ("naive",)
+
+
+def make_internal_force(
+    mesh: ExtrudedMesh, dtype=jnp.float32, layout: str = "naive"
+) -> Callable[[jax.Array, jax.Array], jax.Array]:
+    """The matrix-free internal force ``f(u, Ke) = K u``.
+
+    Args:
+        mesh: the extruded mesh.
+        dtype: compute dtype (float32 default; float64 needs ``jax.enable_x64``).
+        layout: implementation; all give the same K u to rounding.
+
+    Returns:
+        ``f(u, Ke)``: u (3, n2, nx+1) [m] in the canonical layout, Ke (nq, 24, 24) [N/m] from
+        :func:`section_stiffness` -> K u (3, n2, nx+1) [N]. Pure, jit-able, differentiable in
+        both arguments.
+    """
+    if layout not in LAYOUTS:
+        raise ValueError(f"layout must be one of {LAYOUTS}, got {layout!r}")
+    return _internal_force_naive(mesh, dtype)
+
+
+# --------------------------------------------------------------------------------------------
+# stable time step
+
+
+def _element_mass_shares(mesh: ExtrudedMesh, mass, rho_q=None) -> np.ndarray:
+    """(nq, 4) share of each section node's mass given to each quad, per unit nodal mass.
+
+    The element-eigenvalue bound holds for any split of the nodal mass into non-negative
+    element parts that sum back to it; weighting by rho * integral(N) reproduces each
+    element's own lumped mass, and without densities the volume weights do (homogeneous case).
+    """
+    shares = hex8.quad_node_shares(mesh)
+    w = shares if rho_q is None else shares * np.asarray(rho_q, dtype=np.float64)[:, None]
+    quads = np.asarray(mesh.section_quads)
+    tot = np.zeros(mesh.n_section_nodes)
+    np.add.at(tot, quads, w)
+    return w / tot[quads]
+
+
+def element_omega_max(mesh: ExtrudedMesh, ke, mass, rho_q=None) -> np.ndarray:
+    """(nq,) largest circular frequency [rad/s] of each element with its part of the lumped mass.
+
+    ``mass`` is the nodal mass (n2, nx+1) [kg] (e.g. :func:`lumped_mass`); every x-slab of a quad
+    gets the share of each node's mass given by :func:`_element_mass_shares` (and half of an
+    interior x-plane's mass to each neighbouring slab). The max over elements bounds the
+    assembled omega_max from above.
+    """
+    ke = np.asarray(ke, dtype=np.float64)
+    mass = np.asarray(mass, dtype=np.float64)
+    quads = np.asarray(mesh.section_quads)
+    frac = _element_mass_shares(mesh, mass, rho_q)  # (nq, 4)
+    # mass of x-plane i given to one adjacent slab: all of it at the ends, half inside.
+    wx = np.full(mesh.n_x_nodes, 0.5)
+    wx[0] = wx[-1] = 1.0
+    m_node = mass * wx[None, :]  # (n2, nxn)
+    m_lo = m_node[quads][:, :, :-1] * frac[:, :, None]  # (nq, 4, nx)
+    m_hi = m_node[quads][:, :, 1:] * frac[:, :, None]
+    # the slab with the smallest mass per node is the critical one for each quad: take the
+    # elementwise minimum over slabs (a smaller diagonal mass only raises the eigenvalue).
+    me = np.concatenate([m_lo.min(axis=2), m_hi.min(axis=2)], axis=1)  # (nq, 8)
+    if np.any(me <= 0):
+        raise ValueError("non-positive nodal mass")
+    s = np.repeat(1.0 / np.sqrt(me), 3, axis=1)  # (nq, 24)
+    a = ke * s[:, :, None] * s[:, None, :]
+    return np.sqrt(np.maximum(np.linalg.eigvalsh(a)[:, -1], 0.0))
+
+
+def stable_time_step(mesh: ExtrudedMesh, ke, mass, rho_q=None) -> float:
+    """Stable step of undamped central differences, ``2 / omega_bound`` [s].
+
+    ``omega_bound`` = max over elements of :func:`element_omega_max`, a rigorous upper bound of
+    the assembled system's highest frequency for a lumped (diagonal) mass: with
+    ``M = sum_e M_e`` and ``K_e <= w_e^2 M_e``, ``u^T K u <= max_e w_e^2 u^T M u``.
+    ``rho_q`` (nq,) [kg/m^3], if given, makes the element masses the elements' own lumped masses
+    (tighter at material interfaces); the bound holds either way. Not traced (returns a float).
+    Rayleigh stiffness damping beta K shortens the stable step further (the caller's business).
+    """
+    return float(2.0 / element_omega_max(mesh, ke, mass, rho_q).max())
+
+
+def power_iteration_omega_max(
+    mesh: ExtrudedMesh,
+    ke,
+    mass,
+    *,
+    n_iter: int = 300,
+    key: jax.Array | None = None,
+    constraint_mask=None,
+    internal_force: Callable | None = None,
+) -> float:
+    """Estimate of the highest circular frequency [rad/s] of ``M^-1 K`` by power iteration.
+
+    Iterates ``v <- M^-1/2 K M^-1/2 v`` (symmetric form) ``n_iter`` times from a random start and
+    returns ``sqrt`` of the final Rayleigh quotient, a lower bound that converges to omega_max.
+    ``constraint_mask`` (3, n2, nx+1) of 0/1 restricts to free dofs (Dirichlet / symmetry).
+    """
+    if internal_force is None:
+        internal_force = make_internal_force(mesh, dtype=jnp.asarray(ke).dtype)
+    ke = jnp.asarray(ke)
+    dtype = ke.dtype
+    key = jax.random.PRNGKey(0) if key is None else key
+    m = jnp.broadcast_to(jnp.asarray(mass, dtype)[None], mesh.field_shape)
+    s = 1.0 / jnp.sqrt(m)
+    mask = jnp.ones(mesh.field_shape, dtype) if constraint_mask is None else jnp.asarray(
+        constraint_mask, dtype
+    )
+
+    def apply(v):
+        return mask * s * internal_force(mask * s * v, ke)
+
+    def body(_, v):
+        w = apply(v)
+        return w / jnp.linalg.norm(w)
+
+    @jax.jit
+    def run(v0):
+        v = jax.lax.fori_loop(0, n_iter, body, v0 / jnp.linalg.norm(v0))
+        return jnp.vdot(v, apply(v)) / jnp.vdot(v, v)
+
+    v0 = mask * jax.random.normal(key, mesh.field_shape, dtype)
+    return float(jnp.sqrt(run(v0)))
