@@ -168,7 +168,7 @@ def generate_profile(
 ) -> jax.Array:
     """Random vertical irregularity z(x) [m] of AAR class ``track_class`` on the grid ``x`` [m].
 
-    ``x`` must be 1D and uniformly spaced (only its length, ``x[0]`` and ``x[1]`` are used;
+    ``x`` must be 1D and uniformly spaced (only its length, ``x[0]`` and ``x[-1]`` are used;
     check with :func:`validate`). The result is
 
         z_j = sum_n A_n cos(Omega_n j dx + phi_n),  Omega_n = n * 2 pi / (M dx),
@@ -188,7 +188,8 @@ def generate_profile(
     if x.ndim != 1 or x.shape[0] < 4:
         raise ValueError(f"x must be a 1D grid of at least 4 points, got shape {x.shape}")
     m = x.shape[0]
-    dx = x[1] - x[0]
+    # from the ends: x[1] - x[0] in float32 can be off by ~1e-5 relative (e.g. x0 = -10)
+    dx = (x[-1] - x[0]) / (m - 1)
     n_bins = m // 2 + 1
     d_om = 2.0 * jnp.pi / (m * dx)
     n = jnp.arange(n_bins, dtype=dtype)
@@ -223,7 +224,8 @@ def profile_at(xq: Any, x: Any, z: Any) -> jax.Array:
     z = jnp.asarray(z)
     xq = jnp.asarray(xq, z.dtype)
     m = z.shape[-1]
-    dx = x[1] - x[0]
+    # from the ends: x[1] - x[0] in float32 can be off by ~1e-5 relative (e.g. x0 = -10)
+    dx = (x[-1] - x[0]) / (m - 1)
     s = jnp.clip((xq - x[0]) / dx, 0.0, m - 1.0)
     i = jnp.clip(jnp.floor(s).astype(jnp.int32), 0, m - 2)
     t = s - i
