@@ -1,0 +1,561 @@
+"""Geometry tables of a soil config: parsing, defaults and validation.
+
+The geometry of a soil model lives in the TOML tables ``[domain]``, ``[mesh]``, ``[tunnel]``,
+``[[layers]]`` and ``[materials.<name>]`` (:data:`GEOMETRY_TABLES`). :func:`parse_geometry` fills
+defaults (the paper's model: Liang et al. 2026, Section 2.2, Tables 3 and 4), refuses unknown keys
+and out-of-range values with a :class:`~vtts_jax.config.ConfigError` naming the key, the value and
+the allowed range, and returns a :class:`GeometrySpec`. Nothing here touches JAX, so a bad input
+is refused before anything is traced or compiled.
+
+Of ``[absorbing]`` (owned by the solver) only ``thickness`` [m] is read, for the checks that the
+layer is thinner than the model and that the tunnel lies outside it.
+
+Coordinates: x along the track in [x_min, x_min + length_x], y across in [-width_y/2, width_y/2]
+(half model: [0, width_y/2], the plane y = 0 a symmetry plane), z up with the surface at z = 0
+and the bottom at z = -depth. Depths in the config (layer ``top``/``bottom``, tunnel
+``centre_depth``) are positive numbers of metres below the surface.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import warnings
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from vtts_jax.config import (
+    ConfigError,
+    check_keys,
+    merge_defaults,
+    require_choice,
+    require_int_range,
+    require_positive,
+    require_range,
+)
+from vtts_jax.soil.materials import (
+    MATERIAL_KEYS,
+    PAPER_LAYERS,
+    PAPER_MATERIALS,
+    MaterialTable,
+    e_nu_from_velocities,
+    wave_speeds_from_dict,
+)
+
+#: The config tables that describe the geometry (the solver owns all other tables).
+GEOMETRY_TABLES: tuple[str, ...] = ("domain", "mesh", "tunnel", "layers", "materials")
+
+#: Default absorbing-layer thickness [m] (the paper's 5 m infinite-element layer), used only
+#: when the config has no ``[absorbing] thickness``.
+DEFAULT_ABSORBING_THICKNESS = 5.0
+
+DOMAIN_DEFAULTS: dict[str, Any] = {
+    "kind": "tunnel",  # "tunnel" | "halfspace"
+    "length_x": 100.0,  # [m] along the track (paper: 100 m)
+    "width_y": 100.0,  # [m] across, full width even for a half model (paper: 100 m)
+    "depth": 70.0,  # [m] (paper: 70 m)
+    "half_model": False,  # mesh only y >= 0 (symmetry plane y = 0)
+    "x_min": 0.0,  # [m] x of the first node plane
+}
+
+MESH_DEFAULTS: dict[str, Any] = {
+    "element_size": 1.0,  # [m] background element size in y, z and the x spacing (paper: 1 m)
+    "fmax_hz": 40.0,  # [Hz] highest frequency of interest for the size rule (paper: 40 Hz)
+    "lining_elements": 2,  # elements through the lining thickness
+    "section_file": "",  # a meshio-readable 2D quad section replacing the built-in one
+    "section_material_data": "",  # cell-data name holding material ids ("" = auto)
+    "section_materials": {},  # {"<id>": "<material name>"} for the section file
+    "rule_material": "",  # material the size rule is enforced for ("" = the tunnel's layer)
+}
+
+TUNNEL_DEFAULTS: dict[str, Any] = {
+    "centre_depth": 13.0,  # [m] H, depth of the tunnel centre (paper Section 4: 13 m)
+    "centre_y": 0.0,  # [m] y of the tunnel centre
+    "inner_radius": 2.7,  # [m] (paper: 2.7 m; printed as 'diameter')
+    "outer_radius": 3.0,  # [m] (paper: 3.0 m, i.e. a 0.3 m lining)
+    # [m] depth of the concrete base's top (track level) below the tunnel centre: an assumption
+    # (typical single-track metro invert, 0.8 m of base at the centre line), see docs/soil_mesh.md.
+    "base_top_below_centre": 1.9,
+    "lining_material": "lining",
+    "base_material": "base",
+}
+
+LAYER_KEYS: tuple[str, ...] = ("top", "bottom", "material")
+_VELOCITY_KEYS = ("p_wave_speed", "shear_wave_speed")
+_MATERIAL_ALLOWED = MATERIAL_KEYS + _VELOCITY_KEYS
+_CELL_DATA_CANDIDATES = ("material_id", "gmsh:physical", "medit:ref", "CellEntityIds", "cell_tags")
+
+
+@dataclass(frozen=True)
+class UserSection:
+    """A user-supplied 2D section (already oriented counter-clockwise, coordinates (y, z))."""
+
+    path: str
+    nodes: np.ndarray  # (n2, 2) [m]
+    quads: np.ndarray  # (nq, 4)
+    material: np.ndarray  # (nq,) index into GeometrySpec.material_names
+    id_to_name: dict[str, str]
+
+
+@dataclass(frozen=True, eq=False)
+class GeometrySpec:
+    """Validated geometry of a soil model (plain Python values, SI units).
+
+    ``domain``, ``mesh``, ``tunnel`` are the filled tables; ``layers`` is a tuple of
+    (top_depth [m], bottom_depth [m], material name); ``materials`` maps each *used* material
+    name to its four SI properties, in material-id order. ``rule_material`` is the material the
+    Section 2.3 size rule is enforced for (others only warn).
+    """
+
+    domain: dict[str, Any]
+    mesh: dict[str, Any]
+    tunnel: dict[str, Any] | None
+    layers: tuple[tuple[float, float, str], ...]
+    materials: dict[str, dict[str, float]]
+    absorbing_thickness: float
+    rule_material: str
+    lining_material: str = "lining"
+    base_material: str = "base"
+    section: UserSection | None = None
+    notes: tuple[str, ...] = field(default_factory=tuple)
+
+    @property
+    def kind(self) -> str:
+        return self.domain["kind"]
+
+    @property
+    def material_names(self) -> tuple[str, ...]:
+        return tuple(self.materials)
+
+    @property
+    def y_range(self) -> tuple[float, float]:
+        """(y_min, y_max) of the model [m]."""
+        if self.section is not None:
+            y = self.section.nodes[:, 0]
+            return float(y.min()), float(y.max())
+        half = self.domain["width_y"] / 2.0
+        return (0.0 if self.domain["half_model"] else -half), half
+
+    def material_table(self, dtype: Any = None) -> MaterialTable:
+        """The used materials as a :class:`MaterialTable` (ids in ``material_names`` order)."""
+        return MaterialTable.from_dicts(self.materials, dtype=dtype)
+
+    def size_limit(self, name: str) -> float:
+        """Section 2.3's element-size limit Cs / (6 fmax) [m] for material ``name``."""
+        return wave_speeds_from_dict(self.materials[name])[1] / (6.0 * self.mesh["fmax_hz"])
+
+
+# ---------------------------------------------------------------------------------------------
+def _require_bool(key: str, value: Any) -> bool:
+    if not isinstance(value, bool):
+        raise ConfigError(f"config key {key!r} must be true or false, got {value!r}")
+    return value
+
+
+def _require_str(key: str, value: Any) -> str:
+    if not isinstance(value, str):
+        raise ConfigError(f"config key {key!r} must be a string, got {value!r}")
+    return value
+
+
+def _parse_material(name: str, user: Mapping[str, Any]) -> dict[str, float]:
+    """One material: defaults from Tables 3-4 when the name is a paper material; velocities
+    (``p_wave_speed``, ``shear_wave_speed`` [m/s]) may replace (E, nu)."""
+    where = f"materials.{name}"
+    if not isinstance(user, Mapping):
+        raise ConfigError(f"config key {where!r} must be a table, got {user!r}")
+    check_keys(user, _MATERIAL_ALLOWED, where)
+    given_v = [k for k in _VELOCITY_KEYS if k in user]
+    given_e = [k for k in ("youngs_modulus", "poisson_ratio") if k in user]
+    if given_v and given_e:
+        raise ConfigError(
+            f"config table [{where}] gives both {given_e} and {given_v}: give either "
+            "youngs_modulus and poisson_ratio, or p_wave_speed and shear_wave_speed"
+        )
+    if given_v and len(given_v) != 2:
+        raise ConfigError(
+            f"config table [{where}] gives {given_v[0]} alone: p_wave_speed and "
+            "shear_wave_speed go together"
+        )
+    base = dict(PAPER_MATERIALS.get(name, {}))
+    if given_v:
+        base.pop("youngs_modulus", None)
+        base.pop("poisson_ratio", None)
+    base.update({k: v for k, v in user.items()})
+    out: dict[str, float] = {}
+    out["density"] = require_positive(f"{where}.density", _need(base, "density", where))
+    if given_v:
+        cp = require_positive(f"{where}.p_wave_speed", base["p_wave_speed"])
+        cs = require_positive(f"{where}.shear_wave_speed", base["shear_wave_speed"])
+        # nu in [0, 0.5) <=> cp >= sqrt(2) cs
+        require_range(f"{where}.p_wave_speed", cp, math.sqrt(2.0) * cs, None)
+        e, nu = e_nu_from_velocities(cp, cs, out["density"])
+        out["youngs_modulus"], out["poisson_ratio"] = e, nu
+    else:
+        out["youngs_modulus"] = require_positive(
+            f"{where}.youngs_modulus", _need(base, "youngs_modulus", where)
+        )
+        out["poisson_ratio"] = require_range(
+            f"{where}.poisson_ratio", _need(base, "poisson_ratio", where), 0.0, 0.5, hi_open=True
+        )
+    out["damping_ratio"] = require_range(
+        f"{where}.damping_ratio", _need(base, "damping_ratio", where), 0.0, 1.0, hi_open=True
+    )
+    return {k: out[k] for k in MATERIAL_KEYS}
+
+
+def _need(table: Mapping[str, Any], key: str, where: str) -> Any:
+    if key not in table:
+        raise ConfigError(
+            f"config key {where}.{key!r} is missing: a new material needs density, "
+            "youngs_modulus and poisson_ratio (or p_wave_speed and shear_wave_speed) and "
+            "damping_ratio"
+        )
+    return table[key]
+
+
+def _parse_layers(raw: Any, depth: float) -> tuple[tuple[float, float, str], ...]:
+    if not isinstance(raw, list) or not raw:
+        raise ConfigError(
+            f"config key 'layers' must be a non-empty array of tables [[layers]], got {raw!r}"
+        )
+    out = []
+    tol = 1e-9 * max(depth, 1.0)
+    prev_bottom = 0.0
+    for i, layer in enumerate(raw):
+        where = f"layers[{i}]"
+        if not isinstance(layer, Mapping):
+            raise ConfigError(f"config key {where!r} must be a table, got {layer!r}")
+        check_keys(layer, LAYER_KEYS, where)
+        for k in LAYER_KEYS:
+            if k not in layer:
+                raise ConfigError(f"config key '{where}.{k}' is missing (keys: top, bottom, "
+                                  "material; depths in m below the surface)")
+        top = require_range(f"{where}.top", layer["top"], 0.0, depth)
+        if abs(top - prev_bottom) > tol:
+            what = "the surface (0 m)" if i == 0 else f"layers[{i - 1}].bottom = {prev_bottom:g}"
+            raise ConfigError(
+                f"config key '{where}.top' = {layer['top']!r} leaves a gap or overlap: layers "
+                f"must be contiguous from 0 to domain.depth = {depth:g} m, so it must equal {what}"
+            )
+        bottom = require_range(f"{where}.bottom", layer["bottom"], top, depth, lo_open=True)
+        name = _require_str(f"{where}.material", layer["material"])
+        out.append((prev_bottom, bottom, name))
+        prev_bottom = bottom
+    if abs(prev_bottom - depth) > tol:
+        raise ConfigError(
+            f"config key 'layers[{len(raw) - 1}].bottom' = {raw[-1]['bottom']!r}: the layers "
+            f"do not cover the depth; the last layer must end at domain.depth = {depth:g} m"
+        )
+    # the last bottom is exactly the depth (no rounding drift)
+    out[-1] = (out[-1][0], depth, out[-1][2])
+    return tuple(out)
+
+
+def _tunnel_layer(layers: tuple[tuple[float, float, str], ...], depth_m: float) -> str:
+    for top, bottom, name in layers:
+        if top <= depth_m < bottom:
+            return name
+    return layers[-1][2]
+
+
+def parse_geometry(cfg: Mapping[str, Any], base_dir: str | Path | None = None) -> GeometrySpec:
+    """Validate and fill the geometry tables of ``cfg`` (a loaded TOML dict).
+
+    ``base_dir`` resolves a relative ``[mesh] section_file`` (pass the config file's folder);
+    without it the path is taken relative to the working directory. Raises ConfigError naming the
+    key, the value and the allowed range on any bad input.
+    """
+    if not isinstance(cfg, Mapping):
+        raise ConfigError(f"config must be a table, got {type(cfg).__name__}")
+    notes: list[str] = []
+    domain = merge_defaults(cfg.get("domain", {}), DOMAIN_DEFAULTS, "domain")
+    mesh = merge_defaults(cfg.get("mesh", {}), MESH_DEFAULTS, "mesh")
+    tunnel = merge_defaults(cfg.get("tunnel", {}), TUNNEL_DEFAULTS, "tunnel")
+
+    kind = require_choice("domain.kind", domain["kind"], ("tunnel", "halfspace"))
+    length = require_positive("domain.length_x", domain["length_x"])
+    width = require_positive("domain.width_y", domain["width_y"])
+    depth = require_positive("domain.depth", domain["depth"])
+    half = _require_bool("domain.half_model", domain["half_model"])
+    x_min = require_range("domain.x_min", domain["x_min"])
+    domain = dict(kind=kind, length_x=length, width_y=width, depth=depth, half_model=half,
+                  x_min=x_min)
+
+    h = require_range("mesh.element_size", mesh["element_size"], 0.0,
+                      min(length, width / 2.0, depth), lo_open=True)
+    fmax = require_positive("mesh.fmax_hz", mesh["fmax_hz"])
+    n_lining = require_int_range("mesh.lining_elements", mesh["lining_elements"], 1, 32)
+    section_file = _require_str("mesh.section_file", mesh["section_file"])
+    cell_data = _require_str("mesh.section_material_data", mesh["section_material_data"])
+    sec_map = mesh["section_materials"]
+    if not isinstance(sec_map, Mapping):
+        raise ConfigError(f"config key 'mesh.section_materials' must be a table "
+                          f"{{\"<id>\" = \"<material>\"}}, got {sec_map!r}")
+    sec_map = {str(k): _require_str(f"mesh.section_materials.{k}", v) for k, v in sec_map.items()}
+    rule_material = _require_str("mesh.rule_material", mesh["rule_material"])
+
+    absorbing = cfg.get("absorbing", {})
+    if not isinstance(absorbing, Mapping):
+        raise ConfigError(f"config key 'absorbing' must be a table, got {absorbing!r}")
+    t_abs_max = min(width / 2.0, depth, length / 2.0)
+    t_abs = require_range("absorbing.thickness",
+                          absorbing.get("thickness", DEFAULT_ABSORBING_THICKNESS),
+                          0.0, t_abs_max, hi_open=True)
+
+    # materials: paper defaults, overridden / extended by the user
+    raw_mats = cfg.get("materials", {})
+    if not isinstance(raw_mats, Mapping):
+        raise ConfigError(f"config key 'materials' must be a table of tables, got {raw_mats!r}")
+    available: dict[str, Mapping[str, Any]] = {k: {} for k in PAPER_MATERIALS}
+    available.update(raw_mats)
+
+    def material(name: str, key: str) -> dict[str, float]:
+        if name not in available:
+            raise ConfigError(
+                f"config key {key!r} = {name!r} names no material; defined materials are: "
+                f"{', '.join(sorted(available))} (add a [materials.{name}] table)"
+            )
+        return _parse_material(name, available[name])
+
+    # every material table the user gave is validated, used or not (typos surface early)
+    for name in raw_mats:
+        _parse_material(name, raw_mats[name])
+
+    section = None
+    used: dict[str, dict[str, float]] = {}
+    if section_file:
+        section = _read_section(section_file, base_dir, cell_data, sec_map, half)
+        for mid, name in section.id_to_name.items():
+            used[name] = material(name, f"mesh.section_materials.{mid}")
+        names = list(dict.fromkeys(section.id_to_name[k] for k in section.id_to_name))
+        used = {n: used[n] for n in names}
+        # material indices follow the order of `used`
+        lookup = {mid: names.index(n) for mid, n in section.id_to_name.items()}
+        mat = np.array([lookup[str(int(m))] for m in section.material], dtype=int)
+        section = UserSection(section.path, section.nodes, section.quads, mat, section.id_to_name)
+        y = section.nodes[:, 0]
+        z = section.nodes[:, 1]
+        domain["width_y"] = float(2 * y.max()) if half else float(y.max() - y.min())
+        domain["depth"] = float(-z.min())
+        layers: tuple[tuple[float, float, str], ...] = ()
+        notes.append("section from file: [domain] width_y/depth are the file's extents and "
+                     "[[layers]] and the [tunnel] geometry are not used")
+        tunnel_out = None
+        t_abs_max = min(domain["width_y"] / 2.0, domain["depth"], length / 2.0)
+        require_range("absorbing.thickness", t_abs, 0.0, t_abs_max, hi_open=True)
+        if not rule_material:
+            soils = [n for n in used if n not in (tunnel["lining_material"],
+                                                    tunnel["base_material"])] or list(used)
+            rule_material = min(soils, key=lambda n: wave_speeds_from_dict(used[n])[1])
+    else:
+        raw_layers = cfg["layers"] if "layers" in cfg else [
+            dict(top=t, bottom=b, material=m) for t, b, m in PAPER_LAYERS
+        ]
+        layers = _parse_layers(raw_layers, depth)
+        for i, (_, _, name) in enumerate(layers):
+            used.setdefault(name, material(name, f"layers[{i}].material"))
+        tunnel_out = None
+        if kind == "tunnel":
+            tunnel_out = _parse_tunnel(tunnel, domain, t_abs, h)
+            for key in ("lining_material", "base_material"):
+                name = tunnel_out[key]
+                if name in used and any(name == n for _, _, n in layers):
+                    raise ConfigError(
+                        f"config key 'tunnel.{key}' = {name!r} is also a soil layer's material; "
+                        "the tunnel's materials must be distinct from the layers'"
+                    )
+                used.setdefault(name, material(name, f"tunnel.{key}"))
+            if tunnel_out["lining_material"] == tunnel_out["base_material"]:
+                # allowed (one concrete), but worth saying
+                notes.append("lining and base share one material")
+        if not rule_material:
+            if kind == "tunnel":
+                rule_material = _tunnel_layer(layers, tunnel_out["centre_depth"])
+            else:
+                rule_material = min((n for _, _, n in layers),
+                                    key=lambda n: wave_speeds_from_dict(used[n])[1])
+    if rule_material not in used:
+        raise ConfigError(
+            f"config key 'mesh.rule_material' = {rule_material!r} is not a material of this "
+            f"model; choose one of: {', '.join(used)}"
+        )
+
+    # Section 2.3: element size dx < Cs / (6 fmax) for the governing layer (error), others warn.
+    for name in used:
+        limit = wave_speeds_from_dict(used[name])[1] / (6.0 * fmax)
+        if h < limit:
+            continue
+        cs = wave_speeds_from_dict(used[name])[1]
+        msg = (f"config key 'mesh.element_size' = {mesh['element_size']!r} breaks the element "
+               f"size rule dx < Cs/(6 fmax) (paper Section 2.3) for material {name!r}: "
+               f"Cs = {cs:.1f} m/s, fmax = {fmax:g} Hz (mesh.fmax_hz), so allowed "
+               f"(0, {limit:.4g}) m")
+        if name == rule_material:
+            raise ConfigError(msg)
+        warnings.warn(msg + " (warning only: not the governing layer)", stacklevel=2)
+
+    mesh_out = dict(element_size=h, fmax_hz=fmax, lining_elements=n_lining,
+                    section_file=section.path if section is not None else "",
+                    section_material_data=cell_data,
+                    section_materials=dict(section.id_to_name) if section is not None else {},
+                    rule_material=rule_material)
+    lining_name = _require_str("tunnel.lining_material", tunnel["lining_material"])
+    base_name = _require_str("tunnel.base_material", tunnel["base_material"])
+    return GeometrySpec(domain=domain, mesh=mesh_out, tunnel=tunnel_out, layers=layers,
+                        materials=used, absorbing_thickness=t_abs, rule_material=rule_material,
+                        lining_material=lining_name, base_material=base_name,
+                        section=section, notes=tuple(notes))
+
+
+def _parse_tunnel(t: dict[str, Any], domain: dict[str, Any], t_abs: float, h: float) -> dict:
+    depth, width = domain["depth"], domain["width_y"]
+    ro = require_range("tunnel.outer_radius", t["outer_radius"], 0.0, None, lo_open=True)
+    ri = require_range("tunnel.inner_radius", t["inner_radius"], 0.0, ro,
+                       lo_open=True, hi_open=True)
+    # the tunnel lies below the surface and above the absorbing layer at the bottom
+    lo, hi = ro, depth - t_abs - ro
+    if hi <= lo:
+        raise ConfigError(
+            f"config key 'tunnel.outer_radius' = {t['outer_radius']!r}: the tunnel does not fit "
+            f"between the surface and the absorbing layer (domain.depth = {depth:g} m, "
+            f"absorbing.thickness = {t_abs:g} m); allowed outer_radius < {(depth - t_abs) / 2:g}"
+        )
+    hd = require_range("tunnel.centre_depth", t["centre_depth"], lo, hi, lo_open=True,
+                       hi_open=True)
+    if domain["half_model"]:
+        yc = require_range("tunnel.centre_y", t["centre_y"], 0.0, 0.0)
+    else:
+        lim = width / 2.0 - t_abs - ro
+        if lim <= 0:
+            raise ConfigError(
+                f"config key 'tunnel.outer_radius' = {t['outer_radius']!r}: the tunnel does not "
+                f"fit across the box inside the absorbing layer (domain.width_y = {width:g} m, "
+                f"absorbing.thickness = {t_abs:g} m)"
+            )
+        yc = require_range("tunnel.centre_y", t["centre_y"], -lim, lim, lo_open=True,
+                           hi_open=True)
+    if domain["half_model"] and width / 2.0 - t_abs - ro <= 0:
+        raise ConfigError(
+            f"config key 'tunnel.outer_radius' = {t['outer_radius']!r}: the tunnel does not fit "
+            f"across the half model inside the absorbing layer (domain.width_y / 2 = "
+            f"{width / 2:g} m, absorbing.thickness = {t_abs:g} m)"
+        )
+    d = require_range("tunnel.base_top_below_centre", t["base_top_below_centre"], 0.0, ri,
+                      hi_open=True)
+    if h > ro:
+        raise ConfigError(
+            f"config key 'mesh.element_size' = {h!r} is too coarse for the tunnel: allowed "
+            f"(0, {ro:g}] m (tunnel.outer_radius), the O-grid needs several elements around it"
+        )
+    return dict(centre_depth=hd, centre_y=yc, inner_radius=ri, outer_radius=ro,
+                base_top_below_centre=d,
+                lining_material=_require_str("tunnel.lining_material", t["lining_material"]),
+                base_material=_require_str("tunnel.base_material", t["base_material"]))
+
+
+def _read_section(path_s: str, base_dir: str | Path | None, cell_data: str,
+                  sec_map: dict[str, str], half: bool) -> UserSection:
+    """Read a user's 2D quad section with meshio; map file coordinates (1st, 2nd) -> (y, z)."""
+    import meshio
+
+    path = Path(path_s)
+    if not path.is_absolute() and base_dir is not None:
+        path = Path(base_dir) / path
+    if not path.is_file():
+        raise ConfigError(f"config key 'mesh.section_file' = {path_s!r}: file {str(path)!r} "
+                          "does not exist")
+    try:
+        m = meshio.read(path)
+    except Exception as exc:  # meshio raises many types for unreadable files
+        raise ConfigError(f"config key 'mesh.section_file' = {path_s!r} could not be read by "
+                          f"meshio: {exc}") from exc
+    kinds = [c.type for c in m.cells]
+    quad_blocks = [i for i, c in enumerate(m.cells) if c.type == "quad"]
+    other = [k for k in kinds if k not in ("quad", "line", "vertex")]
+    if not quad_blocks or other:
+        raise ConfigError(
+            f"config key 'mesh.section_file' = {path_s!r}: the section must be made of 'quad' "
+            f"cells only (line/vertex cells are ignored), found cell types {sorted(set(kinds))}"
+        )
+    pts = np.asarray(m.points, dtype=float)
+    if pts.shape[1] == 3 and np.ptp(pts[:, 2]) > 1e-9 * max(np.ptp(pts[:, :2]), 1.0):
+        raise ConfigError(f"config key 'mesh.section_file' = {path_s!r}: the section must be "
+                          "planar (third coordinate constant)")
+    quads = np.concatenate([m.cells[i].data for i in quad_blocks]).astype(int)
+    names_avail = [cell_data] if cell_data else [
+        k for k in _CELL_DATA_CANDIDATES if k in m.cell_data
+    ]
+    if not names_avail or names_avail[0] not in m.cell_data:
+        raise ConfigError(
+            f"config key 'mesh.section_material_data' = {cell_data!r}: the section file has no "
+            f"such cell data; it has {sorted(m.cell_data)} (material ids are looked up in "
+            f"{list(_CELL_DATA_CANDIDATES)} when the key is empty)"
+        )
+    key = names_avail[0]
+    ids = np.concatenate([np.asarray(m.cell_data[key][i]).ravel() for i in quad_blocks])
+    ids = ids.astype(int)
+    id_to_name = dict(sec_map)
+    if not id_to_name:
+        # gmsh physical names: field_data {name: [tag, dim]}
+        for name, val in (m.field_data or {}).items():
+            arr = np.asarray(val).ravel()
+            if arr.size >= 2 and int(arr[1]) == 2:
+                id_to_name[str(int(arr[0]))] = name
+    missing = sorted({str(i) for i in ids.tolist()} - set(id_to_name))
+    if missing:
+        raise ConfigError(
+            f"config key 'mesh.section_materials' does not name the material of id(s) "
+            f"{missing} found in cell data {key!r} of {path_s!r}; give e.g. "
+            f"section_materials = {{ \"{missing[0]}\" = \"soil\" }}"
+        )
+    id_to_name = {k: v for k, v in id_to_name.items() if int(k) in set(ids.tolist())}
+    nodes = pts[:, :2].copy()
+    # orient every quad counter-clockwise in (y, z)
+    p = nodes[quads]
+    area2 = np.sum(p[:, :, 0] * np.roll(p[:, :, 1], -1, 1) - np.roll(p[:, :, 0], -1, 1)
+                   * p[:, :, 1], axis=1)
+    if np.any(np.abs(area2) < 1e-12 * max(np.ptp(nodes), 1.0) ** 2):
+        raise ConfigError(f"config key 'mesh.section_file' = {path_s!r}: the section has "
+                          "degenerate (zero-area) quads")
+    quads = np.where(area2[:, None] < 0, quads[:, ::-1], quads)
+    used_nodes = np.unique(quads)
+    remap = -np.ones(len(nodes), dtype=int)
+    remap[used_nodes] = np.arange(used_nodes.size)
+    nodes, quads = nodes[used_nodes], remap[quads]
+    zmax = nodes[:, 1].max()
+    scale = max(float(np.ptp(nodes)), 1.0)
+    if abs(zmax) > 1e-9 * scale:
+        raise ConfigError(f"config key 'mesh.section_file' = {path_s!r}: the section's top "
+                          f"must be the ground surface z = 0 (second coordinate), got max "
+                          f"{zmax:g} m")
+    if half and abs(nodes[:, 0].min()) > 1e-9 * scale:
+        raise ConfigError(f"config key 'domain.half_model' = true needs a section file with "
+                          f"y_min = 0 (first coordinate), got {nodes[:, 0].min():g} m")
+    return UserSection(str(path.resolve()), nodes, quads, ids, id_to_name)
+
+
+def resolved_geometry(spec: GeometrySpec) -> dict[str, Any]:
+    """The geometry as config tables with every default filled (for config.resolved.json).
+
+    Feeding the result back to :func:`parse_geometry` gives the same spec. Each material is
+    written with its four SI properties only.
+    """
+    out: dict[str, Any] = {
+        "domain": copy.deepcopy(spec.domain),
+        "mesh": {k: copy.deepcopy(spec.mesh[k]) for k in MESH_DEFAULTS},
+    }
+    if spec.tunnel is not None:
+        out["tunnel"] = copy.deepcopy(spec.tunnel)
+    elif spec.section is not None:
+        # only the names matter for a section file (node sets "track" and "lining_inner")
+        out["tunnel"] = dict(lining_material=spec.lining_material,
+                             base_material=spec.base_material)
+    if spec.layers:
+        out["layers"] = [dict(top=t, bottom=b, material=m) for t, b, m in spec.layers]
+    out["materials"] = copy.deepcopy(spec.materials)
+    return out

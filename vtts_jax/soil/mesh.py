@@ -1,0 +1,668 @@
+"""The cross-section mesher of the soil model: half-space and tunnel sections, extruded along x.
+
+:func:`build_mesh` turns a :class:`~vtts_jax.soil.geometry_config.GeometrySpec` into an
+:class:`~vtts_jax.soil.mesh_types.ExtrudedMesh`, its :class:`~vtts_jax.soil.materials.MaterialTable`
+and a :class:`MeshReport` (counts, element sizes against the Section 2.3 rule, element quality,
+how layer interfaces are represented, node sets).
+
+Section layout (docs/soil_mesh.md has figures and the numbers for the paper's model):
+
+* Cartesian background: y lines at the box sides, the tunnel's centre line, the inner face of the
+  absorbing layer; z lines at the surface, every layer interface, the top of the bottom absorbing
+  layer and the bottom. Each interval is split into equal elements no larger than
+  ``mesh.element_size``. Layer interfaces therefore lie on element faces here.
+* Tunnel (``domain.kind = "tunnel"``): the background cells inside a rectangular block around the
+  tunnel (the grid lines just outside ``1.25 outer_radius`` from the centre) are replaced by an
+  O-grid. The block's boundary nodes are the background grid nodes (conforming). Each boundary
+  node is joined by a straight ray to a node on the outer circle of the lining; the circle nodes
+  are spaced by the boundary's arc length, with anchors moved exactly to (a) the two points where
+  the track level meets the inner circle and (b) the points where a layer interface crosses the
+  outer circle, so that the ray from the interface's grid node is horizontal and the interface
+  stays on element faces. An interface that crosses the block but misses the circle follows the
+  cells as a staircase (the report gives its misassigned area). Rings of soil cells fill the
+  rays; the lining has ``mesh.lining_elements`` rings; the concrete base (the circular segment
+  below the track level) is two rows of vertical columns closed at each end by a curved
+  triangle split into three quads (one interior vertex of valence 3 per end, the
+  quad-mesh-of-a-lens topology; no degenerate cells). Above the track level the tunnel is air.
+* Half model: the full section is built symmetric about y = 0 and cut there.
+
+The section is extruded uniformly along x with spacing ``length_x / ceil(length_x / element_size)``.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import warnings
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+
+from vtts_jax.config import ConfigError
+from vtts_jax.soil.geometry_config import GeometrySpec
+from vtts_jax.soil.materials import MaterialTable, wave_speeds_from_dict
+from vtts_jax.soil.mesh_types import ExtrudedMesh, structured_section
+
+_TOL = 1e-9
+
+
+@dataclass
+class MeshReport:
+    """What :func:`build_mesh` made, with the checks a user should see.
+
+    Sizes: an element's size is its longest edge (section edges and the x spacing) [m]; the
+    Section 2.3 rule is ``max size < Cs / (6 fmax)`` per material (``rule_ok``), enforced for
+    ``rule_material`` and warned about for the others.
+    """
+
+    n_section_nodes: int
+    n_section_quads: int
+    n_x_nodes: int
+    n_nodes: int
+    n_elements: int
+    n_dofs: int
+    dx: float
+    fmax_hz: float
+    rule_material: str
+    materials: dict[str, dict[str, Any]]
+    quality: dict[str, float]
+    interfaces: list[dict[str, Any]]
+    node_sets: dict[str, int]
+    warnings: list[str] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+    def summary(self) -> str:
+        """A human-readable table of the report."""
+        lines = [
+            f"section: {self.n_section_nodes} nodes, {self.n_section_quads} quads; "
+            f"x: {self.n_x_nodes} node planes, dx = {self.dx:g} m",
+            f"3D: {self.n_nodes} nodes, {self.n_elements} hex8 elements, {self.n_dofs} unknowns",
+            f"size rule dx < Cs/(6 fmax), fmax = {self.fmax_hz:g} Hz, enforced for "
+            f"{self.rule_material!r}:",
+            f"  {'material':<14}{'elements':>9}{'Cs m/s':>9}{'Cp m/s':>9}{'min m':>8}"
+            f"{'max m':>8}{'limit m':>9}  rule",
+        ]
+        for name, m in self.materials.items():
+            lines.append(
+                f"  {name:<14}{m['n_elements']:>9d}{m['cs']:>9.1f}{m['cp']:>9.1f}"
+                f"{m['min_size']:>8.3f}{m['max_size']:>8.3f}{m['size_limit']:>9.3f}  "
+                f"{'ok' if m['rule_ok'] else 'BROKEN'}"
+            )
+        q = self.quality
+        lines.append(
+            f"quality: min scaled Jacobian {q['min_scaled_jacobian']:.3f}, angles "
+            f"{q['min_angle_deg']:.1f}..{q['max_angle_deg']:.1f} deg, max aspect ratio "
+            f"(section) {q['max_aspect_ratio']:.2f}, (3D) {q['max_aspect_ratio_3d']:.2f}"
+        )
+        for it in self.interfaces:
+            lines.append(
+                f"interface at depth {it['depth']:g} m: "
+                + ("on element faces" if it["n_cut_quads"] == 0 else
+                   f"staircase through {it['n_cut_quads']} quads, misassigned area "
+                   f"{it['misassigned_area']:.3f} m^2 (max offset {it['max_offset']:.3f} m)")
+            )
+        lines.append("node sets: " + ", ".join(f"{k} {v}" for k, v in self.node_sets.items()))
+        lines += [f"note: {n}" for n in self.notes]
+        lines += [f"WARNING: {w}" for w in self.warnings]
+        return "\n".join(lines)
+
+
+# --------------------------------------------------------------------------------------------
+# grid lines
+def _split(breaks: list[float], h: float) -> np.ndarray:
+    """Sorted unique breakpoints, each interval split into equal parts no longer than h."""
+    b = np.unique(np.asarray(breaks, dtype=float))
+    out = [b[:1]]
+    for lo, hi in zip(b[:-1], b[1:], strict=True):
+        n = max(1, math.ceil((hi - lo) / h - 1e-9))
+        out.append(np.linspace(lo, hi, n + 1)[1:])
+    return np.concatenate(out)
+
+
+def _add_optional(breaks: list[float], value: float, h: float, lo: float, hi: float) -> None:
+    """Add a breakpoint unless it is outside (lo, hi) or closer than 0.3 h to another (sliver)."""
+    if lo < value < hi and all(abs(value - b) >= 0.3 * h for b in breaks):
+        breaks.append(value)
+
+
+def _y_lines(spec: GeometrySpec, h: float) -> np.ndarray:
+    half_w = spec.domain["width_y"] / 2.0
+    t = spec.absorbing_thickness
+    yc = spec.tunnel["centre_y"] if spec.tunnel is not None else 0.0
+    symmetric = abs(yc) < _TOL
+    if symmetric:
+        # build y >= 0 and mirror, so the section is exactly symmetric about y = 0
+        breaks = [0.0, half_w]
+        if t > 0:
+            _add_optional(breaks, half_w - t, h, 0.0, half_w)
+        pos = _split(breaks, h)
+        return np.concatenate([-pos[:0:-1], pos])
+    breaks = [-half_w, half_w, yc]
+    if t > 0:
+        _add_optional(breaks, -half_w + t, h, -half_w, half_w)
+        _add_optional(breaks, half_w - t, h, -half_w, half_w)
+    return _split(breaks, h)
+
+
+def _z_lines(spec: GeometrySpec, h: float) -> np.ndarray:
+    depth = spec.domain["depth"]
+    breaks = [0.0, -depth] + [-b for _, b, _ in spec.layers[:-1]]
+    if spec.absorbing_thickness > 0:
+        _add_optional(breaks, -(depth - spec.absorbing_thickness), h, -depth, 0.0)
+    return _split(breaks, h)
+
+
+def _layer_of_depth(spec: GeometrySpec, depth_m: np.ndarray) -> np.ndarray:
+    """Index into spec.layers of each depth [m below surface] (interfaces belong below)."""
+    bottoms = np.array([b for _, b, _ in spec.layers])
+    return np.minimum(np.searchsorted(bottoms, depth_m, side="right"), len(bottoms) - 1)
+
+
+def _soil_material(spec: GeometrySpec, names: list[str], zc: np.ndarray) -> np.ndarray:
+    layer = _layer_of_depth(spec, -zc)
+    layer_mat = np.array([names.index(m) for _, _, m in spec.layers])
+    return layer_mat[layer]
+
+
+# --------------------------------------------------------------------------------------------
+# node merging and orientation
+def _merge(parts: list[tuple[np.ndarray, np.ndarray, np.ndarray]], scale: float):
+    """Concatenate (nodes, quads, material) parts and merge coincident nodes."""
+    nodes = np.concatenate([p[0] for p in parts])
+    offsets = np.cumsum([0] + [len(p[0]) for p in parts[:-1]])
+    quads = np.concatenate([p[1] + o for p, o in zip(parts, offsets, strict=True)])
+    mat = np.concatenate([p[2] for p in parts])
+    q = 1e-7 * scale
+    keys = np.round(nodes / q).astype(np.int64)
+    _, first, inverse = np.unique(keys, axis=0, return_index=True, return_inverse=True)
+    merged = nodes[first]
+    quads = inverse.reshape(-1)[quads]
+    return merged, quads, mat
+
+
+def _orient_ccw(nodes: np.ndarray, quads: np.ndarray) -> np.ndarray:
+    area2 = _signed_area2(nodes, quads)
+    return np.where(area2[:, None] < 0, quads[:, ::-1], quads)
+
+
+def _signed_area2(nodes: np.ndarray, quads: np.ndarray) -> np.ndarray:
+    p = nodes[quads]
+    y, z = p[:, :, 0], p[:, :, 1]
+    return np.sum(y * np.roll(z, -1, 1) - np.roll(y, -1, 1) * z, axis=1)
+
+
+def _renumber(nodes: np.ndarray, quads: np.ndarray, mat: np.ndarray):
+    """Drop unused nodes; order nodes by (z, y) rows and quads by their first node (locality)."""
+    used = np.unique(quads)
+    nodes = nodes[used]
+    remap = np.full(used.max() + 1, -1)
+    remap[used] = np.arange(used.size)
+    quads = remap[quads]
+    order = np.lexsort((nodes[:, 0], np.round(nodes[:, 1], 9)))
+    inv = np.empty_like(order)
+    inv[order] = np.arange(order.size)
+    nodes, quads = nodes[order], inv[quads]
+    qorder = np.lexsort((quads.max(axis=1), quads.min(axis=1)))
+    return nodes, quads[qorder], mat[qorder]
+
+
+# --------------------------------------------------------------------------------------------
+# the tunnel O-grid
+def _block_perimeter(ys: np.ndarray, zs: np.ndarray, yc: float):
+    """Grid nodes on the block boundary, counter-clockwise from the bottom node at y = yc."""
+    y0, y1, z0, z1 = ys[0], ys[-1], zs[0], zs[-1]
+    bottom_r = [(y, z0) for y in ys if y >= yc - _TOL]
+    right = [(y1, z) for z in zs[1:]]
+    top = [(y, z1) for y in ys[::-1][1:]]
+    left = [(y0, z) for z in zs[::-1][1:]]
+    bottom_l = [(y, z0) for y in ys[1:] if y < yc - _TOL]
+    # each side starts after the corner that ends the previous one
+    return np.array(bottom_r + right + top + left + bottom_l, dtype=float)
+
+
+def _tunnel_section(spec: GeometrySpec, ys: np.ndarray, zs: np.ndarray, names: list[str],
+                    h: float, notes: list[str]):
+    tn = spec.tunnel
+    yc, zc = tn["centre_y"], -tn["centre_depth"]
+    ri, ro = tn["inner_radius"], tn["outer_radius"]
+    z_track = zc - tn["base_top_below_centre"]
+    i_lining, i_base = names.index(tn["lining_material"]), names.index(tn["base_material"])
+
+    a_min = 1.25 * ro
+    yl = ys[ys <= yc - a_min + _TOL]
+    yr = ys[ys >= yc + a_min - _TOL]
+    zb = zs[zs <= zc - a_min + _TOL]
+    zt = zs[zs >= zc + a_min - _TOL]
+    by0 = yl.max() if yl.size else ys[0]
+    by1 = yr.min() if yr.size else ys[-1]
+    bz0 = zb.max() if zb.size else zs[0]
+    bz1 = zt.min() if zt.size else zs[-1]
+    bys = ys[(ys >= by0 - _TOL) & (ys <= by1 + _TOL)]
+    bzs = zs[(zs >= bz0 - _TOL) & (zs <= bz1 + _TOL)]
+
+    # background cells outside the block
+    nodes_bg, quads_bg, _ = structured_section(ys, zs)
+    cen = nodes_bg[quads_bg].mean(axis=1)
+    inside = ((cen[:, 0] > by0) & (cen[:, 0] < by1) & (cen[:, 1] > bz0) & (cen[:, 1] < bz1))
+    quads_bg = quads_bg[~inside]
+    mat_bg = _soil_material(spec, names, cen[~inside, 1])
+
+    perim = _block_perimeter(bys, bzs, yc)
+    n = len(perim)
+    seg = np.linalg.norm(np.diff(np.vstack([perim, perim[:1]]), axis=0), axis=1)
+    s = np.concatenate([[0.0], np.cumsum(seg)[:-1]])
+    theta_u = -np.pi / 2 + 2 * np.pi * s / seg.sum()
+
+    # anchors: (perimeter index, circle angle)
+    anchors: dict[int, float] = {0: -np.pi / 2}
+    top_mid = np.flatnonzero((np.abs(perim[:, 0] - yc) < _TOL) & (np.abs(perim[:, 1] - bz1) < _TOL))
+    anchors[int(top_mid[0])] = np.pi / 2
+    interface_anchor: list[float] = []
+    for _, bottom, _ in spec.layers[:-1]:
+        zi = -bottom
+        dz = zi - zc
+        if abs(dz) >= 0.95 * ro:
+            continue
+        a = math.asin(dz / ro)
+        for side_y, ang in ((by1, a), (by0, np.pi - a)):
+            k = np.flatnonzero((np.abs(perim[:, 0] - side_y) < _TOL)
+                               & (np.abs(perim[:, 1] - zi) < _TOL))
+            if k.size and int(k[0]) not in anchors:
+                anchors[int(k[0])] = ang
+                interface_anchor.append(zi)
+    a_t = math.asin(tn["base_top_below_centre"] / ri)
+    track_angles = (-a_t, np.pi + a_t)
+    track_k = []
+    for ang in track_angles:
+        order = np.argsort(np.abs(theta_u - ang))
+        k = next(int(j) for j in order if int(j) not in anchors)
+        anchors[k] = ang
+        track_k.append(k)
+    ks = np.array(sorted(anchors))
+    angs = np.array([anchors[k] for k in ks])
+    if np.any(np.diff(angs) <= 0):
+        raise ConfigError(
+            "the tunnel O-grid could not place its anchors in order (track level and layer "
+            "interfaces too close together for config key 'mesh.element_size' = "
+            f"{spec.mesh['element_size']!r}); use a smaller element size"
+        )
+    theta = np.interp(theta_u, np.append(theta_u[ks], 3 * np.pi / 2),
+                      np.append(angs, 3 * np.pi / 2))
+    if np.any(np.diff(theta) <= 0):
+        raise ConfigError("internal: non-monotone O-grid angles")
+    for zi in sorted(set(interface_anchor)):
+        notes.append(f"layer interface at depth {-zi:g} m meets the tunnel: rays snapped to it")
+
+    centre = np.array([yc, zc])
+    unit = np.stack([np.cos(theta), np.sin(theta)], axis=1)
+    outer = centre + ro * unit
+    # soil ring between the outer circle and the block boundary
+    n_r = max(1, math.ceil(np.max(np.linalg.norm(perim - outer, axis=1)) / h - 1e-9))
+    sr = np.linspace(0.0, 1.0, n_r + 1)
+    ring = (1 - sr[:, None, None]) * outer[None] + sr[:, None, None] * perim[None]  # (n_r+1, n, 2)
+    ring[-1] = perim
+    # lining rings
+    n_l = spec.mesh["lining_elements"]
+    radii = np.linspace(ri, ro, n_l + 1)
+    lining = centre + radii[:, None, None] * unit[None]
+    lining[-1] = outer
+    ring[0] = outer
+    k_next = (np.arange(n) + 1) % n
+
+    def ring_quads(n_rings: int) -> np.ndarray:
+        i = np.arange(n_rings)[:, None]
+        k = np.arange(n)[None, :]
+        q = np.stack([i * n + k, i * n + k_next[None, :], (i + 1) * n + k_next[None, :],
+                      (i + 1) * n + k], axis=-1)
+        return q.reshape(-1, 4)
+
+    q_ring = ring_quads(n_r)
+    mat_ring = _soil_material(spec, names, ring.reshape(-1, 2)[q_ring].mean(axis=1)[:, 1])
+    q_lin = ring_quads(n_l)
+    mat_lin = np.full(len(q_lin), i_lining)
+
+    # concrete base: the circular segment below the track level
+    k_b, k_a = track_k
+    lining[0, k_a, 1] = lining[0, k_b, 1] = z_track  # exactly on the track level
+    inner = lining[0]
+    arc_k = [(k_a + j) % n for j in range((k_b - k_a) % n + 1)]
+    m = len(arc_k) - 1
+    if m < 4:
+        raise ConfigError(
+            f"config key 'mesh.element_size' = {spec.mesh['element_size']!r} is too coarse for "
+            f"the concrete base: {m} lining element(s) along it, at least 4 needed"
+        )
+    arc = inner[arc_k]
+    chord = np.column_stack([arc[:, 0], np.full(m + 1, z_track)])
+    chord[1] = 0.5 * (arc[0] + chord[2])
+    chord[m - 1] = 0.5 * (chord[m - 2] + arc[m])
+    chord[1, 1] = chord[m - 1, 1] = z_track
+    mid = 0.5 * (chord + arc)
+    g_a = (arc[0] + chord[2] + arc[2]) / 3.0
+    g_b = (arc[m] + chord[m - 2] + arc[m - 2]) / 3.0
+    # local node numbering of the base part: chord 0..m, mid m+1..2m+1, arc 2m+2..3m+2, gA, gB
+    c_, d_, a_ = 0, m + 1, 2 * (m + 1)
+    ga, gb = 3 * (m + 1), 3 * (m + 1) + 1
+    base_nodes = np.vstack([chord, mid, arc, g_a, g_b])
+    bq = [
+        (c_ + 0, c_ + 1, ga, a_ + 1), (c_ + 1, c_ + 2, d_ + 2, ga), (ga, d_ + 2, a_ + 2, a_ + 1),
+        (c_ + m - 1, c_ + m, a_ + m - 1, gb), (c_ + m - 2, c_ + m - 1, gb, d_ + m - 2),
+        (d_ + m - 2, gb, a_ + m - 1, a_ + m - 2),
+    ]
+    for j in range(2, m - 2):
+        bq.append((c_ + j, c_ + j + 1, d_ + j + 1, d_ + j))
+        bq.append((d_ + j, d_ + j + 1, a_ + j + 1, a_ + j))
+    q_base = np.array(bq, dtype=int)
+    mat_base = np.full(len(q_base), i_base)
+
+    parts = [
+        (nodes_bg, quads_bg, mat_bg),
+        (ring.reshape(-1, 2), q_ring, mat_ring),
+        (lining.reshape(-1, 2), q_lin, mat_lin),
+        (base_nodes, q_base, mat_base),
+    ]
+    return parts, dict(z_track=z_track, n_ring=n_r, n_around=n,
+                       block=(float(by0), float(by1), float(bz0), float(bz1)))
+
+
+# --------------------------------------------------------------------------------------------
+def _free_boundary_nodes(nodes, quads, mat, mat_id, bbox, tol):
+    """Nodes on free (one-quad) edges of material ``mat_id`` quads, off the outer box."""
+    e = np.concatenate([quads[:, [0, 1]], quads[:, [1, 2]], quads[:, [2, 3]], quads[:, [3, 0]]])
+    owner = np.tile(np.arange(len(quads)), 4)
+    key = np.sort(e, axis=1)
+    _, inv, cnt = np.unique(key, axis=0, return_inverse=True, return_counts=True)
+    inv = inv.reshape(-1)
+    free = (cnt[inv] == 1) & (mat[owner] == mat_id)
+    ends = nodes[e[free]]  # (k, 2, 2)
+    y0, y1, z0, z1 = bbox
+    on_box = np.zeros(len(ends), dtype=bool)
+    for c, v in ((0, y0), (0, y1), (1, z0), (1, z1)):
+        on_box |= np.all(np.abs(ends[:, :, c] - v) < tol, axis=1)
+    return np.unique(e[free][~on_box])
+
+
+def _quality(nodes: np.ndarray, quads: np.ndarray, dx: float) -> tuple[dict, np.ndarray]:
+    p = nodes[quads]
+    e_next = np.roll(p, -1, axis=1) - p
+    e_prev = np.roll(p, 1, axis=1) - p
+    cross = e_next[..., 0] * e_prev[..., 1] - e_next[..., 1] * e_prev[..., 0]
+    ln, lp = np.linalg.norm(e_next, axis=2), np.linalg.norm(e_prev, axis=2)
+    sj = cross / (ln * lp)
+    cosang = np.clip(np.sum(e_next * e_prev, axis=2) / (ln * lp), -1, 1)
+    ang = np.degrees(np.arccos(cosang))
+    edges = ln  # (nq, 4)
+    q = dict(
+        min_scaled_jacobian=float(sj.min()),
+        min_angle_deg=float(ang.min()),
+        max_angle_deg=float(ang.max()),
+        max_aspect_ratio=float((edges.max(1) / edges.min(1)).max()),
+        max_aspect_ratio_3d=float((np.maximum(edges.max(1), dx)
+                                   / np.minimum(edges.min(1), dx)).max()),
+        min_section_area=float((0.5 * _signed_area2(nodes, quads)).min()),
+    )
+    return q, edges
+
+
+def _clip_area_above(poly: np.ndarray, z0: float) -> float:
+    """Area of the part of polygon ``poly`` (k, 2) with z > z0 (Sutherland-Hodgman)."""
+    out = []
+    k = len(poly)
+    for i in range(k):
+        p, q = poly[i], poly[(i + 1) % k]
+        pin, qin = p[1] > z0, q[1] > z0
+        if pin:
+            out.append(p)
+        if pin != qin:
+            t = (z0 - p[1]) / (q[1] - p[1])
+            out.append(p + t * (q - p))
+    if len(out) < 3:
+        return 0.0
+    o = np.array(out)
+    return 0.5 * abs(np.sum(o[:, 0] * np.roll(o[:, 1], -1) - np.roll(o[:, 0], -1) * o[:, 1]))
+
+
+def _interface_report(spec, nodes, quads, mat, names, soil_ids):
+    out = []
+    for _, bottom, _ in spec.layers[:-1]:
+        zi = -bottom
+        p = nodes[quads]
+        above = np.any(p[:, :, 1] > zi + 1e-9, axis=1)
+        below = np.any(p[:, :, 1] < zi - 1e-9, axis=1)
+        cut = np.flatnonzero(above & below & np.isin(mat, soil_ids))
+        wrong = 0.0
+        offset = 0.0
+        for c in cut:
+            poly = p[c]
+            a_tot = 0.5 * abs(_signed_area2(nodes, quads[c:c + 1])[0])
+            a_up = _clip_area_above(poly, zi)
+            layer = _layer_of_depth(spec, np.array([-poly[:, 1].mean()]))[0]
+            assigned_above = spec.layers[layer][1] <= bottom + 1e-9
+            wrong += (a_tot - a_up) if assigned_above else a_up
+            offset = max(offset, float(np.max(np.abs(poly[:, 1] - zi))))
+        out.append(dict(depth=float(bottom), n_cut_quads=int(cut.size),
+                        misassigned_area=float(wrong), max_offset=offset))
+    return out
+
+
+def build_mesh(spec: GeometrySpec) -> tuple[ExtrudedMesh, MaterialTable, MeshReport]:
+    """Mesh the geometry of ``spec``: (ExtrudedMesh, MaterialTable, MeshReport).
+
+    Node sets (section-node indices): "surface" (z = 0), "bottom" (z = -depth), "side_y_min",
+    "side_y_max" (the vertical side faces; for a half model side_y_min is the symmetry plane and
+    also "symmetry_y0"); for tunnels "track" (top face of the concrete base, where the fastener
+    loads go), "lining_inner" (the exposed inner face of the lining, above the track level) and
+    "lining_outer" (the lining-soil interface). The x end faces are the first and last x planes.
+    """
+    h = spec.mesh["element_size"]
+    names = list(spec.material_names)
+    notes = list(spec.notes)
+    length = spec.domain["length_x"]
+    nx = max(1, math.ceil(length / h - 1e-9))
+    x_nodes = spec.domain["x_min"] + np.linspace(0.0, length, nx + 1)
+    dx = length / nx
+    depth = spec.domain["depth"]
+    extra: dict[str, Any] = {}
+
+    if spec.section is not None:
+        nodes, quads, mat = spec.section.nodes, spec.section.quads, spec.section.material
+        nodes, quads, mat = _renumber(nodes, quads, mat)
+    else:
+        ys = _y_lines(spec, h)
+        zs = _z_lines(spec, h)
+        scale = max(spec.domain["width_y"], depth)
+        if spec.tunnel is None:
+            nodes, quads, _ = structured_section(ys, zs)
+            mat = _soil_material(spec, names, nodes[quads].mean(axis=1)[:, 1])
+        else:
+            parts, extra = _tunnel_section(spec, ys, zs, names, h, notes)
+            nodes, quads, mat = _merge(parts, scale)
+        quads = _orient_ccw(nodes, quads)
+        if spec.domain["half_model"]:
+            keep = nodes[quads].mean(axis=1)[:, 0] > 0.0
+            quads, mat = quads[keep], mat[keep]
+            nodes = nodes.copy()
+            nodes[np.abs(nodes[:, 0]) < 1e-9 * scale, 0] = 0.0
+        nodes, quads, mat = _renumber(nodes, quads, mat)
+    quads = _orient_ccw(nodes, quads)
+
+    y_min, y_max = float(nodes[:, 0].min()), float(nodes[:, 0].max())
+    z_min = float(nodes[:, 1].min())
+    tol = 1e-7 * max(y_max - y_min, -z_min)
+    sets: dict[str, np.ndarray] = {
+        "surface": np.flatnonzero(np.abs(nodes[:, 1]) < tol),
+        "bottom": np.flatnonzero(np.abs(nodes[:, 1] - z_min) < tol),
+        "side_y_min": np.flatnonzero(np.abs(nodes[:, 0] - y_min) < tol),
+        "side_y_max": np.flatnonzero(np.abs(nodes[:, 0] - y_max) < tol),
+    }
+    if spec.domain["half_model"]:
+        sets["symmetry_y0"] = sets["side_y_min"]
+    bbox = (y_min, y_max, z_min, 0.0)
+    for set_name, mname in (("track", spec.base_material), ("lining_inner", spec.lining_material)):
+        if mname in names:
+            sets[set_name] = _free_boundary_nodes(nodes, quads, mat, names.index(mname), bbox, tol)
+    if spec.lining_material in names:
+        lin = names.index(spec.lining_material)
+        lin_nodes = np.unique(quads[mat == lin])
+        other = np.unique(quads[mat != lin])
+        sets["lining_outer"] = np.setdiff1d(np.intersect1d(lin_nodes, other),
+                                            sets.get("track", np.array([], int)))
+        if spec.base_material in names:
+            base_nodes = np.unique(quads[mat == names.index(spec.base_material)])
+            sets["lining_outer"] = np.setdiff1d(sets["lining_outer"], base_nodes)
+
+    mesh = ExtrudedMesh(
+        section_nodes=nodes,
+        section_quads=quads,
+        section_material=mat,
+        x_nodes=x_nodes,
+        material_names=tuple(names),
+        symmetric_y0=bool(spec.domain["half_model"]),
+        node_sets=sets,
+    )
+    table = spec.material_table()
+
+    quality, edges = _quality(nodes, quads, dx)
+    if quality["min_scaled_jacobian"] <= 0:
+        raise ConfigError("the section mesh has inverted or degenerate quads (min scaled "
+                          f"Jacobian {quality['min_scaled_jacobian']:.3g}); check the geometry")
+    report_warnings = []
+    mat_report: dict[str, dict[str, Any]] = {}
+    for i, name in enumerate(names):
+        sel = mat == i
+        cp, cs = wave_speeds_from_dict(spec.materials[name])
+        limit = cs / (6.0 * spec.mesh["fmax_hz"])
+        if sel.any():
+            mn = float(min(edges[sel].min(), dx))
+            mx = float(max(edges[sel].max(), dx))
+        else:
+            mn = mx = float("nan")
+        ok = bool(mx < limit) if sel.any() else True
+        mat_report[name] = dict(
+            n_section_quads=int(sel.sum()), n_elements=int(sel.sum()) * nx, cs=cs, cp=cp,
+            min_size=mn, max_size=mx, size_limit=limit, rule_ok=ok,
+            governing=name == spec.rule_material,
+        )
+        if not ok:
+            msg = (f"material {name!r}: largest element {mx:.3f} m breaks dx < Cs/(6 fmax) = "
+                   f"{limit:.3f} m (Cs {cs:.1f} m/s, fmax {spec.mesh['fmax_hz']:g} Hz)")
+            report_warnings.append(msg)
+            warnings.warn(msg, stacklevel=2)
+    soil_ids = [names.index(m) for _, _, m in spec.layers]
+    interfaces = _interface_report(spec, nodes, quads, mat, names, soil_ids) if spec.layers else []
+    if extra:
+        blk = extra["block"]
+        notes.append(
+            f"tunnel O-grid: block y {blk[0]:g}..{blk[1]:g} m, z {blk[2]:g}..{blk[3]:g} m, "
+            f"{extra['n_around']} nodes around, {extra['n_ring']} soil rings, "
+            f"{spec.mesh['lining_elements']} lining rings; track level z = "
+            f"{extra['z_track']:.3f} m"
+        )
+    report = MeshReport(
+        n_section_nodes=mesh.n_section_nodes,
+        n_section_quads=mesh.n_section_quads,
+        n_x_nodes=mesh.n_x_nodes,
+        n_nodes=mesh.n_nodes,
+        n_elements=mesh.n_elements,
+        n_dofs=3 * mesh.n_nodes,
+        dx=dx,
+        fmax_hz=spec.mesh["fmax_hz"],
+        rule_material=spec.rule_material,
+        materials=mat_report,
+        quality=quality,
+        interfaces=interfaces,
+        node_sets={k: int(v.size) for k, v in sets.items()},
+        warnings=report_warnings,
+        notes=notes,
+    )
+    return mesh, table, report
+
+
+def mesh_from_config(path: str) -> tuple[ExtrudedMesh, MaterialTable, MeshReport]:
+    """Load a TOML config, parse its geometry (section files relative to it) and mesh it."""
+    from pathlib import Path
+
+    from vtts_jax.config import load_toml
+    from vtts_jax.soil.geometry_config import parse_geometry
+
+    cfg = load_toml(path)
+    return build_mesh(parse_geometry(cfg, base_dir=Path(path).parent))
+
+
+def plot_section(mesh: ExtrudedMesh, ax: Any = None, zoom: tuple | None = None) -> Any:
+    """Draw the section quads coloured by material (matplotlib); returns the axes."""
+    import matplotlib.pyplot as plt
+    from matplotlib.collections import PolyCollection
+
+    if ax is None:
+        _, ax = plt.subplots(figsize=(8, 6))
+    polys = mesh.section_nodes[mesh.section_quads]
+    cmap = plt.get_cmap("tab10")
+    pc = PolyCollection(polys, facecolors=[cmap(m % 10) for m in mesh.section_material],
+                        edgecolors="k", linewidths=0.3)
+    ax.add_collection(pc)
+    ax.set_aspect("equal")
+    if zoom is not None:
+        ax.set_xlim(zoom[0], zoom[1])
+        ax.set_ylim(zoom[2], zoom[3])
+    else:
+        ax.autoscale_view()
+    ax.set_xlabel("y [m]")
+    ax.set_ylabel("z [m]")
+    handles = [plt.Rectangle((0, 0), 1, 1, color=cmap(i % 10))
+               for i in range(len(mesh.material_names))]
+    ax.legend(handles, mesh.material_names, fontsize=7, loc="lower right")
+    return ax
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m vtts_jax.soil.mesh CONFIG [--json FILE] [--figure FILE]``: print the report."""
+    import argparse
+
+    from vtts_jax.io import save_figure, write_json
+
+    ap = argparse.ArgumentParser(prog="python -m vtts_jax.soil.mesh",
+                                 description="Mesh a soil config and print the mesh report.")
+    ap.add_argument("config")
+    ap.add_argument("--json", help="write the report as JSON")
+    ap.add_argument("--figure", help="write a figure of the section (whole + tunnel zoom)")
+    args = ap.parse_args(argv)
+    try:
+        mesh, _, report = mesh_from_config(args.config)
+    except ConfigError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(report.summary())
+    if args.json:
+        write_json(args.json, report.to_dict())
+    if args.figure:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        fig, axes = plt.subplots(1, 2, figsize=(13, 5))
+        plot_section(mesh, axes[0])
+        axes[0].set_title(f"section: {mesh.n_section_quads} quads")
+        sets = mesh.node_sets
+        if "lining_inner" in sets and sets["lining_inner"].size:
+            c = mesh.section_nodes[sets["lining_inner"]]
+            yc = 0.0 if mesh.symmetric_y0 else 0.5 * (c[:, 0].min() + c[:, 0].max())
+            zc = 0.5 * (c[:, 1].min() + c[:, 1].max())
+            plot_section(mesh, axes[1], zoom=(yc - 6, yc + 6, zc - 6, zc + 6))
+            tr = mesh.section_nodes[sets["track"]]
+            axes[1].plot(tr[:, 0], tr[:, 1], "r.", ms=4, label="track")
+            axes[1].set_title("tunnel")
+        else:
+            axes[1].axis("off")
+        fig.tight_layout()
+        save_figure(fig, args.figure, dpi=130)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
