@@ -33,7 +33,6 @@ from __future__ import annotations
 
 import math
 import sys
-import warnings
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -550,8 +549,8 @@ def build_mesh(spec: GeometrySpec) -> tuple[ExtrudedMesh, MaterialTable, MeshRep
         if not ok:
             msg = (f"material {name!r}: largest element {mx:.3f} m breaks dx < Cs/(6 fmax) = "
                    f"{limit:.3f} m (Cs {cs:.1f} m/s, fmax {spec.mesh['fmax_hz']:g} Hz)")
+            # parse_geometry already warned about the nominal size; this is the measured one
             report_warnings.append(msg)
-            warnings.warn(msg, stacklevel=2)
     soil_ids = [names.index(m) for _, _, m in spec.layers]
     interfaces = _interface_report(spec, nodes, quads, mat, names, soil_ids) if spec.layers else []
     if extra:
