@@ -216,11 +216,11 @@ def test_extrusion_spacing_and_x_min():
 
 
 def test_paper_model_counts_and_size_rule():
-    spec = parse_geometry({})
+    with pytest.warns(UserWarning, match="soil_0_8m"):
+        spec = parse_geometry({})
     assert spec.kind == "tunnel" and spec.tunnel["centre_depth"] == 13.0
     assert spec.rule_material == "soil_12_16m"  # the layer holding the tunnel centre
-    with pytest.warns(UserWarning, match="soil_0_8m"):
-        mesh, table, report = build_mesh(spec)
+    mesh, table, report = build_mesh(spec)
     # the paper: 100 x 100 x 70 m box of 1 m elements holds about 2.2 million unknowns
     assert report.n_dofs == pytest.approx(2.2e6, rel=0.03)
     m = report.materials
