@@ -1,0 +1,205 @@
+"""Mesh files (meshio round trip) and a user's own cross-section file."""
+
+import importlib.util
+import json
+import warnings
+
+import meshio
+import numpy as np
+import pytest
+
+from vtts_jax.config import ConfigError
+from vtts_jax.soil.geometry_config import parse_geometry, resolved_geometry
+from vtts_jax.soil.mesh import build_mesh, mesh_from_config
+from vtts_jax.soil.mesh_io import read_xdmf, sidecar_path, write_mesh
+from vtts_jax.soil.mesh_types import box_mesh
+
+
+def small_tunnel_mesh(half=False):
+    cfg = {
+        "domain": {"length_x": 4.0, "width_y": 20.0, "depth": 15.0, "half_model": half},
+        "absorbing": {"thickness": 1.5},
+        "tunnel": {"centre_depth": 6.5},
+        "mesh": {"fmax_hz": 20.0},
+        "layers": [{"top": 0.0, "bottom": 6.0, "material": "soil_8_12m"},
+                   {"top": 6.0, "bottom": 15.0, "material": "soil_12_16m"}],
+    }
+    return build_mesh(parse_geometry(cfg))
+
+
+@pytest.mark.parametrize("half", [False, True])
+def test_vtu_round_trip_with_meshio(tmp_path, half):
+    mesh, table, _ = small_tunnel_mesh(half)
+    rng = np.random.default_rng(1)
+    u = rng.normal(size=mesh.field_shape)
+    path = write_mesh(mesh, tmp_path / "out" / "soil.vtu", point_data={"u": u}, node_sets=True)
+    m = meshio.read(path)
+    assert m.points.shape == (mesh.n_nodes, 3)
+    hexes = m.get_cells_type("hexahedron")
+    assert hexes.shape == (mesh.n_elements, 8)
+    np.testing.assert_array_equal(hexes, mesh.hexahedra())
+    np.testing.assert_allclose(m.points, mesh.nodes())
+    ids = m.get_cell_data("material_id", "hexahedron")
+    np.testing.assert_array_equal(ids, mesh.element_material())
+    assert set(np.unique(ids)) == set(range(len(table.names)))
+    np.testing.assert_allclose(m.point_data["u"], mesh.field_to_flat(u))
+    surf = m.point_data["set_surface"].astype(bool)
+    np.testing.assert_allclose(m.points[surf, 2], 0.0)
+    assert surf.sum() == mesh.node_sets["surface"].size * mesh.n_x_nodes
+    side = json.loads(sidecar_path(path).read_text())
+    assert side["material_names"] == list(mesh.material_names)
+    assert side["material_id"]["lining"] == table.index("lining")
+    assert side["n_elements"] == mesh.n_elements
+    # no temporary files left behind
+    assert sorted(p.name for p in path.parent.iterdir()) == ["soil.materials.json", "soil.vtu"]
+
+
+def test_xdmf_round_trip(tmp_path):
+    mesh = box_mesh(3.0, 2.0, 2.0, 1.0, material_names=("soil",))
+    path = write_mesh(mesh, tmp_path / "box.xdmf", point_data={"s": np.arange(mesh.n_nodes)})
+    d = read_xdmf(path)
+    np.testing.assert_array_equal(d["hexahedra"], mesh.hexahedra())
+    np.testing.assert_allclose(d["points"], mesh.nodes(), rtol=0, atol=0)
+    np.testing.assert_array_equal(d["cell_data"]["material_id"], mesh.element_material())
+    np.testing.assert_array_equal(d["point_data"]["s"], np.arange(mesh.n_nodes))
+    assert d["material_names"] == ["soil"]
+    if importlib.util.find_spec("h5py") is not None:  # meshio's XDMF reader needs h5py
+        m = meshio.read(path)
+        np.testing.assert_array_equal(m.get_cells_type("hexahedron"), mesh.hexahedra())
+
+
+def test_write_mesh_refuses_unknown_suffix_and_bad_point_data(tmp_path):
+    mesh = box_mesh(2.0, 2.0, 1.0, 1.0)
+    with pytest.raises(ValueError, match="suffix"):
+        write_mesh(mesh, tmp_path / "m.stl")
+    with pytest.raises(ValueError, match="point data"):
+        write_mesh(mesh, tmp_path / "m.vtu", point_data={"bad": np.zeros(5)})
+
+
+def _user_section(tmp_path, name="section.vtu", flip=True, tri=False):
+    """A 6 x 4 m section of 1 m quads (first coordinate y, second z), with a 2 x 1 m air hole
+    at y 2..4, z -2..-1, a lining ring of cells around it, a base cell row under it, soil ids
+    1 (top 2 m) and 7 (below). Some quads are written clockwise."""
+    ny, nz = 6, 4
+    yy, zz = np.meshgrid(np.arange(ny + 1.0), -nz + np.arange(nz + 1.0))
+    pts = np.column_stack([yy.ravel(), zz.ravel(), np.zeros(yy.size)])
+    quads, ids = [], []
+    for iz in range(nz):
+        for iy in range(ny):
+            z0 = -nz + iz
+            if 2 <= iy <= 3 and z0 == -2:
+                continue  # air
+            n0 = iz * (ny + 1) + iy
+            q = [n0, n0 + 1, n0 + ny + 2, n0 + ny + 1]
+            if flip and (iy + iz) % 2:
+                q = q[::-1]
+            quads.append(q)
+            if 2 <= iy <= 3 and z0 == -3:
+                ids.append(3)  # base
+            elif (iy in (1, 4) and z0 >= -3) or (2 <= iy <= 3 and z0 == -1):
+                ids.append(2)  # lining
+            else:
+                ids.append(1 if z0 >= -2 else 7)
+    cells = [("quad", np.array(quads))]
+    if tri:
+        cells.append(("triangle", np.array([[0, 1, 8]])))
+    m = meshio.Mesh(pts, cells, cell_data={"gmsh:physical": [np.array(ids)]
+                                           + ([np.array([1])] if tri else [])})
+    path = tmp_path / name
+    meshio.write(path, m)
+    return path
+
+
+def _section_cfg(path, **mesh_keys):
+    return {
+        "domain": {"length_x": 3.0},
+        "absorbing": {"thickness": 1.0},
+        "mesh": {"section_file": str(path), "fmax_hz": 10.0,
+                 "section_materials": {"1": "soil_0_8m", "7": "soil_16_36m",
+                                       "2": "lining", "3": "base"}, **mesh_keys},
+    }
+
+
+def test_user_section_file(tmp_path):
+    path = _user_section(tmp_path)
+    spec = parse_geometry(_section_cfg(path))
+    assert spec.domain["width_y"] == 6.0 and spec.domain["depth"] == 4.0
+    mesh, table, report = build_mesh(spec)
+    assert mesh.n_section_quads == 22 and mesh.n_x_nodes == 4
+    assert set(table.names) == {"soil_0_8m", "soil_16_36m", "lining", "base"}
+    # every quad is counter-clockwise after reading, materials by the ids written
+    p = mesh.section_nodes[mesh.section_quads]
+    area = 0.5 * np.sum(p[:, :, 0] * np.roll(p[:, :, 1], -1, 1)
+                        - np.roll(p[:, :, 0], -1, 1) * p[:, :, 1], axis=1)
+    np.testing.assert_allclose(area, 1.0)
+    cen = p.mean(axis=1)
+    base = mesh.section_material == table.index("base")
+    np.testing.assert_allclose(np.sort(cen[base, 0]), [2.5, 3.5])
+    np.testing.assert_allclose(cen[base, 1], -2.5)
+    soil_top = mesh.section_material == table.index("soil_0_8m")
+    assert np.all(cen[soil_top, 1] > -2.0)
+    # node sets from the free boundary: track on the base top, lining faces the air
+    nodes = mesh.section_nodes
+    tr = nodes[mesh.node_sets["track"]]
+    np.testing.assert_allclose(tr[np.argsort(tr[:, 0])], [[2, -2], [3, -2], [4, -2]])
+    li = {tuple(v) for v in nodes[mesh.node_sets["lining_inner"]]}
+    assert li == {(2.0, -2.0), (2.0, -1.0), (3.0, -1.0), (4.0, -1.0), (4.0, -2.0)}
+    assert mesh.node_sets["surface"].size == 7
+    assert report.rule_material == "soil_0_8m"  # the slowest soil
+    # the resolved geometry names the file and the id map and round-trips
+    res = resolved_geometry(spec)
+    assert res["mesh"]["section_file"] == str(path.resolve())
+    again = build_mesh(parse_geometry({**res, "absorbing": {"thickness": 1.0}}))[0]
+    np.testing.assert_array_equal(again.section_quads, mesh.section_quads)
+
+
+def test_user_section_relative_to_config(tmp_path):
+    _user_section(tmp_path, "sec.vtu")
+    cfg_text = (
+        '[domain]\nlength_x = 3.0\n[absorbing]\nthickness = 1.0\n'
+        '[mesh]\nsection_file = "sec.vtu"\nfmax_hz = 10.0\n'
+        '[mesh.section_materials]\n"1" = "soil_0_8m"\n"7" = "soil_16_36m"\n'
+        '"2" = "lining"\n"3" = "base"\n'
+    )
+    (tmp_path / "c.toml").write_text(cfg_text)
+    mesh, _, _ = mesh_from_config(str(tmp_path / "c.toml"))
+    assert mesh.n_section_quads == 22
+
+
+def test_user_section_errors(tmp_path):
+    path = _user_section(tmp_path)
+    cfg = _section_cfg(path)
+    del cfg["mesh"]["section_materials"]["7"]
+    with pytest.raises(ConfigError, match=r"mesh\.section_materials.*'7'"):
+        parse_geometry(cfg)
+    with pytest.raises(ConfigError, match=r"mesh\.section_file.*does not exist"):
+        parse_geometry(_section_cfg(tmp_path / "nope.vtu"))
+    tri = _user_section(tmp_path, "tri.vtu", tri=True)
+    with pytest.raises(ConfigError, match=r"mesh\.section_file.*quad"):
+        parse_geometry(_section_cfg(tri))
+    with pytest.raises(ConfigError, match=r"mesh\.section_material_data"):
+        parse_geometry(_section_cfg(path, section_material_data="zone"))
+    with pytest.raises(ConfigError, match=r"mesh\.section_materials\.1.*clay"):
+        cfg = _section_cfg(path)
+        cfg["mesh"]["section_materials"]["1"] = "clay"
+        parse_geometry(cfg)
+    with pytest.raises(ConfigError, match=r"domain\.half_model"):
+        cfg = _section_cfg(path)
+        cfg["domain"]["half_model"] = True
+        cfg["domain"]["width_y"] = 4.0
+        shifted = meshio.read(path)
+        shifted.points[:, 0] -= 3.0
+        meshio.write(tmp_path / "shifted.vtu", shifted)
+        cfg["mesh"]["section_file"] = str(tmp_path / "shifted.vtu")
+        parse_geometry(cfg)
+    with pytest.raises(ConfigError, match=r"mesh\.section_file.*z = 0"):
+        moved = meshio.read(path)
+        moved.points[:, 1] -= 1.0
+        meshio.write(tmp_path / "moved.vtu", moved)
+        parse_geometry(_section_cfg(tmp_path / "moved.vtu"))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        with pytest.raises(ConfigError, match=r"absorbing\.thickness"):
+            cfg = _section_cfg(path)
+            cfg["absorbing"]["thickness"] = 3.5  # the file is 6 m wide: < 3 m allowed
+            parse_geometry(cfg)
