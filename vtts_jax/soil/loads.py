@@ -45,7 +45,7 @@ class Ricker(TimeFunction):
     """Ricker wavelet ``A (1 - 2 a) exp(-a)``, ``a = (pi f0 (t - t0))^2``.
 
     ``f0`` [Hz] is the peak frequency of its spectrum (energy mostly below ~2.5 f0), ``t0`` [s]
-    the centre (default ``1.5 / f0`` so it starts from rest: f(0)/A = 2e-9 relative).
+    the centre (default ``1.5 / f0`` so it starts from rest: f(0)/A = -1e-8).
     """
 
     amplitude: jnp.ndarray

@@ -49,6 +49,12 @@ from vtts_jax.soil.receivers import PointWeights, ReceiverRecord, locate_points
 #: Default Rayleigh frequencies [Hz] (see docs/soil_solver.md for the choice).
 RAYLEIGH_HZ = (5.0, 40.0)
 
+# Compiled SoilSolver.system functions, shared by solvers of the same mesh object and settings
+# (the element stiffness with incompatible modes takes seconds to compile; tests and parameter
+# studies build many solvers on one mesh). Values keep the mesh alive so its id stays unique.
+_SYSTEM_CACHE: dict[tuple, tuple[ExtrudedMesh, Callable]] = {}
+_SYSTEM_CACHE_SIZE = 16
+
 
 @dataclass
 class SimulationResult:
@@ -168,7 +174,7 @@ class SoilSolver:
         # stable step from concrete values (float64 numpy)
         self.materials = materials
         # one compiled call instead of many eager dispatches of small ops
-        sys0 = jax.jit(self.system)(materials)
+        sys0 = self._system_jit()(materials)
         _, beta_q = self._beta_q(materials)
         self.dt_stable, self.dt_undamped = damped_stable_time_step(
             mesh,
@@ -197,11 +203,28 @@ class SoilSolver:
             self.dt = dt
         self._sys0 = sys0
         self._step = make_step(self.internal_force, self.dt, self.loads, self.receivers)
-        self._chunk = None
+        self._compiled: dict[Any, Any] = {}
 
     # -- material-dependent arrays ---------------------------------------------------------
+    def _system_jit(self) -> Callable:
+        key = (
+            id(self.mesh), self.formulation, str(self.dtype), self.absorbing, self.rayleigh_hz,
+            self.symmetry_x0, self.fixed_bottom, self.uniform_beta,
+        )
+        hit = _SYSTEM_CACHE.get(key)
+        if hit is None or hit[0] is not self.mesh:
+            if len(_SYSTEM_CACHE) >= _SYSTEM_CACHE_SIZE:
+                _SYSTEM_CACHE.pop(next(iter(_SYSTEM_CACHE)))
+            hit = (self.mesh, jax.jit(self.system))
+            _SYSTEM_CACHE[key] = hit
+        return hit[1]
+
+    def _quad_material(self) -> jax.Array:
+        # explicit int32: numpy int64 indices trip JAX's caches across enable_x64 contexts
+        return jnp.asarray(self.mesh.section_material, jnp.int32)
+
     def _beta_q(self, materials: MaterialTable):
-        q = self.mesh.section_material
+        q = self._quad_material()
         alpha, beta = rayleigh_coefficients(materials.damping_ratio, *self.rayleigh_hz)
         return jnp.asarray(alpha)[q], jnp.asarray(beta)[q]
 
@@ -210,7 +233,7 @@ class SoilSolver:
     ) -> SystemArrays:
         """Stiffness, mass and damping arrays for ``materials`` (pure, differentiable)."""
         dt_ = self.dtype
-        q = self.mesh.section_material
+        q = self._quad_material()
         lam, mu = materials.lame()
         cp, cs = materials.wave_speeds()
         rho_q = jnp.asarray(materials.density, dt_)[q]
@@ -294,9 +317,14 @@ class SoilSolver:
         nodes = self.mesh.node_sets.get("surface") if self.snapshot_every else None
         if self.snapshot_every and nodes is None:
             raise ValueError("snapshots need a 'surface' node set in the mesh")
-        chunk_fn = jax.jit(make_chunk(self._step, self.chunk_steps, self.snapshot_every, nodes))
+        key = jax.tree_util.tree_structure((sys, state))
         t0 = time.perf_counter()
-        compiled = chunk_fn.lower(sys, state, jnp.asarray(0, jnp.int32)).compile()
+        if key not in self._compiled:
+            chunk_fn = jax.jit(
+                make_chunk(self._step, self.chunk_steps, self.snapshot_every, nodes)
+            )
+            self._compiled[key] = chunk_fn.lower(sys, state, jnp.asarray(0, jnp.int32)).compile()
+        compiled = self._compiled[key]
         compile_time = time.perf_counter() - t0
         n_chunks = -(-n_steps // self.chunk_steps)
         recs: list[tuple[np.ndarray, ...]] = []
