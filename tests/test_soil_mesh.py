@@ -428,3 +428,42 @@ def test_paper_depths_mesh_cleanly(depth, h):
     assert report.materials[spec.rule_material]["rule_ok"]
     for it in report.interfaces:
         assert it["misassigned_area"] < 2.0
+
+
+def test_tunnel_without_base():
+    mesh, table, report = build(small_tunnel_cfg(tunnel={"base_material": ""}))
+    assert "base" not in table.names
+    nodes, sets = mesh.section_nodes, mesh.node_sets
+    # the whole inner face is free; 'track' is the invert node
+    np.testing.assert_allclose(np.hypot(nodes[sets["lining_inner"], 0],
+                                        nodes[sets["lining_inner"], 1] + 6.5), 2.7, atol=1e-9)
+    np.testing.assert_allclose(nodes[sets["track"]], [[0.0, -6.5 - 2.7]], atol=1e-9)
+    assert report.quality["min_scaled_jacobian"] > 0.5
+    _expect(small_tunnel_cfg(tunnel={"base_material": "lining"}), "tunnel.base_material")
+
+
+def _paper_config(name):
+    from pathlib import Path
+
+    from vtts_jax.config import load_toml
+
+    return load_toml(Path(__file__).resolve().parents[1] / "configs" / "paper" / name)
+
+
+def test_paper_configs():
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        h13 = parse_geometry(_paper_config("h13.toml"))
+        assert resolved_geometry(h13) == resolved_geometry(parse_geometry({}))
+        for name, depth, h in (("h9.toml", 9.0, 0.8), ("h17.toml", 17.0, 1.0),
+                               ("h21.toml", 21.0, 1.0)):
+            spec = parse_geometry(_paper_config(name))
+            assert spec.tunnel["centre_depth"] == depth and spec.mesh["element_size"] == h
+            assert spec.materials == h13.materials
+        mfs = parse_geometry(_paper_config("mfs_benchmark.toml"))
+    t = mfs.material_table()
+    cp, cs = (np.asarray(v) for v in t.wave_speeds())
+    i = t.index("mfs_soil")
+    assert (cp[i], cs[i]) == pytest.approx((468.0, 250.0), rel=1e-5)
+    assert mfs.materials["mfs_lining"]["youngs_modulus"] == 30e9
+    assert mfs.tunnel["centre_depth"] == 9.0 and mfs.tunnel["base_material"] == ""

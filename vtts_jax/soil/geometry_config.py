@@ -81,7 +81,7 @@ TUNNEL_DEFAULTS: dict[str, Any] = {
     # (typical single-track metro invert, 0.8 m of base at the centre line), see docs/soil_mesh.md.
     "base_top_below_centre": 1.9,
     "lining_material": "lining",
-    "base_material": "base",
+    "base_material": "base",  # "" = no base (a bare lining ring, e.g. the MFS benchmark)
 }
 
 LAYER_KEYS: tuple[str, ...] = ("top", "bottom", "material")
@@ -362,17 +362,25 @@ def parse_geometry(cfg: Mapping[str, Any], base_dir: str | Path | None = None) -
         tunnel_out = None
         if kind == "tunnel":
             tunnel_out = _parse_tunnel(tunnel, domain, t_abs, h)
+            if tunnel_out["lining_material"] == tunnel_out["base_material"]:
+                # the node sets "track" and "lining_inner" are found by material
+                raise ConfigError(
+                    f"config key 'tunnel.base_material' = {tunnel_out['base_material']!r} is "
+                    "the lining's material too; give the base its own material (it may have the "
+                    "same properties), or \"\" for a tunnel without a base"
+                )
             for key in ("lining_material", "base_material"):
                 name = tunnel_out[key]
-                if name in used and any(name == n for _, _, n in layers):
+                if key == "base_material" and name == "":
+                    notes.append("tunnel without a concrete base: 'track' is the invert line "
+                                 "of the lining")
+                    continue
+                if any(name == n for _, _, n in layers):
                     raise ConfigError(
                         f"config key 'tunnel.{key}' = {name!r} is also a soil layer's material; "
                         "the tunnel's materials must be distinct from the layers'"
                     )
                 used.setdefault(name, material(name, f"tunnel.{key}"))
-            if tunnel_out["lining_material"] == tunnel_out["base_material"]:
-                # allowed (one concrete), but worth saying
-                notes.append("lining and base share one material")
         if not rule_material:
             if kind == "tunnel":
                 rule_material = _tunnel_layer(layers, tunnel_out["centre_depth"])

@@ -229,7 +229,8 @@ def _tunnel_section(spec: GeometrySpec, ys: np.ndarray, zs: np.ndarray, names: l
     yc, zc = tn["centre_y"], -tn["centre_depth"]
     ri, ro = tn["inner_radius"], tn["outer_radius"]
     z_track = zc - tn["base_top_below_centre"]
-    i_lining, i_base = names.index(tn["lining_material"]), names.index(tn["base_material"])
+    i_lining = names.index(tn["lining_material"])
+    has_base = tn["base_material"] != ""
 
     a_min = 1.25 * ro
     yl = ys[ys <= yc - a_min + _TOL]
@@ -274,7 +275,7 @@ def _tunnel_section(spec: GeometrySpec, ys: np.ndarray, zs: np.ndarray, names: l
                 anchors[int(k[0])] = ang
                 interface_anchor.append(zi)
     a_t = math.asin(tn["base_top_below_centre"] / ri)
-    track_angles = (-a_t, np.pi + a_t)
+    track_angles = (-a_t, np.pi + a_t) if has_base else ()
     track_k = []
     for ang in track_angles:
         order = np.argsort(np.abs(theta_u - ang))
@@ -309,6 +310,9 @@ def _tunnel_section(spec: GeometrySpec, ys: np.ndarray, zs: np.ndarray, names: l
     radii = np.linspace(ri, ro, n_l + 1)
     lining = centre + radii[:, None, None] * unit[None]
     lining[-1] = outer
+    if has_base:
+        k_b, k_a = track_k
+        lining[0, k_a, 1] = lining[0, k_b, 1] = z_track  # exactly on the track level
     ring[0] = outer
     k_next = (np.arange(n) + 1) % n
 
@@ -324,9 +328,17 @@ def _tunnel_section(spec: GeometrySpec, ys: np.ndarray, zs: np.ndarray, names: l
     q_lin = ring_quads(n_l)
     mat_lin = np.full(len(q_lin), i_lining)
 
+    parts = [
+        (nodes_bg, quads_bg, mat_bg),
+        (ring.reshape(-1, 2), q_ring, mat_ring),
+        (lining.reshape(-1, 2), q_lin, mat_lin),
+    ]
+    info = dict(z_track=z_track if has_base else zc - ri, n_ring=n_r, n_around=n,
+                block=(float(by0), float(by1), float(bz0), float(bz1)))
+    if not has_base:
+        return parts, info
+
     # concrete base: the circular segment below the track level
-    k_b, k_a = track_k
-    lining[0, k_a, 1] = lining[0, k_b, 1] = z_track  # exactly on the track level
     inner = lining[0]
     arc_k = [(k_a + j) % n for j in range((k_b - k_a) % n + 1)]
     m = len(arc_k) - 1
@@ -356,16 +368,9 @@ def _tunnel_section(spec: GeometrySpec, ys: np.ndarray, zs: np.ndarray, names: l
         bq.append((c_ + j, c_ + j + 1, d_ + j + 1, d_ + j))
         bq.append((d_ + j, d_ + j + 1, a_ + j + 1, a_ + j))
     q_base = np.array(bq, dtype=int)
-    mat_base = np.full(len(q_base), i_base)
-
-    parts = [
-        (nodes_bg, quads_bg, mat_bg),
-        (ring.reshape(-1, 2), q_ring, mat_ring),
-        (lining.reshape(-1, 2), q_lin, mat_lin),
-        (base_nodes, q_base, mat_base),
-    ]
-    return parts, dict(z_track=z_track, n_ring=n_r, n_around=n,
-                       block=(float(by0), float(by1), float(bz0), float(bz1)))
+    mat_base = np.full(len(q_base), names.index(tn["base_material"]))
+    parts.append((base_nodes, q_base, mat_base))
+    return parts, info
 
 
 # --------------------------------------------------------------------------------------------
@@ -504,6 +509,11 @@ def build_mesh(spec: GeometrySpec) -> tuple[ExtrudedMesh, MaterialTable, MeshRep
     for set_name, mname in (("track", spec.base_material), ("lining_inner", spec.lining_material)):
         if mname in names:
             sets[set_name] = _free_boundary_nodes(nodes, quads, mat, names.index(mname), bbox, tol)
+    if "lining_inner" in sets and "track" not in sets and spec.tunnel is not None:
+        # no base: loads go to the invert, the lowest node(s) of the lining's inner face
+        li = sets["lining_inner"]
+        zl = nodes[li, 1]
+        sets["track"] = li[zl < zl.min() + tol]
     if spec.lining_material in names:
         lin = names.index(spec.lining_material)
         lin_nodes = np.unique(quads[mat == lin])
