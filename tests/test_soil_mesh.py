@@ -467,3 +467,22 @@ def test_paper_configs():
     assert (cp[i], cs[i]) == pytest.approx((468.0, 250.0), rel=1e-5)
     assert mfs.materials["mfs_lining"]["youngs_modulus"] == 30e9
     assert mfs.tunnel["centre_depth"] == 9.0 and mfs.tunnel["base_material"] == ""
+
+
+def test_layer_areas_and_staircase_convergence():
+    # the 6 m interface crosses the tunnel 0.5 m above its centre: layer 0-6 m is the 20 x 6 m
+    # strip minus the circular cap of radius 3 m above that chord (exact on faces, the circle
+    # polygonal); the 10 m interface is a staircase whose misassigned area falls ~ h
+    ro, c = 3.0, 0.5
+    cap = ro**2 * math.acos(c / ro) - c * math.sqrt(ro**2 - c**2)
+    wrong = []
+    for h in (1.0, 0.5, 0.25):
+        mesh, table, report = build(small_tunnel_cfg(mesh={"element_size": h, "fmax_hz": 10.0}))
+        p = mesh.section_nodes[mesh.section_quads]
+        area = 0.5 * np.sum(p[:, :, 0] * np.roll(p[:, :, 1], -1, 1)
+                            - np.roll(p[:, :, 0], -1, 1) * p[:, :, 1], axis=1)
+        a1 = area[mesh.section_material == table.index("soil_8_12m")].sum()
+        assert a1 == pytest.approx(20.0 * 6.0 - cap, rel=2e-3)
+        wrong.append({r["depth"]: r for r in report.interfaces}[10.0]["misassigned_area"])
+    assert wrong[0] > wrong[1] > wrong[2] > 0
+    assert wrong[0] / wrong[2] > 3.0  # about first order in h

@@ -167,6 +167,26 @@ def _soil_material(spec: GeometrySpec, names: list[str], zc: np.ndarray) -> np.n
     return layer_mat[layer]
 
 
+def _soil_material_by_area(spec: GeometrySpec, names: list[str], polys: np.ndarray) -> np.ndarray:
+    """Layer material of each cell (k, 4, 2): the layer holding most of its area.
+
+    For a cell that an interface crosses (a staircase cell in the O-grid) this minimises the
+    cell's misassigned area (at most half the cell); elsewhere it equals the centroid rule.
+    """
+    mat = _soil_material(spec, names, polys.mean(axis=1)[:, 1])
+    layer_mat = np.array([names.index(m) for _, _, m in spec.layers])
+    for c in range(len(polys)):
+        z = polys[c, :, 1]
+        crossed = [i for i, (top, bottom, _) in enumerate(spec.layers)
+                   if z.min() < -top - 1e-9 and z.max() > -bottom + 1e-9]
+        if len(crossed) < 2:
+            continue
+        areas = [_clip_area_above(polys[c], -spec.layers[i][1])
+                 - _clip_area_above(polys[c], -spec.layers[i][0]) for i in crossed]
+        mat[c] = layer_mat[crossed[int(np.argmax(areas))]]
+    return mat
+
+
 # --------------------------------------------------------------------------------------------
 # node merging and orientation
 def _merge(parts: list[tuple[np.ndarray, np.ndarray, np.ndarray]], scale: float):
@@ -324,7 +344,7 @@ def _tunnel_section(spec: GeometrySpec, ys: np.ndarray, zs: np.ndarray, names: l
         return q.reshape(-1, 4)
 
     q_ring = ring_quads(n_r)
-    mat_ring = _soil_material(spec, names, ring.reshape(-1, 2)[q_ring].mean(axis=1)[:, 1])
+    mat_ring = _soil_material_by_area(spec, names, ring.reshape(-1, 2)[q_ring])
     q_lin = ring_quads(n_l)
     mat_lin = np.full(len(q_lin), i_lining)
 
@@ -432,8 +452,9 @@ def _clip_area_above(poly: np.ndarray, z0: float) -> float:
 
 def _interface_report(spec, nodes, quads, mat, names, soil_ids):
     out = []
-    for _, bottom, _ in spec.layers[:-1]:
+    for _, bottom, upper_name in spec.layers[:-1]:
         zi = -bottom
+        upper = names.index(upper_name)
         p = nodes[quads]
         above = np.any(p[:, :, 1] > zi + 1e-9, axis=1)
         below = np.any(p[:, :, 1] < zi - 1e-9, axis=1)
@@ -444,8 +465,7 @@ def _interface_report(spec, nodes, quads, mat, names, soil_ids):
             poly = p[c]
             a_tot = 0.5 * abs(_signed_area2(nodes, quads[c:c + 1])[0])
             a_up = _clip_area_above(poly, zi)
-            layer = _layer_of_depth(spec, np.array([-poly[:, 1].mean()]))[0]
-            assigned_above = spec.layers[layer][1] <= bottom + 1e-9
+            assigned_above = mat[c] == upper
             wrong += (a_tot - a_up) if assigned_above else a_up
             offset = max(offset, float(np.max(np.abs(poly[:, 1] - zi))))
         out.append(dict(depth=float(bottom), n_cut_quads=int(cut.size),
