@@ -213,13 +213,19 @@ def generate_profile(
     return jnp.fft.irfft(coef, n=m).astype(dtype)
 
 
-def profile_at(xq: Any, x: Any, z: Any) -> jax.Array:
-    """Profile z at arbitrary positions ``xq`` [m] by linear interpolation on the uniform grid x.
+def profile_at(xq: Any, x: Any, z: Any, method: str = "linear") -> jax.Array:
+    """Profile z at arbitrary positions ``xq`` [m] (any shape) on the uniform grid ``x`` [m].
 
-    O(1) per query (no search), differentiable in ``xq`` (slope of the segment) and ``z``.
-    Positions outside [x[0], x[-1]] take the end value: size the grid so that never happens
+    ``method="linear"`` (default): piecewise linear, error O(dx^2); a sinusoid of wavelength
+    ``wl`` is attenuated by up to 1 - cos(pi dx / wl) between nodes (4.9 % at dx = wl / 10).
+    ``method="cubic"``: Catmull-Rom cubic (C1 continuous, error O(dx^3)), for grids coarser than
+    wl_min / 10 or when the contact force must not see the slope kinks of the linear interpolant
+    at the nodes. O(1) per query (no search); differentiable in ``xq`` and ``z``. Positions
+    outside [x[0], x[-1]] take the end value: size the grid so that never happens
     (:func:`make_grid`, :func:`validate` with ``xq_range``).
     """
+    if method not in ("linear", "cubic"):
+        raise ValueError(f"profile_at method must be 'linear' or 'cubic', got {method!r}")
     x = jnp.asarray(x)
     z = jnp.asarray(z)
     xq = jnp.asarray(xq, z.dtype)
@@ -229,7 +235,15 @@ def profile_at(xq: Any, x: Any, z: Any) -> jax.Array:
     s = jnp.clip((xq - x[0]) / dx, 0.0, m - 1.0)
     i = jnp.clip(jnp.floor(s).astype(jnp.int32), 0, m - 2)
     t = s - i
-    return z[i] * (1.0 - t) + z[i + 1] * t
+    p1, p2 = z[i], z[i + 1]
+    if method == "linear":
+        return p1 * (1.0 - t) + p2 * t
+    # end segments reuse the end node as the missing neighbour
+    p0 = z[jnp.maximum(i - 1, 0)]
+    p3 = z[jnp.minimum(i + 2, m - 1)]
+    return p1 + 0.5 * t * (
+        (p2 - p0) + t * ((2.0 * p0 - 5.0 * p1 + 4.0 * p2 - p3) + t * (3.0 * (p1 - p2) + p3 - p0))
+    )
 
 
 def make_grid(x_min: float, x_max: float, dx: float) -> np.ndarray:
