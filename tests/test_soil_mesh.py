@@ -123,6 +123,9 @@ def test_tunnel_quality_areas_and_symmetry():
     key = {tuple(np.round(v, 7)) for v in nodes}
     mirrored = {tuple(np.round([-y, z], 7)) for y, z in nodes}
     assert key == mirrored
+    cen = {tuple(np.round(c, 7)): m for c, m in zip(p.mean(axis=1), mesh.section_material,
+                                                    strict=True)}
+    assert all(cen[(round(-y, 7) + 0.0, z)] == m for (y, z), m in cen.items())
     assert report.n_section_nodes == mesh.n_section_nodes
 
 
