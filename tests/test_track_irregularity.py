@@ -227,13 +227,14 @@ def test_gradients_wrt_band_and_k():
         x = jnp.asarray(0.05 * np.arange(3000), jnp.float64)
         key = jax.random.PRNGKey(5)
 
-        @jax.jit
-        def msq(p):
-            return jnp.mean(generate_profile(key, x, 2, p[0], p[1], p[2]) ** 2)
+        def scalars(p):
+            z = generate_profile(key, x, 2, p[0], p[1], p[2])
+            return jnp.stack([jnp.mean(z**2), jnp.max(jnp.abs(z))])
 
         p0 = jnp.array([0.5, 40.0, 0.25])
-        g = jax.jit(jax.grad(msq))(p0)
-        assert bool(jnp.all(jnp.isfinite(g)))
+        jac = jax.jit(jax.jacrev(scalars))(p0)  # rows: mean z^2, max |z|
+        assert bool(jnp.all(jnp.isfinite(jac)))
+        g = jac[0]
         # closed form: d/dk var = var / k; d var / d wl_max = S(W1) * 2 pi / wl_max^2;
         # d var / d wl_min = -S(W2) * 2 pi / wl_min^2
         var = float(band_variance(2, 0.5, 40.0))
@@ -243,17 +244,12 @@ def test_gradients_wrt_band_and_k():
                                    rtol=1e-9)
         np.testing.assert_allclose(float(g[0]), -float(aar_psd(w2, 2)) * 2 * np.pi / 0.5**2,
                                    rtol=1e-9)
-        # and a central difference agrees with the autodiff gradient of a non-quadratic scalar
-        # (small steps: the band edge must not cross a Fourier bin edge, where z has a kink)
-        @jax.jit
-        def peak(p):
-            return jnp.max(jnp.abs(generate_profile(key, x, 2, p[0], p[1], p[2])))
-
-        gp = jax.jit(jax.grad(peak))(p0)
-        for i, h in enumerate([1e-7, 1e-5, 1e-6]):
-            e = jnp.zeros(3).at[i].set(h)
-            fd = (peak(p0 + e) - peak(p0 - e)) / (2 * h)
-            np.testing.assert_allclose(float(gp[i]), float(fd), rtol=1e-5, atol=1e-12)
+        # central differences of the non-quadratic max |z|, all three at once (small steps:
+        # the band edge must not cross a Fourier bin edge, where z has a kink)
+        steps = jnp.diag(jnp.array([1e-7, 1e-5, 1e-6]))
+        f = jax.jit(jax.vmap(lambda p: scalars(p)[1]))
+        fd = (f(p0 + steps) - f(p0 - steps)) / (2 * jnp.diag(steps))
+        np.testing.assert_allclose(np.asarray(jac[1]), np.asarray(fd), rtol=1e-5, atol=1e-12)
 
 
 def test_profile_at_interpolates_and_differentiates():
