@@ -1,0 +1,55 @@
+"""The 3D FE tunnel--soil model: mesh, materials, matrix-free operator, explicit solver.
+
+Public API (re-exported from the modules below):
+
+* geometry and materials: :class:`ExtrudedMesh`, :func:`box_mesh` (mesh_types),
+  :class:`MaterialTable`, :func:`rayleigh_coefficients` (materials);
+* the solver: :class:`SoilSolver`, :func:`simulate`, :class:`SimulationResult` (simulate),
+  :class:`AbsorbingSpec` (absorbing), :func:`constraint_mask`, :func:`discrete_energy`
+  (explicit);
+* loads and receivers: :class:`PointLoad`, :class:`MovingLoad`, :class:`NodalSeries`,
+  :class:`LoadSet`, :class:`Ricker`, :class:`SmoothedStep`, :class:`Sampled` (loads),
+  :func:`locate_points`, :func:`line_receivers` (receivers);
+* the command line: :func:`run_soil`, :func:`run_mesh` (cli).
+"""
+
+from vtts_jax.soil.absorbing import AbsorbingSpec
+from vtts_jax.soil.cli import run_mesh, run_soil
+from vtts_jax.soil.explicit import constraint_mask, discrete_energy
+from vtts_jax.soil.loads import (
+    LoadSet,
+    MovingLoad,
+    NodalSeries,
+    PointLoad,
+    Ricker,
+    Sampled,
+    SmoothedStep,
+)
+from vtts_jax.soil.materials import MaterialTable, rayleigh_coefficients
+from vtts_jax.soil.mesh_types import ExtrudedMesh, box_mesh
+from vtts_jax.soil.receivers import line_receivers, locate_points
+from vtts_jax.soil.simulate import SimulationResult, SoilSolver, simulate
+
+__all__ = [
+    "AbsorbingSpec",
+    "ExtrudedMesh",
+    "LoadSet",
+    "MaterialTable",
+    "MovingLoad",
+    "NodalSeries",
+    "PointLoad",
+    "Ricker",
+    "Sampled",
+    "SimulationResult",
+    "SmoothedStep",
+    "SoilSolver",
+    "box_mesh",
+    "constraint_mask",
+    "discrete_energy",
+    "line_receivers",
+    "locate_points",
+    "rayleigh_coefficients",
+    "run_mesh",
+    "run_soil",
+    "simulate",
+]

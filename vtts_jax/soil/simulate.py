@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -93,7 +94,8 @@ class SoilSolver:
         mesh: the extruded mesh.
         materials: the material table (concrete values: they set the stable time step).
         loads: a :class:`~vtts_jax.soil.loads.Load` or a sequence of them (built on ``mesh``).
-        receivers: (P, 3) points [m] (or None); ``receiver_keys`` name them in errors.
+        receivers: (P, 3) points [m] (or None); ``receiver_keys`` name them in errors,
+            ``receiver_names`` in the output files.
         dt: time step [s] or "auto" (= ``cfl`` x the stable step); a dt above the stable
             step is refused with a ConfigError naming ``time.dt``.
         absorbing: the absorbing boundary settings (``AbsorbingSpec(enabled=False)``: none).
@@ -105,6 +107,11 @@ class SoilSolver:
         dtype: float32 (default) or float64 (inside ``jax.enable_x64``).
         beta_mode: "auto" (one operator call when all materials have the same Rayleigh beta),
             "uniform" or "per_element" (exact for any betas, two operator calls).
+        stiffness_damping: which materials get the Rayleigh beta K term: "all", "none" or
+            "auto": those whose highest element frequency gets a damping ratio
+            ``beta omega_max / 2 <= stiffness_xi_max`` from it (beta K shortens the stable step
+            by ``sqrt(1 + xi^2) - xi``; the thin stiff lining would cut it ~5x). The others
+            keep only alpha M. See docs/soil_solver.md.
         chunk_steps: steps per compiled chunk.
         snapshot_every: record u on the "surface" node set every this many steps (0: off).
     """
@@ -117,6 +124,7 @@ class SoilSolver:
         loads: Load | Sequence[Load] | None = None,
         receivers: np.ndarray | None = None,
         receiver_keys: Sequence[str] | None = None,
+        receiver_names: Sequence[str] | None = None,
         dt: float | str = "auto",
         cfl: float = 0.9,
         absorbing: AbsorbingSpec | None = None,
@@ -126,6 +134,8 @@ class SoilSolver:
         formulation: str = "incompatible",
         dtype: Any = None,
         beta_mode: str = "auto",
+        stiffness_damping: str = "auto",
+        stiffness_xi_max: float = 0.25,
         chunk_steps: int = 200,
         snapshot_every: int = 0,
         internal_force: Callable | None = None,
@@ -148,6 +158,10 @@ class SoilSolver:
             self.receivers: PointWeights | None = locate_points(mesh, pts, keys)
         else:
             self.receivers = None
+        n_rec = 0 if self.receivers is None else self.receivers.n_points
+        self.receiver_names = (
+            list(receiver_names) if receiver_names is not None else [f"r{i}" for i in range(n_rec)]
+        )
         self.geom = (
             absorbing_geometry(mesh, self.absorbing, symmetry_x0)
             if self.absorbing.enabled
@@ -165,24 +179,55 @@ class SoilSolver:
                 self.snapshot_every
             )
         used = np.unique(mesh.section_material)
-        _, beta_all = rayleigh_coefficients(np.asarray(materials.damping_ratio), *self.rayleigh_hz)
-        beta_used = np.asarray(beta_all)[used]
-        equal = bool(np.allclose(beta_used, beta_used[0], rtol=1e-12, atol=0.0))
-        self.uniform_beta = beta_mode == "uniform" or (beta_mode == "auto" and equal)
         self.n_used_materials = int(used.size)
+        self.materials = materials
+        if stiffness_damping not in ("auto", "all", "none"):
+            raise ValueError(
+                f"stiffness_damping must be auto, all or none, got {stiffness_damping!r}"
+            )
+        self.stiffness_damping = stiffness_damping
+        self.stiffness_xi_max = float(stiffness_xi_max)
+
+        # One compiled call (all betas, per element) gives everything the setup needs.
+        self.beta_keep = np.ones(materials.n_materials)
+        self.uniform_beta = False
+        raw = self._system_jit()(materials)
+        ke = np.asarray(raw.ke, dtype=np.float64)
+        mass = np.asarray(raw.mass, dtype=np.float64)
+        rho_q = np.asarray(materials.density, dtype=np.float64)[mesh.section_material]
+        from vtts_jax.soil.operator import element_omega_max
+
+        omega_q = element_omega_max(mesh, ke, mass, rho_q)
+        _, beta_m = rayleigh_coefficients(
+            np.asarray(materials.damping_ratio, dtype=np.float64), *self.rayleigh_hz
+        )
+        beta_m = np.asarray(beta_m)
+        # damping ratio that beta K gives each material's highest element frequency
+        self.stiffness_xi_at_omega_max = {}
+        for m in used:
+            xi_hi = float(beta_m[m] * omega_q[mesh.section_material == m].max() / 2.0)
+            self.stiffness_xi_at_omega_max[materials.names[m]] = xi_hi
+            if stiffness_damping == "none" or (
+                stiffness_damping == "auto" and xi_hi > self.stiffness_xi_max
+            ):
+                self.beta_keep[m] = 0.0
+        beta_q = (beta_m * self.beta_keep)[mesh.section_material]
+        equal = bool(np.allclose(beta_q, beta_q[0], rtol=1e-12, atol=0.0))
+        self.uniform_beta = beta_mode == "uniform" or (beta_mode == "auto" and equal)
+        keep_q = jnp.asarray(self.beta_keep[mesh.section_material], self.dtype)
+        if self.uniform_beta:
+            sys0 = eqx.tree_at(
+                lambda s: (s.ke_beta, s.beta),
+                raw,
+                (None, jnp.asarray(beta_q[0], self.dtype)),
+                is_leaf=lambda x: x is None,
+            )
+        else:
+            sys0 = eqx.tree_at(lambda s: s.ke_beta, raw, keep_q[:, None, None] * raw.ke_beta)
 
         # stable step from concrete values (float64 numpy)
-        self.materials = materials
-        # one compiled call instead of many eager dispatches of small ops
-        sys0 = self._system_jit()(materials)
-        _, beta_q = self._beta_q(materials)
         self.dt_stable, self.dt_undamped = damped_stable_time_step(
-            mesh,
-            np.asarray(sys0.ke),
-            np.asarray(sys0.mass),
-            np.asarray(sys0.damping),
-            np.asarray(beta_q),
-            rho_q=np.asarray(materials.density)[mesh.section_material],
+            mesh, ke, mass, np.asarray(sys0.damping), beta_q, rho_q=rho_q
         )
         if isinstance(dt, str):
             if dt != "auto":
@@ -209,13 +254,13 @@ class SoilSolver:
     def _system_jit(self) -> Callable:
         key = (
             id(self.mesh), self.formulation, str(self.dtype), self.absorbing, self.rayleigh_hz,
-            self.symmetry_x0, self.fixed_bottom, self.uniform_beta,
+            self.symmetry_x0, self.fixed_bottom,
         )
         hit = _SYSTEM_CACHE.get(key)
         if hit is None or hit[0] is not self.mesh:
             if len(_SYSTEM_CACHE) >= _SYSTEM_CACHE_SIZE:
                 _SYSTEM_CACHE.pop(next(iter(_SYSTEM_CACHE)))
-            hit = (self.mesh, jax.jit(self.system))
+            hit = (self.mesh, jax.jit(lambda m: self.system(m, per_element_beta=True, keep=1.0)))
             _SYSTEM_CACHE[key] = hit
         return hit[1]
 
@@ -223,22 +268,27 @@ class SoilSolver:
         # explicit int32: numpy int64 indices trip JAX's caches across enable_x64 contexts
         return jnp.asarray(self.mesh.section_material, jnp.int32)
 
-    def _beta_q(self, materials: MaterialTable):
+    def _beta_q(self, materials: MaterialTable, keep=None):
         q = self._quad_material()
         alpha, beta = rayleigh_coefficients(materials.damping_ratio, *self.rayleigh_hz)
-        return jnp.asarray(alpha)[q], jnp.asarray(beta)[q]
+        keep = self.beta_keep if keep is None else keep
+        beta = jnp.asarray(beta) * jnp.asarray(keep, jnp.asarray(beta).dtype)
+        return jnp.asarray(alpha)[q], beta[q]
 
     def system(
-        self, materials: MaterialTable, per_element_beta: bool | None = None
+        self, materials: MaterialTable, per_element_beta: bool | None = None, keep=None
     ) -> SystemArrays:
-        """Stiffness, mass and damping arrays for ``materials`` (pure, differentiable)."""
+        """Stiffness, mass and damping arrays for ``materials`` (pure, differentiable).
+
+        ``keep`` (n_materials,) 0/1 overrides which materials get beta K (default: the setup's).
+        """
         dt_ = self.dtype
         q = self._quad_material()
         lam, mu = materials.lame()
         cp, cs = materials.wave_speeds()
         rho_q = jnp.asarray(materials.density, dt_)[q]
         lam_q, mu_q = jnp.asarray(lam, dt_)[q], jnp.asarray(mu, dt_)[q]
-        alpha_q, beta_q = self._beta_q(materials)
+        alpha_q, beta_q = self._beta_q(materials, keep)
         alpha_q, beta_q = alpha_q.astype(dt_), beta_q.astype(dt_)
         ke = section_stiffness(self.mesh, lam_q, mu_q, self.formulation).astype(dt_)
         mass = lumped_mass(self.mesh, rho_q).astype(dt_)
@@ -303,14 +353,16 @@ class SoilSolver:
         callback: Callable[[dict[str, Any]], None] | None = None,
         state: State | None = None,
         materials: MaterialTable | None = None,
+        write_every_s: float = 2.0,
     ) -> SimulationResult:
         """Run ``n_steps`` steps from rest (or ``state``) in chunks; see the module docstring.
 
         After every chunk the receiver record so far is written atomically to
-        ``out_dir/receivers.npz`` (and the surface snapshots to ``surface_snapshots.npz``),
-        then ``callback({"chunk", "steps_done", "n_steps", "t"})`` is called. An exception in
-        the callback (e.g. KeyboardInterrupt) ends the run after those files were written,
-        and is re-raised.
+        ``out_dir/receivers.npz`` (and the surface snapshots to ``surface_snapshots.npz``) --
+        at most every ``write_every_s`` seconds of wall time, since each write rewrites the
+        whole record -- then ``callback({"chunk", "steps_done", "n_steps", "t"})`` is called.
+        An exception (e.g. KeyboardInterrupt, in the callback or anywhere in the loop) ends
+        the run after the record up to the last finished chunk was written, and is re-raised.
         """
         sys = self._sys0 if materials is None else self.system(materials)
         state = zero_state(self.mesh, self.dtype) if state is None else state
@@ -332,6 +384,8 @@ class SoilSolver:
         bar = Progress(n_steps, "vtts soil", enabled=progress)
         t_start = time.perf_counter()
         done = 0
+        written = 0
+        last_write = -np.inf
         complete = False
         out = Path(out_dir) if out_dir is not None else None
         try:
@@ -346,9 +400,11 @@ class SoilSolver:
                     snaps.append(np.asarray(snap)[:n_snap])
                 done += take
                 bar.update(take)
-                if out is not None:
+                if out is not None and time.perf_counter() - last_write >= write_every_s:
                     partial = self._result(recs, snaps, done, n_steps, 0.0, compile_time, False)
                     self.write_records(out, partial)
+                    last_write = time.perf_counter()
+                    written = done
                 if callback is not None:
                     callback(
                         {"chunk": c, "steps_done": done, "n_steps": n_steps, "t": done * self.dt}
@@ -357,6 +413,10 @@ class SoilSolver:
         finally:
             wall = time.perf_counter() - t_start
             self.last_state = state
+            if not complete and out is not None and done > written:
+                self.write_records(
+                    out, self._result(recs, snaps, done, n_steps, wall, compile_time, False)
+                )
         res = self._result(recs, snaps, done, n_steps, wall, compile_time, complete)
         if out is not None:
             self.write_records(out, res)
@@ -411,13 +471,13 @@ class SoilSolver:
         pos = jax.vmap(self.loads.positions)(tt)  # (n_t, n_loads, 3)
         return np.asarray(amp).T, np.transpose(np.asarray(pos), (1, 0, 2))
 
-    @staticmethod
-    def write_records(out: Path, res: SimulationResult) -> None:
+    def write_records(self, out: Path, res: SimulationResult) -> None:
         """Write receivers.npz (and surface_snapshots.npz) atomically."""
         write_npz(
             out / "receivers.npz",
             t=res.t,
             coords=res.coords,
+            names=np.array(self.receiver_names, dtype=str),
             displacement=res.displacement,
             velocity=res.velocity,
             acceleration=res.acceleration,

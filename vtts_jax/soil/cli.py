@@ -1,0 +1,210 @@
+"""``vtts mesh`` and ``vtts soil``: run a soil config from the command line.
+
+``run_soil(config, out_dir)`` validates the whole config (geometry tables through
+:mod:`~vtts_jax.soil.geometry_config`, run tables through :mod:`~vtts_jax.soil.run_config`),
+meshes, runs the explicit solver in chunks (progress on stderr, receivers streamed to disk) and
+writes into ``out_dir``:
+
+* ``receivers.npz``: ``t`` (n_t,) [s], ``coords`` (n_rec, 3) [m], ``names``, ``displacement``,
+  ``velocity``, ``acceleration`` (n_rec, n_t, 3) [m, m/s, m/s^2], ``load`` (n_t,) [N] (the first
+  load's force), ``load_xyz`` (3,) [m] (its point of application; at t = 0 for a moving load),
+  ``loads`` (n_loads, n_t), ``loads_xyz`` (n_loads, n_t, 3), ``dt``, ``steps_done``,
+  ``n_steps``, ``complete``;
+* ``summary.json``: peaks per receiver, dt, stable dt, steps, wall and compile time, speed,
+  mesh counts;
+* ``config.resolved.json``: every parameter used (SI; each material with density,
+  youngs_modulus, poisson_ratio, damping_ratio) plus derived values (dt, Rayleigh coefficients);
+* ``receivers.png``: the receiver histories; ``surface_snapshots.npz`` if ``[output]
+  snapshots = true``.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from vtts_jax.config import ConfigError, check_keys, load_toml
+from vtts_jax.io import save_figure, write_json
+
+
+def _load(config_path: str | Path) -> tuple[dict[str, Any], Any, dict[str, Any]]:
+    from vtts_jax.soil.geometry_config import GEOMETRY_TABLES, parse_geometry
+    from vtts_jax.soil.run_config import RUN_TABLES, parse_run
+
+    cfg = load_toml(config_path)
+    check_keys(cfg, GEOMETRY_TABLES + RUN_TABLES)
+    spec = parse_geometry(cfg, base_dir=Path(config_path).parent)
+    run = parse_run(cfg)
+    return cfg, spec, run
+
+
+def run_mesh(config_path: str | Path, out_file: str | Path) -> Path:
+    """Mesh a config's geometry and write it (VTU or XDMF by suffix) with material ids."""
+    from vtts_jax.soil.mesh import build_mesh
+    from vtts_jax.soil.mesh_io import write_mesh
+
+    _, spec, _ = _load(config_path)
+    mesh, _, report = build_mesh(spec)
+    path = write_mesh(mesh, out_file, node_sets=True)
+    print(report.summary())
+    print(f"wrote {path}")
+    return path
+
+
+def run_soil(config_path: str | Path, out_dir: str | Path, progress: bool = True) -> Path:
+    """Run a soil config's loads and receivers; see the module docstring for the files."""
+    import jax
+    import jax.numpy as jnp
+
+    from vtts_jax.soil.geometry_config import resolved_geometry
+    from vtts_jax.soil.materials import rayleigh_coefficients
+    from vtts_jax.soil.mesh import build_mesh
+    from vtts_jax.soil.run_config import (
+        absorbing_spec,
+        build_loads,
+        receiver_points,
+        resolved_run,
+    )
+    from vtts_jax.soil.simulate import SoilSolver
+
+    _, spec, run = _load(config_path)
+    if not run["loads"]["point"] and not run["loads"]["moving"]:
+        raise ConfigError("config has no loads: add [[loads.point]] or [[loads.moving]]")
+    if not run["receivers"]:
+        raise ConfigError("config has no receivers: add [[receivers]] or a [receivers] line")
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    float64 = run["time"]["dtype"] == "float64"
+    with jax.enable_x64(float64):
+        t_setup = time.perf_counter()
+        mesh, materials, report = build_mesh(spec)
+        dtype = jnp.float64 if float64 else jnp.float32
+        loads = build_loads(mesh, run)
+        pts, names, keys = receiver_points(run)
+        sv = run["solver"]
+        solver = SoilSolver(
+            mesh,
+            materials,
+            loads=loads,
+            receivers=pts,
+            receiver_keys=keys,
+            receiver_names=names,
+            dt=run["time"]["dt"],
+            cfl=run["time"]["cfl"],
+            absorbing=absorbing_spec(run),
+            rayleigh_hz=(sv["rayleigh_f1_hz"], sv["rayleigh_f2_hz"]),
+            symmetry_x0=sv["symmetry_x0"],
+            fixed_bottom=sv["fixed_bottom"],
+            formulation=sv["formulation"],
+            dtype=dtype,
+            beta_mode=sv["beta_mode"],
+            stiffness_damping=sv["stiffness_damping"],
+            stiffness_xi_max=sv["stiffness_xi_max"],
+            chunk_steps=run["time"]["chunk_steps"],
+            snapshot_every=run["output"]["snapshot_interval"] if run["output"]["snapshots"] else 0,
+        )
+        setup_time = time.perf_counter() - t_setup
+        n_steps = solver.n_steps_for(run["time"]["duration"])
+        alpha, beta = rayleigh_coefficients(
+            np.asarray(materials.damping_ratio), sv["rayleigh_f1_hz"], sv["rayleigh_f2_hz"]
+        )
+        resolved = resolved_geometry(spec)
+        resolved.update(resolved_run(run))
+        resolved["derived"] = {
+            "dt": solver.dt,
+            "dt_stable": solver.dt_stable,
+            "dt_stable_undamped": solver.dt_undamped,
+            "n_steps": n_steps,
+            "beta_uniform": solver.uniform_beta,
+            "rayleigh": {
+                name: {
+                    "alpha": float(a),
+                    "beta": float(b) * float(k),
+                    "beta_from_damping_ratio": float(b),
+                    "stiffness_damping_applied": bool(k),
+                    "xi_of_beta_at_element_omega_max": solver.stiffness_xi_at_omega_max.get(name),
+                }
+                for name, a, b, k in zip(
+                    materials.names, np.asarray(alpha), np.asarray(beta), solver.beta_keep,
+                    strict=True,
+                )
+            },
+            "absorbing_faces": list(solver.geom.faces) if solver.geom is not None else [],
+        }
+        write_json(out / "config.resolved.json", resolved)
+        res = solver.run(n_steps, out_dir=out, progress=progress)
+    write_json(out / "summary.json", _summary(res, names, report, setup_time, mesh))
+    if run["output"]["figure"]:
+        _figure(res, names, out / "receivers.png")
+    return out
+
+
+def _summary(res, names, report, setup_time, mesh) -> dict[str, Any]:
+    peaks = []
+    for i, name in enumerate(names):
+        u, v, a = res.displacement[i], res.velocity[i], res.acceleration[i]
+        peaks.append({
+            "name": name,
+            "coords": res.coords[i],
+            "peak_displacement": np.abs(u).max(axis=0),  # per component [m]
+            "peak_velocity": np.abs(v).max(axis=0),  # [m/s]
+            "peak_acceleration": np.abs(a).max(axis=0),  # [m/s^2]
+            "peak_displacement_norm": float(np.linalg.norm(u, axis=1).max(initial=0.0)),
+            "peak_velocity_norm": float(np.linalg.norm(v, axis=1).max(initial=0.0)),
+            "peak_acceleration_norm": float(np.linalg.norm(a, axis=1).max(initial=0.0)),
+        })
+    per_step = res.wall_time / max(res.steps_done, 1)
+    return {
+        "receivers": peaks,
+        "dt": res.dt,
+        "dt_stable": res.dt_stable,
+        "dt_stable_undamped": res.dt_undamped,
+        "n_steps": res.n_steps,
+        "steps_done": res.steps_done,
+        "complete": res.complete,
+        "duration": res.steps_done * res.dt,
+        "setup_time_s": setup_time,
+        "compile_time_s": res.compile_time,
+        "wall_time_s": res.wall_time,
+        "wall_time_per_step_s": per_step,
+        "million_element_updates_per_s": mesh.n_elements / per_step / 1e6 if per_step else 0,
+        "mesh": {
+            "n_nodes": report.n_nodes,
+            "n_elements": report.n_elements,
+            "n_dofs": report.n_dofs,
+            "n_section_nodes": report.n_section_nodes,
+            "n_section_quads": report.n_section_quads,
+            "n_x_nodes": report.n_x_nodes,
+            "dx": report.dx,
+        },
+        "mesh_warnings": report.warnings,
+    }
+
+
+def _figure(res, names, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(3, 1, figsize=(8, 8), sharex=True)
+    fields = (
+        (res.displacement, "u_z [m]"),
+        (res.velocity, "v_z [m/s]"),
+        (res.acceleration, "a_z [m/s$^2$]"),
+    )
+    shown = list(range(min(len(names), 8)))
+    for ax, (f, label) in zip(axes, fields, strict=True):
+        for i in shown:
+            ax.plot(res.t, f[i, :, 2], lw=0.8, label=names[i])
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=7, ncol=4)
+    axes[-1].set_xlabel("t [s]")
+    axes[0].set_title("receiver histories (vertical)")
+    fig.tight_layout()
+    save_figure(fig, path, dpi=120)
+    plt.close(fig)

@@ -1,0 +1,340 @@
+"""The run tables of a soil config: absorbing layer, time, solver, loads, receivers, output.
+
+The geometry tables (``[domain]``, ``[mesh]``, ``[tunnel]``, ``[[layers]]``, ``[materials.*]``)
+belong to :mod:`vtts_jax.soil.geometry_config`; this module owns
+
+* ``[absorbing]``: enabled, thickness [m], power, reflection, reference_speed ("cs" | "cp"),
+  dashpots -- see :mod:`vtts_jax.soil.absorbing`;
+* ``[time]``: duration [s], dt [s] or "auto", cfl (fraction of the stable step used by "auto"),
+  chunk_steps, dtype ("float32" | "float64");
+* ``[solver]``: formulation ("incompatible" | "full"), rayleigh_f1_hz, rayleigh_f2_hz,
+  beta_mode ("auto" | "uniform" | "per_element"), stiffness_damping ("auto" | "all" | "none"),
+  stiffness_xi_max, symmetry_x0, fixed_bottom;
+* ``[[loads.point]]``: position [x, y, z] [m], component ("x" | "y" | "z"), time_function
+  ("ricker" | "smoothed_step" | "sampled") and its parameters: amplitude [N], f0 [Hz], t0 [s],
+  rise_time [s], times [s] / values [N];
+* ``[[loads.moving]]``: x0 [m], y [m], z [m], speed [m/s] or speed_kmh [km/h], component and a
+  time function as above (the amplitude history of the moving force);
+* ``[[receivers]]`` (name, x, y, z [m]) or ``[receivers]`` (a line: start, stop [m], n, prefix;
+  optional extra ``points = [[x, y, z], ...]``);
+* ``[output]``: snapshots (surface displacement field on/off), snapshot_interval [steps],
+  figure (PNG of the receiver histories on/off).
+
+:func:`parse_run` validates everything and raises a :class:`~vtts_jax.config.ConfigError` naming
+the dotted key, the value and the allowed range; nothing is compiled before it returns.
+"""
+
+from __future__ import annotations
+
+import copy
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from vtts_jax.config import (
+    ConfigError,
+    check_keys,
+    merge_defaults,
+    require_choice,
+    require_int_range,
+    require_positive,
+    require_range,
+)
+from vtts_jax.soil.absorbing import AbsorbingSpec
+from vtts_jax.soil.loads import MovingLoad, PointLoad, Ricker, Sampled, SmoothedStep
+from vtts_jax.soil.mesh_types import ExtrudedMesh
+
+#: The tables this module owns.
+RUN_TABLES: tuple[str, ...] = ("absorbing", "time", "solver", "loads", "receivers", "output")
+
+ABSORBING_DEFAULTS: dict[str, Any] = {
+    "enabled": True,
+    "thickness": 5.0,  # [m] the paper's 5 m infinite-element layer
+    "power": 2.0,
+    "reflection": 1e-3,
+    "reference_speed": "cs",
+    "dashpots": True,
+}
+TIME_DEFAULTS: dict[str, Any] = {
+    "duration": 0.5,  # [s]
+    "dt": "auto",  # [s] or "auto"
+    "cfl": 0.9,
+    "chunk_steps": 200,
+    "dtype": "float32",
+}
+SOLVER_DEFAULTS: dict[str, Any] = {
+    "formulation": "incompatible",
+    "rayleigh_f1_hz": 5.0,
+    "rayleigh_f2_hz": 40.0,
+    "beta_mode": "auto",
+    "stiffness_damping": "auto",
+    "stiffness_xi_max": 0.25,
+    "symmetry_x0": False,
+    "fixed_bottom": False,
+}
+OUTPUT_DEFAULTS: dict[str, Any] = {
+    "snapshots": False,
+    "snapshot_interval": 50,  # [steps]
+    "figure": True,
+}
+TIME_FUNCTIONS = ("ricker", "smoothed_step", "sampled")
+_TF_KEYS = ("time_function", "amplitude", "f0", "t0", "rise_time", "times", "values")
+POINT_LOAD_KEYS = ("position", "component") + _TF_KEYS
+MOVING_LOAD_KEYS = ("x0", "y", "z", "speed", "speed_kmh", "component") + _TF_KEYS
+RECEIVER_KEYS = ("name", "x", "y", "z")
+RECEIVER_LINE_KEYS = ("start", "stop", "n", "prefix", "points")
+
+#: Longest run accepted [s] (a typo guard: a train passage is a few seconds).
+MAX_DURATION = 600.0
+
+
+def _bool(key: str, value: Any) -> bool:
+    if not isinstance(value, bool):
+        raise ConfigError(f"config key {key!r} must be true or false, got {value!r}")
+    return value
+
+
+def _vec3(key: str, value: Any) -> list[float]:
+    if not isinstance(value, list | tuple) or len(value) != 3:
+        raise ConfigError(f"config key {key!r} must be a list [x, y, z] in m, got {value!r}")
+    return [require_range(f"{key}[{i}]", v) for i, v in enumerate(value)]
+
+
+def _tables(key: str, value: Any) -> list[Mapping[str, Any]]:
+    if isinstance(value, Mapping):
+        value = [value]
+    if not isinstance(value, list) or not all(isinstance(v, Mapping) for v in value):
+        raise ConfigError(f"config key {key!r} must be an array of tables ([[{key}]])")
+    return value
+
+
+def _time_function(key: str, t: Mapping[str, Any]) -> dict[str, Any]:
+    kind = require_choice(f"{key}.time_function", t.get("time_function", "ricker"), TIME_FUNCTIONS)
+    out: dict[str, Any] = {"time_function": kind}
+    if kind == "ricker":
+        out["amplitude"] = require_range(f"{key}.amplitude", t.get("amplitude", -1.0e4))
+        out["f0"] = require_positive(f"{key}.f0", t.get("f0", 20.0))
+        out["t0"] = require_range(
+            f"{key}.t0", t.get("t0", 1.5 / out["f0"]), 0.0, MAX_DURATION
+        )
+    elif kind == "smoothed_step":
+        out["amplitude"] = require_range(f"{key}.amplitude", t.get("amplitude", -1.0e4))
+        out["rise_time"] = require_positive(f"{key}.rise_time", t.get("rise_time", 0.02))
+        out["t0"] = require_range(f"{key}.t0", t.get("t0", 0.0), 0.0, MAX_DURATION)
+    else:
+        times, values = t.get("times"), t.get("values")
+        if not isinstance(times, list) or not isinstance(values, list) or len(times) < 2:
+            raise ConfigError(
+                f"config keys '{key}.times' and '{key}.values' must be lists of >= 2 numbers "
+                f"(a sampled time function), got {times!r} and {values!r}"
+            )
+        if len(times) != len(values):
+            raise ConfigError(
+                f"config key '{key}.values' has {len(values)} entries; '{key}.times' has "
+                f"{len(times)}: they must have the same length"
+            )
+        tt = [require_range(f"{key}.times[{i}]", v) for i, v in enumerate(times)]
+        if np.any(np.diff(tt) <= 0):
+            raise ConfigError(f"config key '{key}.times' = {times!r} must be strictly increasing")
+        out["times"] = tt
+        out["values"] = [require_range(f"{key}.values[{i}]", v) for i, v in enumerate(values)]
+        out["amplitude"] = require_range(f"{key}.amplitude", t.get("amplitude", 1.0))
+    unused = [k for k in ("f0", "rise_time", "times", "values", "t0") if k in t and k not in out]
+    if unused:
+        raise ConfigError(
+            f"config key '{key}.{unused[0]}' is not a parameter of time_function = {kind!r}; "
+            f"its keys are: {', '.join(k for k in out if k != 'time_function')}"
+        )
+    return out
+
+
+def make_time_function(tf: Mapping[str, Any]):
+    """The :mod:`~vtts_jax.soil.loads` time function of a parsed time-function dict."""
+    kind = tf["time_function"]
+    if kind == "ricker":
+        return Ricker(tf["amplitude"], tf["f0"], tf["t0"])
+    if kind == "smoothed_step":
+        return SmoothedStep(tf["amplitude"], tf["rise_time"], tf["t0"])
+    return Sampled(tf["times"], tf["values"], tf["amplitude"])
+
+
+def parse_run(cfg: Mapping[str, Any]) -> dict[str, Any]:
+    """Validate the run tables of ``cfg`` and fill their defaults (plain Python values, SI)."""
+    absorbing = merge_defaults(cfg.get("absorbing", {}), ABSORBING_DEFAULTS, "absorbing")
+    absorbing["enabled"] = _bool("absorbing.enabled", absorbing["enabled"])
+    absorbing["thickness"] = require_positive("absorbing.thickness", absorbing["thickness"])
+    absorbing["power"] = require_range("absorbing.power", absorbing["power"], 0.0, 8.0)
+    absorbing["reflection"] = require_range(
+        "absorbing.reflection", absorbing["reflection"], 0.0, 1.0, lo_open=True, hi_open=True
+    )
+    absorbing["reference_speed"] = require_choice(
+        "absorbing.reference_speed", absorbing["reference_speed"], ("cs", "cp")
+    )
+    absorbing["dashpots"] = _bool("absorbing.dashpots", absorbing["dashpots"])
+
+    time_ = merge_defaults(cfg.get("time", {}), TIME_DEFAULTS, "time")
+    time_["duration"] = require_range(
+        "time.duration", time_["duration"], 0.0, MAX_DURATION, lo_open=True
+    )
+    if time_["dt"] != "auto":
+        if isinstance(time_["dt"], str):
+            raise ConfigError(
+                f"config key 'time.dt' = {time_['dt']!r}: give a number [s] or 'auto'"
+            )
+        time_["dt"] = require_range("time.dt", time_["dt"], 0.0, time_["duration"], lo_open=True)
+    time_["cfl"] = require_range("time.cfl", time_["cfl"], 0.0, 1.0, lo_open=True)
+    time_["chunk_steps"] = require_int_range("time.chunk_steps", time_["chunk_steps"], 1, 100000)
+    time_["dtype"] = require_choice("time.dtype", time_["dtype"], ("float32", "float64"))
+
+    solver = merge_defaults(cfg.get("solver", {}), SOLVER_DEFAULTS, "solver")
+    solver["formulation"] = require_choice(
+        "solver.formulation", solver["formulation"], ("incompatible", "full")
+    )
+    f1 = require_positive("solver.rayleigh_f1_hz", solver["rayleigh_f1_hz"])
+    solver["rayleigh_f1_hz"] = f1
+    solver["rayleigh_f2_hz"] = require_range(
+        "solver.rayleigh_f2_hz", solver["rayleigh_f2_hz"], f1, None, lo_open=True
+    )
+    solver["beta_mode"] = require_choice(
+        "solver.beta_mode", solver["beta_mode"], ("auto", "uniform", "per_element")
+    )
+    solver["stiffness_damping"] = require_choice(
+        "solver.stiffness_damping", solver["stiffness_damping"], ("auto", "all", "none")
+    )
+    solver["stiffness_xi_max"] = require_positive(
+        "solver.stiffness_xi_max", solver["stiffness_xi_max"]
+    )
+    solver["symmetry_x0"] = _bool("solver.symmetry_x0", solver["symmetry_x0"])
+    solver["fixed_bottom"] = _bool("solver.fixed_bottom", solver["fixed_bottom"])
+
+    loads_raw = cfg.get("loads", {})
+    if not isinstance(loads_raw, Mapping):
+        raise ConfigError(
+            "config key 'loads' must be a table with [[loads.point]] / [[loads.moving]]"
+        )
+    check_keys(loads_raw, ("point", "moving"), "loads")
+    points = []
+    for i, t in enumerate(_tables("loads.point", loads_raw.get("point", []))):
+        key = f"loads.point[{i}]"
+        check_keys(t, POINT_LOAD_KEYS, key)
+        if "position" not in t:
+            raise ConfigError(f"config key '{key}.position' is missing: give [x, y, z] in m")
+        p = {"position": _vec3(f"{key}.position", t["position"])}
+        p["component"] = require_choice(f"{key}.component", t.get("component", "z"), "xyz")
+        p.update(_time_function(key, t))
+        points.append(p)
+    moving = []
+    for i, t in enumerate(_tables("loads.moving", loads_raw.get("moving", []))):
+        key = f"loads.moving[{i}]"
+        check_keys(t, MOVING_LOAD_KEYS, key)
+        m: dict[str, Any] = {}
+        for k in ("x0", "y", "z"):
+            if k not in t:
+                raise ConfigError(f"config key '{key}.{k}' is missing (a number in m)")
+            m[k] = require_range(f"{key}.{k}", t[k])
+        if ("speed" in t) == ("speed_kmh" in t):
+            raise ConfigError(f"give exactly one of '{key}.speed' [m/s] or '{key}.speed_kmh'")
+        if "speed" in t:
+            m["speed"] = require_range(f"{key}.speed", t["speed"], -500.0, 500.0)
+        else:
+            m["speed"] = require_range(f"{key}.speed_kmh", t["speed_kmh"], -1800.0, 1800.0) / 3.6
+        m["component"] = require_choice(f"{key}.component", t.get("component", "z"), "xyz")
+        m.update(_time_function(key, t))
+        moving.append(m)
+
+    receivers = _parse_receivers(cfg.get("receivers", []))
+
+    output = merge_defaults(cfg.get("output", {}), OUTPUT_DEFAULTS, "output")
+    output["snapshots"] = _bool("output.snapshots", output["snapshots"])
+    output["snapshot_interval"] = require_int_range(
+        "output.snapshot_interval", output["snapshot_interval"], 1, 100000
+    )
+    output["figure"] = _bool("output.figure", output["figure"])
+    return {
+        "absorbing": absorbing,
+        "time": time_,
+        "solver": solver,
+        "loads": {"point": points, "moving": moving},
+        "receivers": receivers,
+        "output": output,
+    }
+
+
+def _parse_receivers(raw: Any) -> list[dict[str, Any]]:
+    out: list[dict[str, Any]] = []
+    if isinstance(raw, Mapping):  # a line spec
+        check_keys(raw, RECEIVER_LINE_KEYS, "receivers")
+        if "start" in raw or "stop" in raw or "n" in raw:
+            for k in ("start", "stop", "n"):
+                if k not in raw:
+                    raise ConfigError(
+                        f"config key 'receivers.{k}' is missing: a receiver line needs start, "
+                        "stop ([x, y, z] in m) and n"
+                    )
+            a = _vec3("receivers.start", raw["start"])
+            b = _vec3("receivers.stop", raw["stop"])
+            n = require_int_range("receivers.n", raw["n"], 1, 100000)
+            prefix = raw.get("prefix", "r")
+            if not isinstance(prefix, str):
+                raise ConfigError(f"config key 'receivers.prefix' must be a string, got {prefix!r}")
+            for k, p in enumerate(np.linspace(a, b, n)):
+                out.append({"name": f"{prefix}{k}", "x": p[0], "y": p[1], "z": p[2],
+                            "key": f"receivers (line point {k})"})
+        for k, p in enumerate(raw.get("points", [])):
+            v = _vec3(f"receivers.points[{k}]", p)
+            out.append({"name": f"p{k}", "x": v[0], "y": v[1], "z": v[2],
+                        "key": f"receivers.points[{k}]"})
+    else:
+        for i, t in enumerate(_tables("receivers", raw) if raw else []):
+            key = f"receivers[{i}]"
+            check_keys(t, RECEIVER_KEYS, key)
+            r = {"name": str(t.get("name", f"r{i}"))}
+            for k in ("x", "y", "z"):
+                if k not in t:
+                    raise ConfigError(f"config key '{key}.{k}' is missing (a number in m)")
+                r[k] = require_range(f"{key}.{k}", t[k])
+            r["key"] = f"{key} ({r['name']!r})"
+            out.append(r)
+    names = [r["name"] for r in out]
+    if len(set(names)) != len(names):
+        raise ConfigError(f"config key 'receivers': receiver names must be unique, got {names}")
+    return out
+
+
+def absorbing_spec(run: Mapping[str, Any]) -> AbsorbingSpec:
+    a = run["absorbing"]
+    return AbsorbingSpec(
+        enabled=a["enabled"], thickness=a["thickness"], power=a["power"],
+        reflection=a["reflection"], reference_speed=a["reference_speed"], dashpots=a["dashpots"],
+    )
+
+
+def build_loads(mesh: ExtrudedMesh, run: Mapping[str, Any]) -> list:
+    """The loads of a parsed run on ``mesh``; a point outside the model is a ConfigError."""
+    loads = []
+    for i, p in enumerate(run["loads"]["point"]):
+        loads.append(
+            PointLoad(mesh, p["position"], p["component"], make_time_function(p),
+                      key=f"loads.point[{i}].position")
+        )
+    for i, m in enumerate(run["loads"]["moving"]):
+        loads.append(
+            MovingLoad(mesh, m["x0"], m["y"], m["z"], m["speed"], m["component"],
+                       make_time_function(m), key=f"loads.moving[{i}] (y, z)")
+        )
+    return loads
+
+
+def receiver_points(run: Mapping[str, Any]) -> tuple[np.ndarray, list[str], list[str]]:
+    """(P, 3) points [m], their names and their config keys."""
+    recs = run["receivers"]
+    pts = np.array([[r["x"], r["y"], r["z"]] for r in recs], dtype=float).reshape(-1, 3)
+    return pts, [r["name"] for r in recs], [r["key"] for r in recs]
+
+
+def resolved_run(run: Mapping[str, Any]) -> dict[str, Any]:
+    """The run tables with every default filled, for config.resolved.json."""
+    out = copy.deepcopy(dict(run))
+    out["receivers"] = [{k: r[k] for k in RECEIVER_KEYS} for r in run["receivers"]]
+    return out
