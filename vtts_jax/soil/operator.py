@@ -125,18 +125,131 @@ def _internal_force_naive(mesh: ExtrudedMesh, dtype) -> Callable:
     return f
 
 
-LAYOUTS = ("naive",)
+def quad_groups(mesh: ExtrudedMesh, min_group: int = 16):
+    """Partition of the section quads into groups that share one element matrix.
+
+    Quads with the same shape (up to translation) and the same material id have identical
+    ``Ke`` when it comes from :func:`section_stiffness` with per-material Lame parameters.
+    Returns (order (nq,) quad indices, groups [(start, stop, representative quad)] over
+    ``order`` for groups of at least ``min_group`` quads, misc_start: ``order[misc_start:]``
+    are the remaining quads, handled one matrix per quad).
+    """
+    _, shape_id = hex8.unique_shapes(mesh)
+    mat = np.asarray(mesh.section_material, dtype=np.int64)
+    key = shape_id.astype(np.int64) * (int(mat.max()) + 1) + mat
+    _, inv, counts = np.unique(key, return_inverse=True, return_counts=True)
+    inv = inv.reshape(-1)
+    order: list[int] = []
+    groups = []
+    for g in np.flatnonzero(counts >= min_group):
+        qs = np.flatnonzero(inv == g)
+        groups.append((len(order), len(order) + qs.size, int(qs[0])))
+        order.extend(qs.tolist())
+    misc_start = len(order)
+    order.extend(np.flatnonzero(counts[inv] < min_group).tolist())
+    return np.asarray(order, dtype=np.int64), groups, misc_start
+
+
+def _node_incidence(quads: np.ndarray, n2: int) -> np.ndarray:
+    """(n2, max_inc) rows ``k * nq + p`` of (quad p, local node k) touching each section node.
+
+    Padded with ``4 * nq`` (an appended zero row), so the section scatter-add becomes a gather.
+    """
+    nq = quads.shape[0]
+    rows = (np.arange(4)[None, :] * nq + np.arange(nq)[:, None]).ravel()
+    nodes = quads.ravel()
+    srt = np.argsort(nodes, kind="stable")
+    counts = np.bincount(nodes, minlength=n2)
+    if np.any(counts == 0):
+        raise ValueError("section node not used by any quad")
+    inc = np.full((n2, int(counts.max())), 4 * nq, dtype=np.int64)
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    slot = np.arange(nodes.size) - np.repeat(starts, counts)
+    inc[nodes[srt], slot] = rows[srt]
+    return inc
+
+
+def _stencil_blocks(ke: jax.Array):
+    """Split Ke (n, 24, 24) into the x-stencil blocks, rows/cols ordered (component, node).
+
+    Returns W (n, 36, 12) = [A + C; B; B^T] and A, C (n, 12, 12), where A couples the lower
+    face to itself, C the upper face to itself and B the lower-face rows to upper-face columns.
+    """
+    n = ke.shape[0]
+    k = ke.reshape(n, 2, 4, 3, 2, 4, 3)  # f, k, c, f', k', c'
+    k = jnp.transpose(k, (0, 1, 3, 2, 4, 6, 5)).reshape(n, 2, 12, 2, 12)
+    a, b, bt, c = k[:, 0, :, 0], k[:, 0, :, 1], k[:, 1, :, 0], k[:, 1, :, 1]
+    return jnp.concatenate([a + c, b, bt], axis=1), a, c
+
+
+def _internal_force_stencil(mesh: ExtrudedMesh, dtype, min_group: int | None) -> Callable:
+    """x-stencil form: per section quad, ``f_i = (A + C) u_i + B u_{i+1} + B^T u_{i-1}``.
+
+    Uses that all x-slabs of a quad share Ke: one (36 x 12) product per quad and node plane
+    (25% fewer flops than 24 x 24 per element, half the gathered data), then a shift-add
+    along x and a gather over the node incidence table instead of a scatter. With
+    ``min_group`` set, quads sharing (shape, material) are multiplied as one large GEMM.
+    """
+    n2, nq = mesh.n_section_nodes, mesh.n_section_quads
+    if min_group is None:
+        order, groups, misc_start = np.arange(nq), [], 0
+    else:
+        order, groups, misc_start = quad_groups(mesh, min_group)
+    quads_p = np.asarray(mesh.section_quads)[order]  # (nq, 4) in group order
+    inc = jnp.asarray(_node_incidence(quads_p, n2), jnp.int32)
+    gather_idx = jnp.asarray(quads_p.T, jnp.int32)  # (4, nq)
+    order_j = jnp.asarray(order, jnp.int32)
+    reps = jnp.asarray([g[2] for g in groups], jnp.int32)
+    misc = order_j[misc_start:]
+
+    def f(u, ke):
+        u = u.astype(dtype)
+        ke = ke.astype(dtype)
+        nxn = u.shape[-1]
+        x = u[:, gather_idx, :].reshape(12, nq, nxn)  # rows (c, k), quads in group order
+        parts = []
+        if groups:
+            w_rep, _, _ = _stencil_blocks(ke[reps])
+            for gi, (s, e, _) in enumerate(groups):
+                yg = w_rep[gi] @ x[:, s:e, :].reshape(12, -1)
+                parts.append(yg.reshape(36, e - s, nxn))
+        if misc_start < nq:
+            w_m, _, _ = _stencil_blocks(ke[misc])
+            parts.append(jnp.einsum("qab,bqi->aqi", w_m, x[:, misc_start:, :]))
+        y = parts[0] if len(parts) == 1 else jnp.concatenate(parts, axis=1)  # (36, nq, nxn)
+        _, a_all, c_all = _stencil_blocks(ke[order_j])
+        e0 = jnp.einsum("qab,bq->aq", c_all, x[:, :, 0])  # the missing slab -1 at plane 0
+        e1 = jnp.einsum("qab,bq->aq", a_all, x[:, :, -1])  # the missing slab nx at plane nx
+        zero = jnp.zeros((12, nq, 1), dtype)
+        t = (
+            y[:12]
+            + jnp.concatenate([y[12:24, :, 1:], zero], axis=2)
+            + jnp.concatenate([zero, y[24:, :, :-1]], axis=2)
+        )
+        t = t.at[:, :, 0].add(-e0).at[:, :, -1].add(-e1)
+        t = jnp.concatenate([t.reshape(3, 4 * nq, nxn), jnp.zeros((3, 1, nxn), dtype)], axis=1)
+        return jnp.sum(t[:, inc, :], axis=2)
+
+    return f
+
+
+LAYOUTS = ("naive", "stencil", "grouped")
 
 
 def make_internal_force(
-    mesh: ExtrudedMesh, dtype=jnp.float32, layout: str = "naive"
+    mesh: ExtrudedMesh, dtype=jnp.float32, layout: str = "grouped", min_group: int = 16
 ) -> Callable[[jax.Array, jax.Array], jax.Array]:
     """The matrix-free internal force ``f(u, Ke) = K u``.
 
     Args:
         mesh: the extruded mesh.
         dtype: compute dtype (float32 default; float64 needs ``jax.enable_x64``).
-        layout: implementation; all give the same K u to rounding.
+        layout: "naive" (element columns, batched matmul, segment-sum scatter), "stencil"
+            (x-stencil per quad, gather over node incidence, any per-quad Ke) or "grouped"
+            (as "stencil", with one GEMM per group of >= ``min_group`` quads of equal shape
+            and material id; it uses the group's first Ke for all its quads, so Ke must depend
+            on a quad only through its shape and material, as with per-material properties).
+        min_group: smallest group multiplied as one GEMM ("grouped" only).
 
     Returns:
         ``f(u, Ke)``: u (3, n2, nx+1) [m] in the canonical layout, Ke (nq, 24, 24) [N/m] from
@@ -145,7 +258,9 @@ def make_internal_force(
     """
     if layout not in LAYOUTS:
         raise ValueError(f"layout must be one of {LAYOUTS}, got {layout!r}")
-    return _internal_force_naive(mesh, dtype)
+    if layout == "naive":
+        return _internal_force_naive(mesh, dtype)
+    return _internal_force_stencil(mesh, dtype, min_group if layout == "grouped" else None)
 
 
 # --------------------------------------------------------------------------------------------
