@@ -51,6 +51,11 @@ def test_psd_formula_and_units():
         got = jax.jit(lambda c: aar_psd(om[:, None], c))(jnp.arange(1, 7))
         assert got.shape == (5, 6)
         np.testing.assert_allclose(np.asarray(got[:, 5]), np.asarray(aar_psd(om, 6)), rtol=1e-13)
+    # a traced class outside 1..6 cannot raise: it gives NaN rather than wrapping to class 6
+    bad = jax.jit(lambda c: aar_psd(1.0, c))(jnp.array([0, 7, -1]))
+    assert bool(jnp.all(jnp.isnan(bad)))
+    zbad = gen(jax.random.PRNGKey(0), 0.1 * np.arange(1000), 0)
+    assert bool(jnp.all(jnp.isnan(zbad)))
 
 
 @pytest.mark.parametrize("band", [(0.5, 50.0), (1.0, 50.0), (0.3, 300.0), (2.0, 2.5)])

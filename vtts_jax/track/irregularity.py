@@ -79,11 +79,17 @@ def _float_dtype(*xs: Any) -> jnp.dtype:
 
 
 def _class_params(track_class: Any, dtype: Any) -> tuple[jax.Array, jax.Array]:
-    """Av [m^2*rad/m] and Omega_c [rad/m] for a (possibly traced) class index 1..6."""
+    """Av [m^2*rad/m] and Omega_c [rad/m] for a (possibly traced) class index 1..6.
+
+    A class outside 1..6 gives NaN (a traced value cannot raise; indexing alone would wrap class 0
+    to class 6 and clamp 7 to 6 without a trace). Check configs with :func:`validate`.
+    """
     i = jnp.asarray(track_class, dtype=jnp.int32) - 1
-    av = jnp.asarray(AAR_AV_CM2_RAD_PER_M * CM2_TO_M2, dtype=dtype)[i]
-    oc = jnp.asarray(AAR_OMEGA_C_RAD_PER_M, dtype=dtype)[i]
-    return av, oc
+    ok = (i >= 0) & (i < N_CLASSES)
+    ic = jnp.clip(i, 0, N_CLASSES - 1)
+    av = jnp.asarray(AAR_AV_CM2_RAD_PER_M * CM2_TO_M2, dtype=dtype)[ic]
+    oc = jnp.asarray(AAR_OMEGA_C_RAD_PER_M, dtype=dtype)[ic]
+    return jnp.where(ok, av, jnp.nan), oc
 
 
 def aar_psd(omega: Any, track_class: Any, k: Any = AAR_K_DEFAULT) -> jax.Array:
@@ -154,8 +160,9 @@ def band_rms(
 
 def _safe_sqrt(v: jax.Array) -> jax.Array:
     # sqrt has an infinite derivative at 0; bins outside the band have v == 0 exactly.
+    # (0 * v keeps a NaN from an invalid class visible)
     pos = v > 0
-    return jnp.where(pos, jnp.sqrt(jnp.where(pos, v, 1.0)), 0.0)
+    return jnp.where(pos, jnp.sqrt(jnp.where(pos, v, 1.0)), 0.0 * v)
 
 
 def generate_profile(
