@@ -385,3 +385,4 @@ def test_validation_accepts_good_input():
     validate(p, x, [1, 2, 3, 4, 5, 6])
     validate(p, x, jnp.arange(1, 7))
     validate(IrregularityParams(wavelength_min=0.1), x)  # exactly 2 dx is allowed
+    validate(p, jnp.asarray(x, jnp.float32), 6)  # float32 rounding of the nodes is not an error

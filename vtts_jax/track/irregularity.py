@@ -345,12 +345,17 @@ def validate(
         for c in classes:
             _as_int_class(class_key, c)
     if x is not None:
-        xa = np.asarray(x, dtype=np.float64)
+        x_in = np.asarray(x)
+        xa = x_in.astype(np.float64)
         if xa.ndim != 1 or xa.size < 4:
             raise ConfigError(f"irregularity grid x must be 1D with >= 4 points, got {xa.shape}")
-        steps = np.diff(xa)
-        dx = float(steps.mean())
-        if not dx > 0 or np.max(np.abs(steps - dx)) > 1e-4 * dx:
+        dx = float(xa[-1] - xa[0]) / (xa.size - 1)
+        # the generator and profile_at use only x[0], x[-1] and len(x): what matters is how far
+        # the nodes are from that ideal line (float32 rounding of the positions is fine)
+        eps = np.finfo(x_in.dtype).eps if np.issubdtype(x_in.dtype, np.floating) else 0.0
+        off = np.abs(xa - (xa[0] + dx * np.arange(xa.size)))
+        if not dx > 0 or off.max() > 1e-3 * dx + 8 * eps * np.abs(xa).max():
+            steps = np.diff(xa)
             raise ConfigError(
                 "irregularity grid x must be uniformly spaced and increasing "
                 f"(steps range {steps.min():g}..{steps.max():g} m)"
