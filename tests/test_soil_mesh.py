@@ -489,3 +489,15 @@ def test_layer_areas_and_staircase_convergence():
         wrong.append({r["depth"]: r for r in report.interfaces}[10.0]["misassigned_area"])
     assert wrong[0] > wrong[1] > wrong[2] > 0
     assert wrong[0] / wrong[2] > 3.0  # about first order in h
+
+
+def test_tunnel_depth_sweep_quality():
+    # every depth from 0.3 m of cover to 0.5 m above the bottom absorbing layer meshes with good
+    # quads; interfaces near the tunnel are snapped where that keeps the spacing, else staircased
+    for depth in np.arange(3.3, 10.0, 0.2):
+        mesh, table, report = build(small_tunnel_cfg(tunnel={"centre_depth": float(depth)}))
+        assert report.quality["min_scaled_jacobian"] > 0.5, depth
+        for it in report.interfaces:
+            assert it["misassigned_area"] < 1.5, (depth, it)
+        tr = mesh.section_nodes[mesh.node_sets["track"]]
+        np.testing.assert_allclose(tr[:, 1], -depth - 1.9, atol=1e-9)

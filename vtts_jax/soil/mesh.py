@@ -277,47 +277,86 @@ def _tunnel_section(spec: GeometrySpec, ys: np.ndarray, zs: np.ndarray, names: l
     s = np.concatenate([[0.0], np.cumsum(seg)[:-1]])
     theta_u = -np.pi / 2 + 2 * np.pi * s / seg.sum()
 
-    # anchors: (perimeter index, circle angle)
-    anchors: dict[int, float] = {0: -np.pi / 2}
+    # anchors: (perimeter index, circle angle). The track points are required; an interface
+    # anchor is kept only where it does not crush or stretch the angular spacing.
+    fixed: dict[int, float] = {0: -np.pi / 2}
     top_mid = np.flatnonzero((np.abs(perim[:, 0] - yc) < _TOL) & (np.abs(perim[:, 1] - bz1) < _TOL))
-    anchors[int(top_mid[0])] = np.pi / 2
-    interface_anchor: list[float] = []
+    fixed[int(top_mid[0])] = np.pi / 2
+    step_u = 2 * np.pi / n
+
+    def compatible(anchors: dict[int, float]) -> bool:
+        ks = sorted(anchors)
+        ang = [anchors[k] for k in ks] + [3 * np.pi / 2]
+        ks = ks + [n]
+        rate = np.diff(ang) / np.diff(ks) / step_u
+        return bool(np.all(rate > 0.3) and np.all(rate < 3.0))
+
+    centre = np.array([yc, zc])
+
+    def angles(anchors: dict[int, float]) -> np.ndarray:
+        ks = np.array(sorted(anchors))
+        angs = np.array([anchors[k] for k in ks])
+        return np.interp(theta_u, np.append(theta_u[ks], 3 * np.pi / 2),
+                         np.append(angs, 3 * np.pi / 2))
+
+    def ring_quality(anchors: dict[int, float]) -> float:
+        """Min corner scaled Jacobian of the soil-ring cells the anchors give."""
+        th = angles(anchors)
+        outer_ = centre + ro * np.stack([np.cos(th), np.sin(th)], axis=1)
+        nr = max(1, math.ceil(np.max(np.linalg.norm(perim - outer_, axis=1)) / h - 1e-9))
+        sr_ = np.linspace(0.0, 1.0, nr + 1)[:, None, None]
+        pts = (1 - sr_) * outer_[None] + sr_ * perim[None]
+        # counter-clockwise: outward first, then along the circle
+        quad = np.stack([pts[:-1], pts[1:], np.roll(pts[1:], -1, 1), np.roll(pts[:-1], -1, 1)],
+                        axis=2).reshape(-1, 4, 2)
+        e1 = np.roll(quad, -1, axis=1) - quad
+        e2 = np.roll(quad, 1, axis=1) - quad
+        cr = e1[..., 0] * e2[..., 1] - e1[..., 1] * e2[..., 0]
+        return float(np.min(cr / (np.linalg.norm(e1, axis=2) * np.linalg.norm(e2, axis=2))))
+
+    # 1. the track points (required): the nearest boundary nodes that keep the spacing
+    a_t = math.asin(tn["base_top_below_centre"] / ri)
+    track: dict[int, float] = {}
+    track_k = []
+    for ang in ((-a_t, np.pi + a_t) if has_base else ()):
+        base = {**fixed, **track}
+        order = [int(j) for j in np.argsort(np.abs(theta_u - ang))]
+        pick = next((k for k in order if k not in base and compatible({**base, k: ang})), None)
+        if pick is None:
+            raise ConfigError(
+                "the tunnel O-grid cannot place the track level on its nodes with config key "
+                f"'mesh.element_size' = {spec.mesh['element_size']!r}; use a smaller element size"
+            )
+        track[pick] = ang
+        track_k.append(pick)
+    anchors = {**fixed, **track}
+    # 2. layer interfaces crossing the outer circle, a left/right pair at a time, kept where the
+    #    spacing and the ring cells stay good (else that interface is a staircase)
+    q_ref = min(0.5, ring_quality(anchors))
     for _, bottom, _ in spec.layers[:-1]:
         zi = -bottom
         dz = zi - zc
         if abs(dz) >= 0.95 * ro:
             continue
         a = math.asin(dz / ro)
+        pair = {}
         for side_y, ang in ((by1, a), (by0, np.pi - a)):
             k = np.flatnonzero((np.abs(perim[:, 0] - side_y) < _TOL)
                                & (np.abs(perim[:, 1] - zi) < _TOL))
             if k.size and int(k[0]) not in anchors:
-                anchors[int(k[0])] = ang
-                interface_anchor.append(zi)
-    a_t = math.asin(tn["base_top_below_centre"] / ri)
-    track_angles = (-a_t, np.pi + a_t) if has_base else ()
-    track_k = []
-    for ang in track_angles:
-        order = np.argsort(np.abs(theta_u - ang))
-        k = next(int(j) for j in order if int(j) not in anchors)
-        anchors[k] = ang
-        track_k.append(k)
-    ks = np.array(sorted(anchors))
-    angs = np.array([anchors[k] for k in ks])
-    if np.any(np.diff(angs) <= 0):
-        raise ConfigError(
-            "the tunnel O-grid could not place its anchors in order (track level and layer "
-            "interfaces too close together for config key 'mesh.element_size' = "
-            f"{spec.mesh['element_size']!r}); use a smaller element size"
-        )
-    theta = np.interp(theta_u, np.append(theta_u[ks], 3 * np.pi / 2),
-                      np.append(angs, 3 * np.pi / 2))
+                pair[int(k[0])] = ang
+        trial = {**anchors, **pair}
+        if pair and compatible(trial) and ring_quality(trial) >= q_ref:
+            anchors = trial
+            notes.append(f"layer interface at depth {-zi:g} m meets the tunnel: rays snapped "
+                         "to it")
+        elif pair:
+            notes.append(f"layer interface at depth {-zi:g} m meets the tunnel: snapping it "
+                         "would distort the O-grid, staircase instead")
+    theta = angles(anchors)
     if np.any(np.diff(theta) <= 0):
         raise ConfigError("internal: non-monotone O-grid angles")
-    for zi in sorted(set(interface_anchor)):
-        notes.append(f"layer interface at depth {-zi:g} m meets the tunnel: rays snapped to it")
 
-    centre = np.array([yc, zc])
     unit = np.stack([np.cos(theta), np.sin(theta)], axis=1)
     outer = centre + ro * unit
     # soil ring between the outer circle and the block boundary
