@@ -501,3 +501,24 @@ def test_tunnel_depth_sweep_quality():
             assert it["misassigned_area"] < 1.5, (depth, it)
         tr = mesh.section_nodes[mesh.node_sets["track"]]
         np.testing.assert_allclose(tr[:, 1], -depth - 1.9, atol=1e-9)
+
+
+@pytest.mark.parametrize("d", [0.0, 0.6, 1.2, 1.9, 2.2])
+def test_base_for_any_track_level(d):
+    # from a half-filled invert (d = 0) to a thin base: good quads, exact segment area (up to
+    # the polygonal arc), a flat track across the whole chord
+    mesh, table, report = build(small_tunnel_cfg(tunnel={"base_top_below_centre": d}))
+    ri, zc = 2.7, -6.5
+    base = mesh.section_material == table.index("base")
+    sj = quad_scaled_jacobians(mesh.section_nodes, mesh.section_quads[base])
+    # the segment's corner angle acos(d / ri) bounds the corner cell: sin of it at best
+    assert sj.min() > min(0.5, 0.8 * math.sin(math.acos(d / ri)))
+    p = mesh.section_nodes[mesh.section_quads[base]]
+    area = 0.5 * np.sum(p[:, :, 0] * np.roll(p[:, :, 1], -1, 1)
+                        - np.roll(p[:, :, 0], -1, 1) * p[:, :, 1], axis=1)
+    assert np.all(area > 0)
+    segment = ri**2 * math.acos(d / ri) - d * math.sqrt(ri**2 - d**2)
+    assert area.sum() == pytest.approx(segment, rel=0.02)
+    tr = mesh.section_nodes[mesh.node_sets["track"]]
+    np.testing.assert_allclose(tr[:, 1], zc - d, atol=1e-9)
+    assert np.ptp(tr[:, 0]) == pytest.approx(2 * math.sqrt(ri**2 - d**2))

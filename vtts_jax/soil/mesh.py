@@ -407,29 +407,120 @@ def _tunnel_section(spec: GeometrySpec, ys: np.ndarray, zs: np.ndarray, names: l
             f"the concrete base: {m} lining element(s) along it, at least 4 needed"
         )
     arc = inner[arc_k]
-    chord = np.column_stack([arc[:, 0], np.full(m + 1, z_track)])
-    chord[1] = 0.5 * (arc[0] + chord[2])
-    chord[m - 1] = 0.5 * (chord[m - 2] + arc[m])
-    chord[1, 1] = chord[m - 1, 1] = z_track
-    mid = 0.5 * (chord + arc)
-    g_a = (arc[0] + chord[2] + arc[2]) / 3.0
-    g_b = (arc[m] + chord[m - 2] + arc[m - 2]) / 3.0
-    # local node numbering of the base part: chord 0..m, mid m+1..2m+1, arc 2m+2..3m+2, gA, gB
-    c_, d_, a_ = 0, m + 1, 2 * (m + 1)
-    ga, gb = 3 * (m + 1), 3 * (m + 1) + 1
-    base_nodes = np.vstack([chord, mid, arc, g_a, g_b])
-    bq = [
-        (c_ + 0, c_ + 1, ga, a_ + 1), (c_ + 1, c_ + 2, d_ + 2, ga), (ga, d_ + 2, a_ + 2, a_ + 1),
-        (c_ + m - 1, c_ + m, a_ + m - 1, gb), (c_ + m - 2, c_ + m - 1, gb, d_ + m - 2),
-        (d_ + m - 2, gb, a_ + m - 1, a_ + m - 2),
-    ]
-    for j in range(2, m - 2):
-        bq.append((c_ + j, c_ + j + 1, d_ + j + 1, d_ + j))
-        bq.append((d_ + j, d_ + j + 1, a_ + j + 1, a_ + j))
-    q_base = np.array(bq, dtype=int)
+    base_nodes, q_base = _base_section(arc, z_track)
     mat_base = np.full(len(q_base), names.index(tn["base_material"]))
     parts.append((base_nodes, q_base, mat_base))
     return parts, info
+
+
+# --------------------------------------------------------------------------------------------
+# the concrete base: a quad mesh of a circular segment (a two-cornered lens)
+def _tfi(bottom: np.ndarray, right: np.ndarray, top: np.ndarray, left: np.ndarray) -> np.ndarray:
+    """Transfinite (Coons) interpolation of a four-sided patch -> nodes (n2+1, n1+1, 2).
+
+    ``bottom`` P00->P10 and ``top`` P01->P11 have n1+1 points, ``left`` P00->P01 and ``right``
+    P10->P11 have n2+1; the boundary nodes are kept exactly.
+    """
+    n1, n2 = len(bottom) - 1, len(left) - 1
+    u = np.linspace(0.0, 1.0, n1 + 1)[None, :, None]
+    v = np.linspace(0.0, 1.0, n2 + 1)[:, None, None]
+    p00, p10, p01, p11 = bottom[0], bottom[-1], top[0], top[-1]
+    x = ((1 - v) * bottom[None] + v * top[None] + (1 - u) * left[:, None] + u * right[:, None]
+         - ((1 - u) * (1 - v) * p00 + u * (1 - v) * p10 + (1 - u) * v * p01 + u * v * p11))
+    x[0], x[-1], x[:, 0], x[:, -1] = bottom, top, left, right
+    return x
+
+
+def _grid_cells(x: np.ndarray) -> np.ndarray:
+    """The quads of a TFI node grid (n2+1, n1+1, 2) as coordinates (n1 n2, 4, 2)."""
+    return np.stack([x[:-1, :-1], x[:-1, 1:], x[1:, 1:], x[1:, :-1]], axis=2).reshape(-1, 4, 2)
+
+
+def _lerp(p: np.ndarray, q: np.ndarray, n: int) -> np.ndarray:
+    return p + np.linspace(0.0, 1.0, n + 1)[:, None] * (q - p)
+
+
+def _base_end(arc_end: np.ndarray, c1: np.ndarray, a: int, b: int, c: int) -> list[np.ndarray]:
+    """The curved triangle (corner A = arc_end[0], C1 on the chord, D1 = arc_end[-1]) as three
+    TFI patches around an interior node G of valence 3.
+
+    Side counts: chord A-C1 a + c, strip side C1-D1 a + b (the strip's rows), arc A-D1 b + c
+    (= len(arc_end) - 1); the patches are a x b (at A), b x c (at C1) and c x a (at D1).
+    """
+    corner, d1 = arc_end[0], arc_end[-1]
+    chord = _lerp(corner, c1, a + c)
+    side = _lerp(c1, d1, a + b)
+    s_c, s_s, s_a = chord[a], side[b], arc_end[b]
+    g = 0.5 * (corner + c1 + d1) / 3.0 + 0.5 * (s_c + s_s + s_a) / 3.0
+    g_c, g_a, g_s = _lerp(s_c, g, b), _lerp(s_a, g, a), _lerp(s_s, g, c)
+    return [
+        _tfi(chord[: a + 1], g_c, g_a, arc_end[: b + 1]),  # at the corner A
+        _tfi(side[: b + 1], g_s, g_c, chord[a:][::-1]),  # at C1
+        _tfi(arc_end[b:][::-1], g_a, g_s, side[b:][::-1]),  # at D1
+    ]
+
+
+def _scaled_jacobian(cells: np.ndarray) -> np.ndarray:
+    e1 = np.roll(cells, -1, axis=1) - cells
+    e2 = np.roll(cells, 1, axis=1) - cells
+    cr = e1[..., 0] * e2[..., 1] - e1[..., 1] * e2[..., 0]
+    sj = cr / (np.linalg.norm(e1, axis=2) * np.linalg.norm(e2, axis=2))
+    # orientation is fixed later: judge the shape only
+    return np.where(np.sum(cr, axis=1, keepdims=True) < 0, -sj, sj)
+
+
+def _base_section(arc: np.ndarray, z_track: float) -> tuple[np.ndarray, np.ndarray]:
+    """Quad mesh of the segment between the arc nodes ``arc`` (A .. B, increasing angle) and the
+    chord z = z_track: a middle strip of ``rows`` rows (TFI between chord and arc) closed at both
+    ends by :func:`_base_end`. A quad mesh of a disc obeys
+    sum_interior (4 - valence) + sum_boundary (2 - cells) = 4; the lens has two corners (A, B)
+    of one cell each, so it needs two more irregular vertices: the two valence-3 nodes G, which
+    keeps every boundary cell to one arc or chord edge (no near-180 degree cells on the arc).
+
+    The row count (about the centre thickness over the arc spacing), the split of the end
+    triangles and the position of C1 on the chord are chosen for the best worst cell.
+    """
+    m = len(arc) - 1
+    thick = z_track - arc[:, 1].min()
+    spacing = float(np.mean(np.linalg.norm(np.diff(arc, axis=0), axis=1)))
+    rows0 = max(2, round(thick / spacing))
+    best = None
+    # search the small space of row counts, end-triangle splits and C1 positions for the best
+    # worst cell (a few hundred tiny candidates, geometry only)
+    for rows in sorted({max(2, rows0 - 1), rows0, rows0 + 1}):
+        for a in range(1, rows):
+            b = rows - a
+            for c in (1, 2):
+                n_t = b + c
+                n_mid = m - 2 * n_t
+                if n_mid < 0:
+                    continue
+                span_a = np.linalg.norm(arc[n_t] - arc[0])
+                span_b = np.linalg.norm(arc[m - n_t] - arc[m])
+                alphas = [None] if n_mid == 0 else list(np.linspace(0.3, 1.3, 11))
+                for alpha in alphas:
+                    if alpha is None:  # the two ends meet on the column under D1 = D2
+                        c1 = c2 = np.array([arc[n_t, 0], z_track])
+                    else:
+                        c1 = np.array([arc[0, 0] + alpha * span_a, z_track])
+                        c2 = np.array([arc[m, 0] - alpha * span_b, z_track])
+                        if c2[0] - c1[0] <= 0.2 * spacing:
+                            continue
+                    grids = (_base_end(arc[: n_t + 1], c1, a, b, c)
+                             + _base_end(arc[m - n_t:][::-1], c2, a, b, c))
+                    if n_mid > 0:
+                        grids.append(_tfi(arc[n_t: m - n_t + 1], _lerp(arc[m - n_t], c2, rows),
+                                          _lerp(c1, c2, n_mid), _lerp(arc[n_t], c1, rows)))
+                    cells = np.concatenate([_grid_cells(x) for x in grids])
+                    q = float(_scaled_jacobian(cells).min())
+                    if best is None or q > best[0] + 1e-12:
+                        best = (q, cells)
+    if best is None:
+        raise ConfigError("the concrete base has too few lining nodes along it (at least 4 "
+                          "elements); use a smaller 'mesh.element_size'")
+    cells = best[1]
+    nodes = cells.reshape(-1, 2)
+    return nodes, np.arange(len(nodes)).reshape(-1, 4)
 
 
 # --------------------------------------------------------------------------------------------
