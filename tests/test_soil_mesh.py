@@ -517,8 +517,16 @@ def test_base_for_any_track_level(d):
     area = 0.5 * np.sum(p[:, :, 0] * np.roll(p[:, :, 1], -1, 1)
                         - np.roll(p[:, :, 0], -1, 1) * p[:, :, 1], axis=1)
     assert np.all(area > 0)
+    # exactly the polygon of its arc nodes (on the lining's inner circle) closed by the chord
+    ids = np.unique(mesh.section_quads[base])
+    q = mesh.section_nodes[ids]
+    on_arc = q[np.abs(np.hypot(q[:, 0], q[:, 1] - zc) - ri) < 1e-9]
+    poly = on_arc[np.argsort(np.arctan2(on_arc[:, 1] - zc, on_arc[:, 0]))]
+    poly_area = 0.5 * abs(np.sum(poly[:, 0] * np.roll(poly[:, 1], -1)
+                                 - np.roll(poly[:, 0], -1) * poly[:, 1]))
+    assert area.sum() == pytest.approx(poly_area, rel=1e-12)
     segment = ri**2 * math.acos(d / ri) - d * math.sqrt(ri**2 - d**2)
-    assert area.sum() == pytest.approx(segment, rel=0.02)
+    assert area.sum() == pytest.approx(segment, rel=0.05)
     tr = mesh.section_nodes[mesh.node_sets["track"]]
     np.testing.assert_allclose(tr[:, 1], zc - d, atol=1e-9)
     assert np.ptp(tr[:, 0]) == pytest.approx(2 * math.sqrt(ri**2 - d**2))
