@@ -545,3 +545,150 @@ def relative_l2_error(u: Any, u_ref: Any) -> float:
     """||u - u_ref||_2 / ||u_ref||_2 over a whole record (same time samples)."""
     u, u_ref = np.asarray(u, dtype=float), np.asarray(u_ref, dtype=float)
     return float(np.linalg.norm(u - u_ref) / np.linalg.norm(u_ref))
+
+
+# ------------------------------------------------------------------------------------------
+# FE verification helpers: the reference for a soil config, the comparison with a run
+# ------------------------------------------------------------------------------------------
+class LambCase(eqx.Module):
+    """The Lamb problem a soil config describes (from its geometry and run tables).
+
+    ``half_space`` from the single material; ``source`` the load's Ricker with the amplitude of
+    the FULL model (the config's amplitude times 2 per symmetry plane through the load);
+    ``load_xyz`` the load point [m]; ``symmetry_factor`` that multiplier.
+    """
+
+    half_space: HalfSpace
+    source: Ricker
+    load_xyz: tuple[float, float, float] = eqx.field(static=True)
+    symmetry_factor: float = eqx.field(static=True)
+
+
+def lamb_case(cfg: dict[str, Any]) -> LambCase:
+    """Check that a loaded soil config is a Lamb problem and return its reference parameters.
+
+    Requirements (each refused with a ConfigError naming the key): ``domain.kind = "halfspace"``,
+    one material, no damping (``damping_ratio = 0``), one vertical point load on the surface
+    (z = 0) with a Ricker time function.
+    """
+    from vtts_jax.soil.geometry_config import parse_geometry
+    from vtts_jax.soil.run_config import parse_run
+
+    spec = parse_geometry(cfg)
+    run = parse_run(cfg)
+    if spec.kind != "halfspace":
+        raise ConfigError(f"config key 'domain.kind' = {spec.kind!r}: Lamb needs 'halfspace'")
+    if len(spec.materials) != 1:
+        raise ConfigError(
+            f"config key 'layers': Lamb's problem needs one material, got {list(spec.materials)}"
+        )
+    (name, mat), = spec.materials.items()
+    if mat["damping_ratio"] != 0.0:
+        raise ConfigError(
+            f"config key 'materials.{name}.damping_ratio' = {mat['damping_ratio']!r}: the "
+            "closed form is elastic, allowed 0"
+        )
+    hs = HalfSpace.from_moduli(mat["youngs_modulus"], mat["poisson_ratio"], mat["density"])
+    points = run["loads"]["point"]
+    if len(points) != 1 or run["loads"]["moving"]:
+        raise ConfigError("config key 'loads': Lamb's problem needs exactly one [[loads.point]]")
+    p = points[0]
+    if p["component"] != "z" or p["time_function"] != "ricker":
+        raise ConfigError(
+            "config key 'loads.point[0]': Lamb's reference needs component = 'z' and "
+            f"time_function = 'ricker', got {p['component']!r} and {p['time_function']!r}"
+        )
+    x, y, z = p["position"]
+    if z != 0.0:
+        raise ConfigError(f"config key 'loads.point[0].position' z = {z!r}: allowed 0 (surface)")
+    factor = 1.0
+    if spec.domain["half_model"] and y == 0.0:
+        factor *= 2.0
+    if run["solver"]["symmetry_x0"] and x == spec.domain["x_min"]:
+        factor *= 2.0
+    src = Ricker(p["f0"], p["t0"], factor * p["amplitude"])
+    return LambCase(hs, src, (float(x), float(y), float(z)), factor)
+
+
+def compare_with_reference(
+    case: LambCase, t: Any, coords: Any, displacement: Any, *, n_gauss: int = 48
+) -> list[dict[str, Any]]:
+    """Relative L2 errors of FE surface records against the convolved closed form.
+
+    ``t`` (n_t,) [s], ``coords`` (n_rec, 3) [m] (on the surface), ``displacement``
+    (n_rec, n_t, 3) [m]. Returns one dict per receiver: r [m], the errors of u_z and u_r over
+    the whole record, the peak of each reference component, the FE tangential displacement's
+    peak relative to the radial peak (zero for an axisymmetric field), and the arrays
+    (``uz_fe``, ``ur_fe``, ``uz_ref``, ``ur_ref``).
+    """
+    t = np.asarray(t, dtype=float)
+    coords = np.asarray(coords, dtype=float)
+    disp = np.asarray(displacement, dtype=float)
+    out = []
+    x0, y0, _ = case.load_xyz
+    for i, (x, y, z) in enumerate(coords):
+        if abs(z) > 1e-9:
+            raise ConfigError(f"receiver {i} at z = {z!r}: the reference is on the surface z = 0")
+        dx, dy = x - x0, y - y0
+        r = math.hypot(dx, dy)
+        ex, ey = dx / r, dy / r
+        ur_fe = ex * disp[i, :, 0] + ey * disp[i, :, 1]
+        ut_fe = -ey * disp[i, :, 0] + ex * disp[i, :, 1]
+        uz_fe = disp[i, :, 2]
+        uz_ref, ur_ref = convolved_response(case.half_space, r, t, case.source, n_gauss=n_gauss)
+        out.append({
+            "r": r,
+            "coords": (float(x), float(y), float(z)),
+            "error_uz": relative_l2_error(uz_fe, uz_ref),
+            "error_ur": relative_l2_error(ur_fe, ur_ref),
+            "peak_uz_ref": float(np.max(np.abs(uz_ref))),
+            "peak_ur_ref": float(np.max(np.abs(ur_ref))),
+            "tangential_over_radial_peak": float(np.max(np.abs(ut_fe)) / np.max(np.abs(ur_ref))),
+            "uz_fe": uz_fe, "ur_fe": ur_fe, "uz_ref": uz_ref, "ur_ref": ur_ref,
+        })
+    return out
+
+
+def solve_config(
+    cfg: dict[str, Any], *, element_size: float | None = None, progress: bool = False
+) -> Any:
+    """Run a loaded soil config through the Python API (optionally at another element size).
+
+    Builds the mesh, loads and receivers as ``vtts soil`` does and returns the
+    :class:`~vtts_jax.soil.simulate.SimulationResult` (plus ``info['mesh']``). Used by the
+    Lamb verification test and benchmarks/lamb_study.py for the convergence study.
+    """
+    import copy
+
+    import jax
+    import jax.numpy as jnp
+
+    from vtts_jax.soil.geometry_config import parse_geometry
+    from vtts_jax.soil.mesh import build_mesh
+    from vtts_jax.soil.run_config import absorbing_spec, build_loads, parse_run, receiver_points
+    from vtts_jax.soil.simulate import SoilSolver
+
+    cfg = copy.deepcopy(cfg)
+    if element_size is not None:
+        cfg.setdefault("mesh", {})["element_size"] = float(element_size)
+    spec = parse_geometry(cfg)
+    run = parse_run(cfg)
+    float64 = run["time"]["dtype"] == "float64"
+    with jax.enable_x64(float64):
+        mesh, materials, _ = build_mesh(spec)
+        pts, names, keys = receiver_points(run)
+        sv = run["solver"]
+        solver = SoilSolver(
+            mesh, materials, loads=build_loads(mesh, run), receivers=pts, receiver_keys=keys,
+            receiver_names=names, dt=run["time"]["dt"], cfl=run["time"]["cfl"],
+            absorbing=absorbing_spec(run), rayleigh_hz=(sv["rayleigh_f1_hz"],
+                                                        sv["rayleigh_f2_hz"]),
+            symmetry_x0=sv["symmetry_x0"], fixed_bottom=sv["fixed_bottom"],
+            formulation=sv["formulation"], dtype=jnp.float64 if float64 else jnp.float32,
+            beta_mode=sv["beta_mode"], stiffness_damping=sv["stiffness_damping"],
+            stiffness_xi_max=sv["stiffness_xi_max"], chunk_steps=run["time"]["chunk_steps"],
+        )
+        res = solver.run(solver.n_steps_for(run["time"]["duration"]), progress=progress)
+    res.info["mesh"] = mesh
+    res.info["names"] = names
+    return res
