@@ -484,7 +484,7 @@ def _base_section(arc: np.ndarray, z_track: float) -> tuple[np.ndarray, np.ndarr
     thick = z_track - arc[:, 1].min()
     spacing = float(np.mean(np.linalg.norm(np.diff(arc, axis=0), axis=1)))
     rows0 = max(2, round(thick / spacing))
-    best = None
+    candidates = []
     # search the small space of row counts, end-triangle splits and C1 positions for the best
     # worst cell (a few hundred tiny candidates, geometry only)
     for rows in sorted({max(2, rows0 - 1), rows0, rows0 + 1}):
@@ -513,12 +513,16 @@ def _base_section(arc: np.ndarray, z_track: float) -> tuple[np.ndarray, np.ndarr
                                           _lerp(c1, c2, n_mid), _lerp(arc[n_t], c1, rows)))
                     cells = np.concatenate([_grid_cells(x) for x in grids])
                     q = float(_scaled_jacobian(cells).min())
-                    if best is None or q > best[0] + 1e-12:
-                        best = (q, cells)
-    if best is None:
+                    edge = float(np.linalg.norm(np.roll(cells, -1, axis=1) - cells,
+                                                axis=2).min())
+                    candidates.append((q, edge, cells))
+    if not candidates:
         raise ConfigError("the concrete base has too few lining nodes along it (at least 4 "
                           "elements); use a smaller 'mesh.element_size'")
-    cells = best[1]
+    # among the near-best shapes take the one with the longest shortest edge: the base's
+    # smallest cells can otherwise set the stable time step (with one lining element)
+    q_best = max(c[0] for c in candidates)
+    cells = max((c for c in candidates if c[0] >= 0.9 * q_best), key=lambda c: c[1])[2]
     nodes = cells.reshape(-1, 2)
     return nodes, np.arange(len(nodes)).reshape(-1, 4)
 
