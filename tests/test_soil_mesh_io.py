@@ -2,6 +2,7 @@
 
 import importlib.util
 import json
+import os
 import warnings
 
 import meshio
@@ -50,8 +51,11 @@ def test_vtu_round_trip_with_meshio(tmp_path, half):
     assert side["material_names"] == list(mesh.material_names)
     assert side["material_id"]["lining"] == table.index("lining")
     assert side["n_elements"] == mesh.n_elements
-    # no temporary files left behind
+    # no temporary files left behind; the mesh is readable by others as any file (umask)
     assert sorted(p.name for p in path.parent.iterdir()) == ["soil.materials.json", "soil.vtu"]
+    umask = os.umask(0)
+    os.umask(umask)
+    assert path.stat().st_mode & 0o777 == 0o666 & ~umask
 
 
 def test_xdmf_round_trip(tmp_path):

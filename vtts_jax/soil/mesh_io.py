@@ -90,6 +90,10 @@ def write_mesh(
             meshio.write(tmp, m, file_format="vtu")
         else:
             _write_xdmf(tmp, points, hexes, {"material_id": mat}, pdata, mesh.material_names)
+        # mkstemp makes the file owner-only; give it the usual permissions (umask applied)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
