@@ -201,6 +201,9 @@ def test_user_section_errors(tmp_path):
         moved.points[:, 1] -= 1.0
         meshio.write(tmp_path / "moved.vtu", moved)
         parse_geometry(_section_cfg(tmp_path / "moved.vtu"))
+    # the file's own 1 m edges break the rule for the slowest soil at 40 Hz (limit 0.82 m)
+    with pytest.raises(ConfigError, match=r"mesh\.section_file.*longest edge 1 m.*soil_0_8m"):
+        parse_geometry(_section_cfg(path, fmax_hz=40.0, element_size=0.5))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         with pytest.raises(ConfigError, match=r"absorbing\.thickness"):

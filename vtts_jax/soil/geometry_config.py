@@ -394,12 +394,22 @@ def parse_geometry(cfg: Mapping[str, Any], base_dir: str | Path | None = None) -
         )
 
     # Section 2.3: element size dx < Cs / (6 fmax) for the governing layer (error), others warn.
+    # The built-in sections have no edge longer than element_size; a file's own edges count too.
+    file_size: dict[str, float] = {}
+    if section is not None:
+        p = section.nodes[section.quads]
+        edge = np.linalg.norm(np.roll(p, -1, axis=1) - p, axis=2).max(axis=1)
+        for i, name in enumerate(used):
+            file_size[name] = float(edge[section.material == i].max())
     for name in used:
         limit = wave_speeds_from_dict(used[name])[1] / (6.0 * fmax)
-        if h < limit:
+        size = max(h, file_size.get(name, 0.0))
+        if size < limit:
             continue
         cs = wave_speeds_from_dict(used[name])[1]
-        msg = (f"config key 'mesh.element_size' = {mesh['element_size']!r} breaks the element "
+        what = (f"config key 'mesh.element_size' = {mesh['element_size']!r}" if size == h else
+                f"config key 'mesh.section_file' = {section_file!r} (longest edge {size:.4g} m)")
+        msg = (f"{what} breaks the element "
                f"size rule dx < Cs/(6 fmax) (paper Section 2.3) for material {name!r}: "
                f"Cs = {cs:.1f} m/s, fmax = {fmax:g} Hz (mesh.fmax_hz), so allowed "
                f"(0, {limit:.4g}) m")
