@@ -210,3 +210,33 @@ def test_user_section_errors(tmp_path):
             cfg = _section_cfg(path)
             cfg["absorbing"]["thickness"] = 3.5  # the file is 6 m wide: < 3 m allowed
             parse_geometry(cfg)
+
+
+@pytest.mark.parametrize("suffix", [".msh", ".vtu"])
+def test_built_in_section_round_trips_through_a_section_file(tmp_path, suffix):
+    # the tunnel section written to a file and read back as a user's section gives the same
+    # mesh: nodes, quads, materials and node sets (gmsh physical names map themselves)
+    mesh, table, _ = small_tunnel_mesh()
+    from vtts_jax.soil.mesh_io import write_section
+
+    path = write_section(mesh, tmp_path / f"section{suffix}")
+    cfg = {"domain": {"length_x": 4.0}, "absorbing": {"thickness": 1.5},
+           "mesh": {"section_file": str(path), "fmax_hz": 20.0}}
+    if suffix == ".vtu":
+        cfg["mesh"]["section_materials"] = {str(i): n for i, n in enumerate(table.names)}
+    again, table2, report = build_mesh(parse_geometry(cfg))
+    assert set(table2.names) == set(table.names)
+    key = {tuple(np.round(v, 9)) for v in mesh.section_nodes}
+    assert key == {tuple(np.round(v, 9)) for v in again.section_nodes}
+
+    def cells(m, t):
+        c = m.section_nodes[m.section_quads].mean(axis=1)
+        return sorted((round(y, 9), round(z, 9), t.names[k])
+                      for (y, z), k in zip(c, m.section_material, strict=True))
+
+    assert cells(mesh, table) == cells(again, table2)
+    for name in ("surface", "bottom", "track", "lining_inner", "lining_outer"):
+        a = {tuple(np.round(v, 9)) for v in mesh.section_nodes[mesh.node_sets[name]]}
+        b = {tuple(np.round(v, 9)) for v in again.section_nodes[again.node_sets[name]]}
+        assert a == b, name
+    assert report.quality["min_scaled_jacobian"] > 0.5

@@ -116,6 +116,43 @@ def write_mesh(
     return path
 
 
+def write_section(mesh: ExtrudedMesh, path: str | Path) -> Path:
+    """Write the 2D cross-section (quads, coordinates (y, z) as the file's first two) with meshio.
+
+    Cell data ``material_id`` (0-based ids of ``mesh.material_names``); for a ``.msh`` file also
+    ``gmsh:physical`` = id + 1 with the material names as physical groups, so the file can be
+    edited (e.g. in gmsh) and read back through ``[mesh] section_file`` (the names map
+    themselves; elsewhere give ``[mesh] section_materials``). Written atomically.
+    """
+    import meshio
+
+    path = Path(path)
+    pts = np.column_stack([mesh.section_nodes, np.zeros(mesh.n_section_nodes)])
+    ids = np.asarray(mesh.section_material, dtype=np.int32)
+    if path.suffix.lower() == ".msh":
+        cell_data = {"gmsh:physical": [ids + 1], "gmsh:geometrical": [ids + 1]}
+        field_data = {name: np.array([i + 1, 2]) for i, name in enumerate(mesh.material_names)}
+        kwargs: dict[str, Any] = {"file_format": "gmsh22", "binary": False}
+    else:
+        cell_data, field_data, kwargs = {"material_id": [ids]}, {}, {}
+    m = meshio.Mesh(pts, [("quad", np.asarray(mesh.section_quads))], cell_data=cell_data,
+                    field_data=field_data)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
+    os.close(fd)
+    try:
+        meshio.write(tmp, m, **kwargs)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return path
+
+
 def _text(a: np.ndarray, fmt: str) -> str:
     buf = io.StringIO()
     np.savetxt(buf, a.reshape(a.shape[0], -1), fmt=fmt)
