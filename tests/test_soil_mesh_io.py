@@ -70,6 +70,9 @@ def test_xdmf_round_trip(tmp_path):
     if importlib.util.find_spec("h5py") is not None:  # meshio's XDMF reader needs h5py
         m = meshio.read(path)
         np.testing.assert_array_equal(m.get_cells_type("hexahedron"), mesh.hexahedra())
+        np.testing.assert_array_equal(m.get_cell_data("material_id", "hexahedron"),
+                                      mesh.element_material())
+        assert {k: int(v[0]) for k, v in m.field_data.items()} == {"soil": 0}
 
 
 def test_write_mesh_refuses_unknown_suffix_and_bad_point_data(tmp_path):

@@ -8,7 +8,8 @@ format carries a string lookup table that meshio reads back.
 * ``.vtu``: meshio's VTU writer (binary, zlib-compressed).
 * ``.xdmf``: XDMF 3 with the data inline as XML text, written here. meshio's XDMF writer and
   reader import h5py even for inline data, and h5py is not a dependency of this project; with
-  h5py installed, ``meshio.read`` reads these files too.
+  h5py installed, ``meshio.read`` reads these files too (checked with h5py 3.16), the material
+  names then in its ``field_data`` as {name: [id, 3]}.
 
 Both files are written atomically (temporary file in the same folder, then rename).
 """
@@ -21,7 +22,7 @@ import tempfile
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
-from xml.sax.saxutils import quoteattr
+from xml.sax.saxutils import escape, quoteattr
 
 import numpy as np
 
@@ -177,7 +178,11 @@ def _write_xdmf(path, points, hexes, cell_data, point_data, names) -> None:
         '<Xdmf Version="3.0">',
         "<Domain>",
         '<Grid Name="soil" GridType="Uniform">',
-        f'<Information Name="material_names" Value={quoteattr(",".join(names))}/>',
+        # text: meshio's field-data encoding (<main><map key=name dim=3>id</map>...</main>)
+        f'<Information Name="material_names" Value={quoteattr(",".join(names))}>'
+        + escape("<main>" + "".join(f'<map key={quoteattr(n)} dim="3">{i}</map>'
+                                    for i, n in enumerate(names)) + "</main>")
+        + "</Information>",
         f'<Topology TopologyType="Hexahedron" NumberOfElements="{len(hexes)}" '
         'NodesPerElement="8">',
         _xdmf_item(hexes.astype(np.int64)),
