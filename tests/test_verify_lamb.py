@@ -48,6 +48,21 @@ def test_config_is_a_quarter_model_lamb_case(cfg):
     assert all(r["z"] == 0.0 for r in recs)
 
 
+def test_reference_ricker_is_the_solvers_time_function(cfg):
+    import jax
+    import jax.numpy as jnp
+
+    from vtts_jax.soil.run_config import make_time_function, parse_run
+
+    case = lamb.lamb_case(cfg)
+    tf = make_time_function(parse_run(cfg)["loads"]["point"][0])
+    t = np.linspace(0.0, cfg["time"]["duration"], 501)
+    fe = np.asarray(jax.vmap(tf)(jnp.asarray(t, jnp.float32)), dtype=float)
+    ref = case.source.value(t) / case.symmetry_factor
+    amp = abs(cfg["loads"]["point"][0]["amplitude"])
+    assert np.max(np.abs(fe - ref)) < 1e-5 * amp  # float32 evaluation in the solver
+
+
 def test_non_lamb_configs_are_refused(cfg):
     bad = copy.deepcopy(cfg)
     bad["materials"]["lamb_soil"]["damping_ratio"] = 0.02

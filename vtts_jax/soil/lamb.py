@@ -22,6 +22,9 @@ surface down (``u_z < 0`` in the static limit) and pulls surface points towards 
 ``gamma^2 = (3 + sqrt 3)/4`` for nu = 1/4.
 
 Everything here is plain numpy in float64: the reference is never traced or differentiated.
+The last section holds the helpers of the FE verification (configs/verification/lamb.toml):
+:func:`lamb_case` reads the reference parameters off a soil config, :func:`solve_config` runs
+it through the solver's Python API, :func:`compare_with_reference` gives the errors.
 The elliptic integrals are Carlson's symmetric forms R_F, R_J, R_C by duplication (Carlson 1995,
 Numer. Algorithms 10, 13-26; DLMF 19.36), so the package needs no scipy.
 
@@ -508,6 +511,8 @@ def convolved_response(
     :class:`Ricker`, :class:`SmoothRamp`). Sign convention as :func:`step_response`.
     """
     _check_distance(r)
+    if not (isinstance(n_gauss, int) and 2 <= n_gauss <= 1024):
+        raise ConfigError(f"n_gauss = {n_gauss!r} is out of range: allowed integers 2..1024")
     t = np.atleast_1d(np.asarray(t, dtype=float))
     tp, ts, tr = half_space.arrivals(r)
     s0, s1 = source.support
