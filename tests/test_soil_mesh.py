@@ -95,6 +95,10 @@ def test_halfspace_counts_layers_and_sets():
     assert np.allclose(mesh.section_nodes[sets["side_y_min"], 0], -5.0)
     assert "track" not in sets
     assert np.all(hex_volumes_positive(mesh) > 0)
+    spec = parse_geometry({**cfg, "tunnel": {"centre_depth": 3.0}})
+    assert any("[tunnel] table is not used" in n for n in spec.notes)
+    assert spec.x_range == (0.0, 8.0) and spec.y_range == (-5.0, 5.0)
+    assert spec.z_range == (-6.0, 0.0)
 
 
 def test_tunnel_quality_areas_and_symmetry():

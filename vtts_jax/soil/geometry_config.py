@@ -140,6 +140,16 @@ class GeometrySpec:
         half = self.domain["width_y"] / 2.0
         return (0.0 if self.domain["half_model"] else -half), half
 
+    @property
+    def x_range(self) -> tuple[float, float]:
+        """(x_min, x_max) of the model [m]."""
+        return self.domain["x_min"], self.domain["x_min"] + self.domain["length_x"]
+
+    @property
+    def z_range(self) -> tuple[float, float]:
+        """(z_min, z_max) = (-depth, 0) of the model [m]."""
+        return -self.domain["depth"], 0.0
+
     def material_table(self, dtype: Any = None) -> MaterialTable:
         """The used materials as a :class:`MaterialTable` (ids in ``material_names`` order)."""
         return MaterialTable.from_dicts(self.materials, dtype=dtype)
@@ -360,6 +370,8 @@ def parse_geometry(cfg: Mapping[str, Any], base_dir: str | Path | None = None) -
         for i, (_, _, name) in enumerate(layers):
             used.setdefault(name, material(name, f"layers[{i}].material"))
         tunnel_out = None
+        if kind == "halfspace" and cfg.get("tunnel"):
+            notes.append("domain.kind = 'halfspace': the [tunnel] table is not used")
         if kind == "tunnel":
             tunnel_out = _parse_tunnel(tunnel, domain, t_abs, h)
             if tunnel_out["lining_material"] == tunnel_out["base_material"]:
