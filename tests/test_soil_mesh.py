@@ -468,6 +468,24 @@ def test_paper_configs():
             assert spec.tunnel["centre_depth"] == depth and spec.mesh["element_size"] == h
             assert spec.materials == h13.materials
         mfs = parse_geometry(_paper_config("mfs_benchmark.toml"))
+    # the depth configs are runnable impulse-response runs: the solver accepts their run tables,
+    # the load sits on a track node, the receivers on the surface out to about 1.5 H
+    from vtts_jax.soil.run_config import parse_run
+
+    for name, depth in (("h9.toml", 9.0), ("h13.toml", 13.0), ("h17.toml", 17.0),
+                        ("h21.toml", 21.0)):
+        cfg = _paper_config(name)
+        run = parse_run(cfg)
+        (load,) = run["loads"]["point"]
+        assert load["position"] == [50.0, 0.0, -(depth + 1.9)]
+        ys = [r["y"] for r in run["receivers"]]
+        assert all(r["z"] == 0.0 for r in run["receivers"])
+        assert ys[1] - ys[0] == 2.0 and 1.4 * depth <= ys[-1] <= 1.6 * depth
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        mesh, _, _ = build_mesh(parse_geometry({"domain": {"length_x": 12.0}}))
+    tr = mesh.section_nodes[mesh.node_sets["track"]]
+    assert np.min(np.hypot(tr[:, 0] - 0.0, tr[:, 1] + 14.9)) < 1e-9
     t = mfs.material_table()
     cp, cs = (np.asarray(v) for v in t.wave_speeds())
     i = t.index("mfs_soil")
