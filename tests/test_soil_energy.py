@@ -30,7 +30,7 @@ def _energy_history(n_steps, dt_factor=0.9):
     f = solver.internal_force
 
     @jax.jit
-    def run(state):
+    def run(sys, state):  # sys as an argument: closed-over arrays would be folded as constants
         def body(s, n):
             s_new, _ = solver._step(sys, s, n)
             e = discrete_energy(sys.mass, s.u, s.v, s_new.v, f(s.u, sys.ke))
@@ -40,7 +40,7 @@ def _energy_history(n_steps, dt_factor=0.9):
 
         return jax.lax.scan(body, state, jnp.arange(n_steps))[1]
 
-    e, e_avg = run(state)
+    e, e_avg = run(sys, state)
     return np.asarray(e), np.asarray(e_avg), solver
 
 

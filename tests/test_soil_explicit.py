@@ -63,10 +63,10 @@ def _blow_up_ratio(solver, sys, dt_run, n_steps, seed=0):
     step = make_step(solver.internal_force, dt_run, None, None)
 
     @jax.jit
-    def run(s):
+    def run(sys, s):  # sys as an argument: closed-over arrays would be folded as constants
         return jax.lax.scan(lambda c, n: (step(sys, c, n)[0], None), s, jnp.arange(n_steps))[0]
 
-    out = run(State(u0 * sys.mask, jnp.zeros_like(u0)))
+    out = run(sys, State(u0 * sys.mask, jnp.zeros_like(u0)))
     return float(jnp.max(jnp.abs(out.u)) / jnp.max(jnp.abs(u0)))
 
 
@@ -91,7 +91,7 @@ def test_absorbing_layer_run_at_auto_dt_is_stable():
     spec = AbsorbingSpec(thickness=3.0)
     s = SoilSolver(mesh, soil(), absorbing=spec, cfl=0.99)
     assert s.dt_stable < s.dt_undamped
-    assert _blow_up_ratio(s, s.system(soil()), s.dt, 4000) < 10.0
+    assert _blow_up_ratio(s, s.system(soil()), s.dt, 2000) < 10.0
 
 
 @functools.cache

@@ -1,0 +1,147 @@
+"""Benchmark of the explicit soil solver on the paper's full model (about 2.2 million unknowns).
+
+Builds configs/paper/h13.toml's mesh (100 x 100 x 70 m, 1 m soil elements, tunnel at H = 13 m),
+sets up the solver as ``vtts soil`` does (float32, absorbing layer, Rayleigh damping, a point
+load on the track, surface receivers) and measures
+
+* setup time (mesh, element matrices, stable step), compile time of one chunk,
+* wall time per step: the median over several chunks after compilation,
+* million element updates per second (elements / time per step; with a per-element beta the
+  operator runs twice per step, also reported),
+* peak resident memory of the process (ru_maxrss),
+* the stable step and the projected wall time for 1 s of simulated time at 0.9 x that step.
+
+Usage:  python benchmarks/bench_soil.py [--config configs/paper/h13.toml] [--chunk 20]
+        [--chunks 5] [--layout LAYOUT]
+Prints a summary and writes benchmarks/results/bench_soil.json. The machine is shared: quote
+medians and say when other jobs were running.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import resource
+import statistics
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def peak_rss_gb() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024**2  # KiB -> GiB
+
+
+def main(argv: list[str] | None = None) -> dict:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--config", default="configs/paper/h13.toml")
+    ap.add_argument("--chunk", type=int, default=20, help="steps per compiled chunk")
+    ap.add_argument("--chunks", type=int, default=5, help="timed chunks after the first")
+    ap.add_argument("--layout", default=None, help="operator layout (make_internal_force)")
+    ap.add_argument("--out", default="benchmarks/results/bench_soil.json")
+    args = ap.parse_args(argv)
+
+    import jax
+    import jax.numpy as jnp
+
+    from vtts_jax.config import load_toml
+    from vtts_jax.io import write_json
+    from vtts_jax.soil.explicit import zero_state
+    from vtts_jax.soil.geometry_config import parse_geometry
+    from vtts_jax.soil.loads import PointLoad, Ricker
+    from vtts_jax.soil.mesh import build_mesh
+    from vtts_jax.soil.operator import make_internal_force
+    from vtts_jax.soil.run_config import absorbing_spec, parse_run
+    from vtts_jax.soil.simulate import SoilSolver
+
+    t0 = time.perf_counter()
+    cfg = load_toml(args.config)
+    spec = parse_geometry(cfg, base_dir=Path(args.config).parent)
+    run = parse_run({k: v for k, v in cfg.items() if k == "absorbing"})
+    mesh, materials, report = build_mesh(spec)
+    t_mesh = time.perf_counter() - t0
+    track = mesh.section_nodes[mesh.node_sets["track"]]
+    x_mid = 0.5 * (mesh.x_nodes[0] + mesh.x_nodes[-1])
+    load = PointLoad(mesh, (x_mid, 0.0, float(track[:, 1].max())), "z", Ricker(-1e4, 20.0))
+    rec = np.array([[x_mid, y, 0.0] for y in np.arange(0.0, 21.0, 2.0)])
+    kw = {}
+    if args.layout:
+        kw["internal_force"] = make_internal_force(mesh, dtype=jnp.float32, layout=args.layout)
+    t1 = time.perf_counter()
+    solver = SoilSolver(
+        mesh, materials, loads=load, receivers=rec, absorbing=absorbing_spec(run),
+        dtype=jnp.float32, chunk_steps=args.chunk, **kw,
+    )
+    t_setup = time.perf_counter() - t1
+    rss_setup = peak_rss_gb()
+
+    from vtts_jax.soil.explicit import make_chunk
+
+    chunk = jax.jit(make_chunk(solver._step, solver.chunk_steps))
+    sys = solver._sys0
+    state = zero_state(mesh, jnp.float32)
+    t2 = time.perf_counter()
+    compiled = chunk.lower(sys, state, jnp.asarray(0, jnp.int32)).compile()
+    t_compile = time.perf_counter() - t2
+    times = []
+    for c in range(args.chunks + 1):
+        ts = time.perf_counter()
+        state, recs, _ = compiled(sys, state, jnp.asarray(c * solver.chunk_steps, jnp.int32))
+        jax.block_until_ready(state.u)
+        times.append((time.perf_counter() - ts) / solver.chunk_steps)
+    per_step = statistics.median(times[1:])  # the first call includes one-off transfers
+    n_el = mesh.n_elements
+    operator_calls = 1 if solver.uniform_beta else 2
+    dt = 0.9 * solver.dt_stable
+    steps_1s = int(np.ceil(1.0 / dt))
+    result = {
+        "config": args.config,
+        "machine": {
+            "platform": platform.platform(),
+            "cpu_count": os.cpu_count(),
+            "jax": jax.__version__,
+            "device": str(jax.devices()[0]),
+            "load_average_1min_at_end": os.getloadavg()[0],
+        },
+        "mesh": {
+            "n_nodes": mesh.n_nodes,
+            "n_elements": n_el,
+            "n_dofs": 3 * mesh.n_nodes,
+            "n_section_quads": mesh.n_section_quads,
+            "n_x_elements": mesh.n_x_elements,
+        },
+        "dtype": "float32",
+        "chunk_steps": solver.chunk_steps,
+        "mesh_time_s": t_mesh,
+        "setup_time_s": t_setup,
+        "compile_time_s": t_compile,
+        "wall_time_per_step_s": per_step,
+        "wall_time_per_step_all_s": times,
+        "million_element_updates_per_s": n_el / per_step / 1e6,
+        "operator_calls_per_step": operator_calls,
+        "million_element_operator_applications_per_s": operator_calls * n_el / per_step / 1e6,
+        "dt_stable_s": solver.dt_stable,
+        "dt_stable_undamped_s": solver.dt_undamped,
+        "dt_used_s": dt,
+        "steps_per_simulated_second": steps_1s,
+        "projected_wall_time_1s_simulated_s": steps_1s * per_step,
+        "peak_rss_after_setup_gb": rss_setup,
+        "peak_rss_gb": peak_rss_gb(),
+        "stiffness_damping_applied": dict(
+            zip(materials.names, (bool(k) for k in solver.beta_keep), strict=True)
+        ),
+        "receiver_peak_uz_m": np.abs(np.asarray(recs[0])[..., 2]).max(axis=0).tolist(),
+    }
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    write_json(args.out, result)
+    for k, v in result.items():
+        if k not in ("wall_time_per_step_all_s", "receiver_peak_uz_m"):
+            print(f"{k}: {v}")
+    print(f"wrote {args.out}")
+    return result
+
+
+if __name__ == "__main__":
+    main()

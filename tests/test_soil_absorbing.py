@@ -1,0 +1,118 @@
+"""The absorbing boundary: layer profile, dashpot areas and impedances, energy removal; slow:
+the reflection measured against a model three times as large."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from vtts_jax.soil.absorbing import (
+    AbsorbingSpec,
+    absorbing_damping,
+    absorbing_faces,
+    absorbing_geometry,
+)
+from vtts_jax.soil.materials import MaterialTable
+from vtts_jax.soil.mesh_types import ExtrudedMesh, box_mesh
+from vtts_jax.soil.operator import lumped_mass
+
+RHO, CP, CS = 1900.0, 500.0, 250.0
+
+
+def _coefficients(mesh, spec, symmetry_x0=False):
+    geom = absorbing_geometry(mesh, spec, symmetry_x0)
+    nq = mesh.n_section_quads
+    rho_q = jnp.full(nq, RHO, jnp.float64)
+    mass = lumped_mass(mesh, rho_q)
+    c = absorbing_damping(
+        mesh, spec, geom, mass, rho_q, jnp.full(nq, CP, jnp.float64), jnp.full(nq, CS, jnp.float64)
+    )
+    return np.asarray(c), np.asarray(mass), geom
+
+
+def half(mesh):
+    return ExtrudedMesh(mesh.section_nodes, mesh.section_quads, mesh.section_material,
+                        mesh.x_nodes, mesh.material_names, symmetric_y0=True,
+                        node_sets=mesh.node_sets)
+
+
+def test_dashpots_integrate_the_lysmer_tractions_over_the_faces():
+    with jax.enable_x64(True):
+        L, W, D = 6.0, 4.0, 3.0
+        mesh = box_mesh(L, W, D, 0.5)
+        spec = AbsorbingSpec(reflection=1.0)  # ln(1/R) = 0: dashpots only
+        c, _, geom = _coefficients(mesh, spec)
+        assert geom.faces == ("x_min", "x_max", "y_min", "y_max", "z_min")
+        # each component: normal impedance on the faces normal to it, shear on the others
+        ax, ay, az = W * D, L * D, L * W  # areas of the faces normal to x, y, z
+        want = [
+            RHO * CP * 2 * ax + RHO * CS * (2 * ay + az),
+            RHO * CP * 2 * ay + RHO * CS * (2 * ax + az),
+            RHO * CP * az + RHO * CS * (2 * ax + 2 * ay),
+        ]
+        np.testing.assert_allclose(c.reshape(3, -1).sum(axis=1), want, rtol=1e-12)
+        # the free surface carries none: an interior surface node has no damping
+        y, z = mesh.section_nodes.T
+        j = int(np.flatnonzero((z == 0) & (y == 0))[0])
+        assert np.all(c[:, j, 3] == 0)
+
+
+def test_symmetry_planes_get_no_layer_and_no_dashpots():
+    with jax.enable_x64(True):
+        mesh = half(box_mesh(6.0, 4.0, 3.0, 0.5, y_min=0.0))
+        spec = AbsorbingSpec(thickness=1.0)
+        c, _, geom = _coefficients(mesh, spec, symmetry_x0=True)
+        assert geom.faces == absorbing_faces(mesh, True) == ("x_max", "y_max", "z_min")
+        y, z = mesh.section_nodes.T
+        inner = (y < 3.0 - 1e-9) & (z > -2.0 + 1e-9)  # more than L = 1 m from y_max, bottom
+        assert np.all(c[:, inner][:, :, :-3] == 0)  # and more than 1 m from x_max
+        assert np.all(c[:, inner][:, :, -1] > 0)  # the x_max face
+
+
+def test_graded_profile_and_d_max():
+    with jax.enable_x64(True):
+        mesh = box_mesh(20.0, 20.0, 10.0, 1.0)
+        spec = AbsorbingSpec(thickness=5.0, power=2.0, reflection=1e-3, dashpots=False)
+        c, mass, geom = _coefficients(mesh, spec)
+        d = c[2] / mass  # [1/s]
+        d_max = 3.0 * CS * np.log(1e3) / 5.0
+        assert spec.d_max_factor() * CS == pytest.approx(d_max)
+        y, z = mesh.section_nodes.T
+        col = np.flatnonzero(np.isclose(y, 0.0))  # a vertical line of nodes at y = 0
+        zc = z[col]
+        for ix in (10,):  # the middle x plane: only the bottom layer acts
+            s = np.clip((-10.0 + 5.0 - zc) / 5.0, 0.0, 1.0)
+            np.testing.assert_allclose(d[col, ix], d_max * s**2, rtol=1e-12, atol=1e-9)
+        # at a corner the depths do not add: max(s_k), so d <= d_max everywhere
+        assert d.max() == pytest.approx(d_max)
+        assert np.all(c[0] == c[2])  # the layer is isotropic (mass proportional)
+
+
+def test_absorbing_boundary_removes_the_energy_of_a_pulse():
+    from vtts_jax.soil.explicit import State
+    from vtts_jax.soil.simulate import SoilSolver
+
+    mesh = box_mesh(10.0, 10.0, 6.0, 1.0)
+    mat = MaterialTable.from_velocities(("soil",), [CP], [CS], [RHO], [0.0])
+    xyz = mesh.nodes()
+    u0 = np.zeros((mesh.n_nodes, 3))
+    u0[:, 2] = 1e-4 * np.exp(-(((xyz - [5.0, 0.0, -3.0]) ** 2).sum(axis=1)) / 2.0)
+    energies = {}
+    for name, spec in (("free", AbsorbingSpec(enabled=False)),
+                       ("absorbing", AbsorbingSpec(thickness=3.0, reflection=0.1))):
+        s = SoilSolver(mesh, mat, absorbing=spec, dt=6e-4)
+        sys = s.system(mat)
+        st = State(jnp.asarray(mesh.flat_to_field(u0), jnp.float32), jnp.zeros(mesh.field_shape))
+
+        def energy(st, s=s, sys=sys):
+            ku = s.internal_force(st.u, sys.ke)
+            return float(0.5 * jnp.sum(sys.mass[None] * st.v**2) + 0.5 * jnp.sum(st.u * ku))
+
+        e0 = energy(st)
+        # sys as an argument, not a closure: closed-over arrays become constants that XLA
+        # folds at compile time (slow)
+        run = jax.jit(lambda sys, st, s=s: jax.lax.scan(
+            lambda c, n: (s._step(sys, c, n)[0], None), st, jnp.arange(250))[0])
+        energies[name] = energy(run(sys, st)) / e0  # after 0.15 s: ~4 crossings of the box by P
+    assert energies["free"] > 0.9  # undamped, closed box: the energy stays
+    assert energies["absorbing"] < 0.05, energies
