@@ -552,3 +552,16 @@ def test_base_for_any_track_level(d):
     tr = mesh.section_nodes[mesh.node_sets["track"]]
     np.testing.assert_allclose(tr[:, 1], zc - d, atol=1e-9)
     assert np.ptp(tr[:, 0]) == pytest.approx(2 * math.sqrt(ri**2 - d**2))
+
+
+def test_off_centre_tunnel():
+    mesh, table, report = build(small_tunnel_cfg(tunnel={"centre_y": 2.5}))
+    assert report.quality["min_scaled_jacobian"] > 0.5
+    tr = mesh.section_nodes[mesh.node_sets["track"]]
+    half_chord = math.sqrt(2.7**2 - 1.9**2)
+    assert tr[:, 0].min() == pytest.approx(2.5 - half_chord)
+    assert tr[:, 0].max() == pytest.approx(2.5 + half_chord)
+    li = mesh.section_nodes[mesh.node_sets["lining_inner"]]
+    np.testing.assert_allclose(np.hypot(li[:, 0] - 2.5, li[:, 1] + 6.5), 2.7, atol=1e-9)
+    _expect(small_tunnel_cfg(tunnel={"centre_y": 2.5}, domain={"half_model": True}),
+            "tunnel.centre_y")

@@ -243,3 +243,23 @@ def test_built_in_section_round_trips_through_a_section_file(tmp_path, suffix):
         b = {tuple(np.round(v, 9)) for v in again.section_nodes[again.node_sets[name]]}
         assert a == b, name
     assert report.quality["min_scaled_jacobian"] > 0.5
+
+
+@pytest.mark.slow
+def test_paper_model_vtu(tmp_path):
+    # the full 100 x 100 x 70 m model of configs/paper/h13.toml through the file writer
+    from pathlib import Path
+
+    cfg = Path(__file__).resolve().parents[1] / "configs" / "paper" / "h13.toml"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        mesh, table, report = mesh_from_config(str(cfg))
+    path = write_mesh(mesh, tmp_path / "h13.vtu")
+    m = meshio.read(path)
+    assert m.points.shape == (736_896, 3)
+    hexes = m.get_cells_type("hexahedron")
+    assert hexes.shape == (711_000, 8)
+    ids = m.get_cell_data("material_id", "hexahedron")
+    counts = {n: int((ids == i).sum()) for i, n in enumerate(table.names)}
+    assert counts == {n: v["n_elements"] for n, v in report.materials.items()}
+    assert counts["lining"] == 6_400 and counts["base"] == 1_400
