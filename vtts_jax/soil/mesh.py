@@ -18,12 +18,14 @@ Section layout (docs/soil_mesh.md has figures and the numbers for the paper's mo
   are spaced by the boundary's arc length, with anchors moved exactly to (a) the two points where
   the track level meets the inner circle and (b) the points where a layer interface crosses the
   outer circle, so that the ray from the interface's grid node is horizontal and the interface
-  stays on element faces. An interface that crosses the block but misses the circle follows the
-  cells as a staircase (the report gives its misassigned area). Rings of soil cells fill the
-  rays; the lining has ``mesh.lining_elements`` rings; the concrete base (the circular segment
-  below the track level) is two rows of vertical columns closed at each end by a curved
-  triangle split into three quads (one interior vertex of valence 3 per end, the
-  quad-mesh-of-a-lens topology; no degenerate cells). Above the track level the tunnel is air.
+  stays on element faces (kept only where the ring cells stay good). Any other interface that
+  crosses the block follows the cells as a staircase (cut cells take the layer holding most of
+  their area; the report gives the misassigned area). Rings of soil cells fill the rays; the
+  lining has ``mesh.lining_elements`` rings; the concrete base (the circular segment below the
+  track level) is a TFI strip closed at each end by a curved triangle split into three patches
+  (one interior vertex of valence 3 per end, the quad-mesh-of-a-lens topology; no degenerate
+  cells), its row count and end split searched for the best worst cell. Above the track level the
+  tunnel is air.
 * Half model: the full section is built symmetric about y = 0 and cut there.
 
 The section is extruded uniformly along x with spacing ``length_x / ceil(length_x / element_size)``.
