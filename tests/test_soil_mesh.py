@@ -565,3 +565,26 @@ def test_off_centre_tunnel():
     np.testing.assert_allclose(np.hypot(li[:, 0] - 2.5, li[:, 1] + 6.5), 2.7, atol=1e-9)
     _expect(small_tunnel_cfg(tunnel={"centre_y": 2.5}, domain={"half_model": True}),
             "tunnel.centre_y")
+
+
+def test_patch_test_on_the_tunnel_mesh(formulation="incompatible"):
+    # the O-grid and base cells are not parallelograms: a linear displacement field must still
+    # give zero internal force at every interior node (agreed operator interface, homogeneous)
+    import jax
+    import jax.numpy as jnp
+
+    from vtts_jax.soil.operator import make_internal_force, section_stiffness
+
+    mesh, _, _ = build(small_tunnel_cfg(domain={"length_x": 3.0}, absorbing={"thickness": 1.0}))
+    with jax.enable_x64(True):
+        nq = mesh.n_section_quads
+        ke = section_stiffness(mesh, jnp.full(nq, 1e8), jnp.full(nq, 5e7),
+                               formulation=formulation)
+        a = np.array([[1e-3, 2e-4, -3e-4], [5e-4, -2e-3, 1e-4], [-1e-4, 3e-4, 1.5e-3]])
+        u = mesh.flat_to_field(mesh.nodes() @ a.T)
+        f = np.asarray(make_internal_force(mesh, dtype=jnp.float64)(jnp.asarray(u), ke))
+    boundary = np.zeros(mesh.n_section_nodes, dtype=bool)
+    for name in ("surface", "bottom", "side_y_min", "side_y_max", "track", "lining_inner"):
+        boundary[mesh.node_sets[name]] = True
+    assert np.abs(f[:, ~boundary, 1:-1]).max() < 1e-10 * np.abs(f).max()
+    assert np.abs(f[:, boundary]).max() > 1e-3 * np.abs(f).max()  # the test can fail
