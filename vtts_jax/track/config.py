@@ -1,0 +1,267 @@
+"""The ``vtts forces`` config: TOML tables, defaults, validation, and the model built from them.
+
+Every value is checked (key as a dotted path, value, allowed range) before anything compiles.
+All keys are SI except ``speed_kmh`` / ``max_speed_kmh``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any
+
+import jax.numpy as jnp
+import numpy as np
+
+from vtts_jax.config import (
+    ConfigError,
+    merge_defaults,
+    require_choice,
+    require_int_range,
+    require_positive,
+    require_range,
+)
+from vtts_jax.track import irregularity as irr
+from vtts_jax.track import rail as rl
+from vtts_jax.track.integrate import newmark_constants
+from vtts_jax.track.params import Settings, TrackModel, TrackParams, VehicleParams
+
+DEFAULTS: dict[str, Any] = {
+    "scenario": {"speed_kmh": 60.0, "track_class": 6, "seed": 0},
+    "train": {"n_cars": 6},
+    "vehicle": {
+        "car_body_mass": 39540.0,
+        "car_body_pitch_inertia": 1328e3,
+        "bogie_mass": 3520.0,
+        "bogie_pitch_inertia": 1760.0,
+        "wheelset_mass": 1539.0,
+        "primary_stiffness": 1.7e6,
+        "primary_damping": 10e3,
+        "secondary_stiffness": 0.45e6,
+        "secondary_damping": 60e3,
+        "bogie_centre_spacing": 12.6,
+        "fixed_wheelbase": 2.2,
+        "car_length": 19.0,
+        "wheel_radius": 0.42,
+    },
+    "track": {
+        "youngs_modulus": 210e9,
+        "density": 7830.0,
+        "area": 7.745e-3,
+        "second_moment": 3.217e-5,
+        "fastener_stiffness": 60e6,
+        "fastener_damping": 50e3,
+        "fastener_spacing": 0.6,
+        "elements_per_span": 1,
+    },
+    "contact": {"model": "linear"},
+    "irregularity": dict(irr.DEFAULTS),
+    "simulation": {
+        "method": "newmark",
+        "dt": 5e-4,
+        "duration": 10.0,
+        "output_interval": 1e-3,
+        "margin": 30.0,
+        "max_speed_kmh": 0.0,
+        "stats_start": 1.0,
+        "rail_mass": "auto",
+        "inverse_tolerance": 1e-8,
+        "newton_iterations": 4,
+        "contact_solver": "auto",
+        "profile_dx": 0.05,
+        "gravity": 9.81,
+        "record_fasteners": True,
+        "precision": "float32",
+    },
+}
+
+VEHICLE_POSITIVE = [k for k in DEFAULTS["vehicle"]]
+TRACK_POSITIVE = [k for k in DEFAULTS["track"] if k != "elements_per_span"]
+
+
+def _multiple(key: str, value: float, of_key: str, of: float) -> int:
+    n = value / of
+    if abs(n - round(n)) > 1e-6 * max(1.0, n) or round(n) < 1:
+        raise ConfigError(
+            f"config key {key!r} = {value!r} must be a whole multiple of {of_key} = {of!r}"
+        )
+    return int(round(n))
+
+
+def resolve(user: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Defaults filled in and every value checked; returns the resolved config (SI)."""
+    cfg = merge_defaults(dict(user or {}), DEFAULTS)
+    sc, tr, ve, tk, co, ir, si = (cfg[k] for k in (
+        "scenario", "train", "vehicle", "track", "contact", "irregularity", "simulation"))
+    sc["speed_kmh"] = require_positive("scenario.speed_kmh", sc["speed_kmh"])
+    sc["track_class"] = require_int_range("scenario.track_class", sc["track_class"], 1, 6)
+    sc["seed"] = require_int_range("scenario.seed", sc["seed"], 0, 2**31 - 1)
+    tr["n_cars"] = require_int_range("train.n_cars", tr["n_cars"], 1, 100)
+    for k in VEHICLE_POSITIVE:
+        ve[k] = require_positive(f"vehicle.{k}", ve[k])
+    for k in TRACK_POSITIVE:
+        tk[k] = require_positive(f"track.{k}", tk[k])
+    tk["elements_per_span"] = require_int_range("track.elements_per_span",
+                                                tk["elements_per_span"], 1, 16)
+    if ve["fixed_wheelbase"] >= ve["bogie_centre_spacing"]:
+        raise ConfigError(
+            f"config key 'vehicle.fixed_wheelbase' = {ve['fixed_wheelbase']!r} is out of range: "
+            f"allowed (0, vehicle.bogie_centre_spacing = {ve['bogie_centre_spacing']!r})"
+        )
+    if ve["bogie_centre_spacing"] + ve["fixed_wheelbase"] >= ve["car_length"]:
+        raise ConfigError(
+            f"config key 'vehicle.car_length' = {ve['car_length']!r} is out of range: must exceed "
+            "bogie_centre_spacing + fixed_wheelbase (the wheels must lie inside the car)"
+        )
+    co["model"] = require_choice("contact.model", co["model"], ["linear", "hertz"])
+    ip, ir_res = irr.from_config(ir)
+    cfg["irregularity"] = ir_res
+    si["method"] = require_choice("simulation.method", si["method"], ["newmark", "zhai"])
+    si["rail_mass"] = require_choice("simulation.rail_mass", si["rail_mass"],
+                                     ["auto", "consistent", "lumped"])
+    if si["rail_mass"] == "auto":
+        si["rail_mass"] = "consistent" if si["method"] == "newmark" else "lumped"
+    if si["method"] == "zhai" and si["rail_mass"] != "lumped":
+        raise ConfigError(
+            "config key 'simulation.rail_mass' = 'consistent' is not allowed with "
+            "simulation.method = 'zhai' (explicit: choose one of: lumped, auto)"
+        )
+    for k in ("dt", "duration", "output_interval", "margin", "inverse_tolerance", "profile_dx",
+              "gravity"):
+        si[k] = require_positive(f"simulation.{k}", si[k])
+    si["inverse_tolerance"] = require_range("simulation.inverse_tolerance",
+                                            si["inverse_tolerance"], 0.0, 1e-3, lo_open=True)
+    si["stats_start"] = require_range("simulation.stats_start", si["stats_start"], 0.0,
+                                      si["duration"], hi_open=True)
+    si["newton_iterations"] = require_int_range("simulation.newton_iterations",
+                                                si["newton_iterations"], 1, 50)
+    si["contact_solver"] = require_choice("simulation.contact_solver", si["contact_solver"],
+                                          ["auto", "direct"])
+    si["max_speed_kmh"] = require_range("simulation.max_speed_kmh", si["max_speed_kmh"], 0.0)
+    if si["max_speed_kmh"] == 0.0:
+        si["max_speed_kmh"] = sc["speed_kmh"]
+    if si["max_speed_kmh"] < sc["speed_kmh"]:
+        raise ConfigError(
+            f"config key 'simulation.max_speed_kmh' = {si['max_speed_kmh']!r} is out of range: "
+            f"allowed [scenario.speed_kmh = {sc['speed_kmh']!r}, inf) (the rail is sized for it)"
+        )
+    if not isinstance(si["record_fasteners"], bool):
+        raise ConfigError("config key 'simulation.record_fasteners' must be true or false, "
+                          f"got {si['record_fasteners']!r}")
+    si["precision"] = require_choice("simulation.precision", si["precision"],
+                                     ["float32", "float64"])
+    if si["dt"] > si["output_interval"]:
+        raise ConfigError(
+            f"config key 'simulation.dt' = {si['dt']!r} is out of range: allowed (0, "
+            f"simulation.output_interval = {si['output_interval']!r}]"
+        )
+    _multiple("simulation.output_interval", si["output_interval"], "simulation.dt", si["dt"])
+    _multiple("simulation.duration", si["duration"], "simulation.output_interval",
+              si["output_interval"])
+    if ir_res["wavelength_min"] < 2.0 * si["profile_dx"]:
+        raise ConfigError(
+            f"config key 'irregularity.wavelength_min' = {ir_res['wavelength_min']!r} is out of "
+            f"range: allowed [2 * simulation.profile_dx = {2 * si['profile_dx']:g}, "
+            f"irregularity.wavelength_max)"
+        )
+    del ip
+    return cfg
+
+
+def build_model(cfg: dict[str, Any], *, check_stability: bool = True) -> TrackModel:
+    """The :class:`TrackModel` of a resolved config (:func:`resolve`), with the derived settings
+    (Khat^-1 band width, static patch width) computed here and the explicit limit checked."""
+    ve, tk, si, tr = cfg["vehicle"], cfg["track"], cfg["simulation"], cfg["train"]
+    geom_keys = ("bogie_centre_spacing", "fixed_wheelbase", "car_length", "wheel_radius")
+    vp = VehicleParams(**{k: (float(v) if k in geom_keys else float(v)) for k, v in ve.items()})
+    tp = TrackParams(**{k: (int(v) if k == "elements_per_span" else float(v))
+                        for k, v in tk.items()})
+    ip = irr.IrregularityParams(**{k: float(v) for k, v in cfg["irregularity"].items()})
+    ei = tk["youngs_modulus"] * tk["second_moment"]
+    m = tk["density"] * tk["area"]
+    kpl = tk["fastener_stiffness"] / tk["fastener_spacing"]
+    lam = (kpl / (4.0 * ei)) ** 0.25
+    le = tk["fastener_spacing"] / tk["elements_per_span"]
+    # static influence decays like exp(-lambda x): 30/lambda gives < 1e-13
+    static_nodes = int(math.ceil(30.0 / lam / le))
+    wd = 0
+    if si["method"] == "newmark":
+        a = newmark_constants(si["dt"])
+        wd = rl.choose_inverse_halfband(
+            ei, m, tk["fastener_stiffness"], tk["fastener_damping"], tk["fastener_spacing"],
+            tk["elements_per_span"], a[0], a[1], si["rail_mass"] == "lumped",
+            si["inverse_tolerance"],
+        )
+    settings = Settings(
+        n_cars=tr["n_cars"], dt=si["dt"], duration=si["duration"],
+        output_interval=si["output_interval"], method=si["method"],
+        contact=cfg["contact"]["model"], rail_mass=si["rail_mass"], margin=si["margin"],
+        max_speed=si["max_speed_kmh"] / 3.6, stats_start=si["stats_start"],
+        gravity=si["gravity"], inverse_halfband=wd, static_patch_nodes=static_nodes,
+        newton_iterations=si["newton_iterations"], profile_dx=si["profile_dx"],
+        record_fasteners=si["record_fasteners"],
+    )
+    model = TrackModel(vp, tp, ip, settings)
+    from vtts_jax.track.simulate import explicit_dt_limit, rail_length_needed
+
+    length = rail_length_needed(model)
+    if length < cfg["irregularity"]["wavelength_max"]:
+        raise ConfigError(
+            f"config key 'irregularity.wavelength_max' = {cfg['irregularity']['wavelength_max']!r}"
+            f" is out of range: allowed (irregularity.wavelength_min, {length:g}] (the rail "
+            "length; lengthen simulation.margin or shorten the band)"
+        )
+    if si["method"] == "zhai" and check_stability:
+        lim = explicit_dt_limit(model)
+        if si["dt"] > lim:
+            raise ConfigError(
+                f"config key 'simulation.dt' = {si['dt']!r} is out of range for the explicit "
+                f"method: allowed (0, {lim:.4g}] (stability limit of the assembled system)"
+            )
+    if si["method"] == "newmark" and si["contact_solver"] == "auto":
+        from vtts_jax.track.simulate import jacobi_contraction
+
+        rho = jacobi_contraction(model.astype(jnp.float32))
+        if rho < 0.1:
+            # error after n sweeps ~ rho^(n+1); aim at 1e-13, plus one sweep of margin
+            n_it = int(math.ceil(math.log(1e-13) / math.log(max(rho, 1e-30)))) + 1
+            model = dataclasses.replace(model, settings=dataclasses.replace(
+                model.settings, jacobi_iterations=max(n_it, 2)))
+    dtype = jnp.float64 if si["precision"] == "float64" else jnp.float32
+    return model.astype(dtype)
+
+
+def load(path) -> tuple[dict[str, Any], TrackModel]:
+    """Read, resolve and build from a TOML file."""
+    from vtts_jax.config import load_toml
+
+    cfg = resolve(load_toml(path))
+    return cfg, build_model(cfg)
+
+
+def scenario(cfg: dict[str, Any]):
+    """(speed [m/s], track_class, seed) of a resolved config."""
+    sc = cfg["scenario"]
+    return sc["speed_kmh"] / 3.6, int(sc["track_class"]), int(sc["seed"])
+
+
+def resolved_si(cfg: dict[str, Any], model: TrackModel) -> dict[str, Any]:
+    """config.resolved.json content: the resolved config plus the derived values used."""
+    import vtts_jax.track.contact as ct
+    import vtts_jax.track.vehicle as vh
+
+    out = {k: dict(v) for k, v in cfg.items()}
+    p0 = float(vh.static_wheel_load(model.vehicle, model.settings.gravity))
+    out["derived"] = {
+        "static_wheel_load": p0,
+        "contact_stiffness_linear": float(ct.linear_stiffness(model.vehicle.wheel_radius, p0)),
+        "hertz_coefficient": float(ct.hertz_coefficient(model.vehicle.wheel_radius)),
+        "inverse_halfband_dofs": model.settings.inverse_halfband,
+        "static_patch_nodes": model.settings.static_patch_nodes,
+        "max_speed": model.settings.max_speed,
+        "speed": cfg["scenario"]["speed_kmh"] / 3.6,
+    }
+    return out
+
+
+__all__ = ["DEFAULTS", "resolve", "build_model", "load", "scenario", "resolved_si", "np"]
