@@ -588,3 +588,44 @@ def test_patch_test_on_the_tunnel_mesh(formulation="incompatible"):
         boundary[mesh.node_sets[name]] = True
     assert np.abs(f[:, ~boundary, 1:-1]).max() < 1e-10 * np.abs(f).max()
     assert np.abs(f[:, boundary]).max() > 1e-3 * np.abs(f).max()  # the test can fail
+
+
+def test_twin_tunnels():
+    cfg = small_tunnel_cfg(domain={"width_y": 40.0}, tunnel={"centre_y": [-8.0, 8.0]})
+    mesh, table, report = build(cfg)
+    single, t1, _ = build(small_tunnel_cfg())
+    assert report.quality["min_scaled_jacobian"] > 0.5
+    nodes, sets = mesh.section_nodes, mesh.node_sets
+
+    def area(m, t, name):
+        p = m.section_nodes[m.section_quads[m.section_material == t.index(name)]]
+        return (0.5 * np.sum(p[:, :, 0] * np.roll(p[:, :, 1], -1, 1)
+                             - np.roll(p[:, :, 0], -1, 1) * p[:, :, 1], axis=1)).sum()
+
+    for name in ("lining", "base"):
+        assert area(mesh, table, name) == pytest.approx(2 * area(single, t1, name), rel=1e-9)
+    for i, yc in enumerate((-8.0, 8.0)):
+        tr = nodes[sets[f"track_{i}"]]
+        np.testing.assert_allclose(tr[:, 1], -8.4, atol=1e-9)
+        assert tr[:, 0].mean() == pytest.approx(yc)
+        li = nodes[sets[f"lining_inner_{i}"]]
+        np.testing.assert_allclose(np.hypot(li[:, 0] - yc, li[:, 1] + 6.5), 2.7, atol=1e-9)
+    assert sets["track"].size == sets["track_0"].size + sets["track_1"].size
+    # the half model (loads symmetric about y = 0) holds the tunnel at +8 m
+    half, _, _ = build({**cfg, "domain": {**cfg["domain"], "half_model": True}})
+    assert 2 * half.n_section_quads == mesh.n_section_quads
+    assert half.section_nodes[half.node_sets["track_0"], 0].mean() == pytest.approx(8.0)
+    # an asymmetric pair, and the checks
+    m2, _, r2 = build(small_tunnel_cfg(domain={"width_y": 40.0}, tunnel={"centre_y": [-9.0, 4.0]}))
+    assert r2.quality["min_scaled_jacobian"] > 0.5 and m2.node_sets["track_1"].size > 0
+    wide = {"width_y": 40.0}
+    _expect(small_tunnel_cfg(domain=wide, tunnel={"centre_y": [-3.0, 3.0]}), "tunnel.centre_y",
+            "closer than")
+    _expect(small_tunnel_cfg(domain={**wide, "half_model": True},
+                             tunnel={"centre_y": [-9.0, 4.0]}), "tunnel.centre_y", "symmetric")
+    _expect(small_tunnel_cfg(domain=wide, tunnel={"centre_y": [-8.0, 16.0]}), "tunnel.centre_y[1]")
+    _expect(small_tunnel_cfg(domain=wide, tunnel={"centre_y": []}), "tunnel.centre_y")
+    spec = parse_geometry(cfg)
+    assert resolved_geometry(parse_geometry({**resolved_geometry(spec),
+                                             "absorbing": {"thickness": 2.0}})) == \
+        resolved_geometry(spec)

@@ -74,7 +74,7 @@ MESH_DEFAULTS: dict[str, Any] = {
 
 TUNNEL_DEFAULTS: dict[str, Any] = {
     "centre_depth": 13.0,  # [m] H, depth of the tunnel centre (paper Section 4: 13 m)
-    "centre_y": 0.0,  # [m] y of the tunnel centre
+    "centre_y": 0.0,  # [m] y of the tunnel centre, or a list of them (twin tunnels)
     "inner_radius": 2.7,  # [m] (paper: 2.7 m; printed as 'diameter')
     "outer_radius": 3.0,  # [m] (paper: 3.0 m, i.e. a 0.3 m lining)
     # [m] depth of the concrete base's top (track level) below the tunnel centre: an assumption
@@ -457,24 +457,41 @@ def _parse_tunnel(t: dict[str, Any], domain: dict[str, Any], t_abs: float, h: fl
         )
     hd = require_range("tunnel.centre_depth", t["centre_depth"], lo, hi, lo_open=True,
                        hi_open=True)
-    if domain["half_model"]:
-        yc = require_range("tunnel.centre_y", t["centre_y"], 0.0, 0.0)
-    else:
-        lim = width / 2.0 - t_abs - ro
-        if lim <= 0:
-            raise ConfigError(
-                f"config key 'tunnel.outer_radius' = {t['outer_radius']!r}: the tunnel does not "
-                f"fit across the box inside the absorbing layer (domain.width_y = {width:g} m, "
-                f"absorbing.thickness = {t_abs:g} m)"
-            )
-        yc = require_range("tunnel.centre_y", t["centre_y"], -lim, lim, lo_open=True,
-                           hi_open=True)
-    if domain["half_model"] and width / 2.0 - t_abs - ro <= 0:
+    lim = width / 2.0 - t_abs - ro
+    if lim <= 0:
         raise ConfigError(
-            f"config key 'tunnel.outer_radius' = {t['outer_radius']!r}: the tunnel does not fit "
-            f"across the half model inside the absorbing layer (domain.width_y / 2 = "
-            f"{width / 2:g} m, absorbing.thickness = {t_abs:g} m)"
+            f"config key 'tunnel.outer_radius' = {t['outer_radius']!r}: the tunnel does not "
+            f"fit across the box inside the absorbing layer (domain.width_y = {width:g} m, "
+            f"absorbing.thickness = {t_abs:g} m)"
         )
+    raw_y = t["centre_y"]
+    if isinstance(raw_y, list):
+        # several tunnels of the same section at the same depth (e.g. twin single-track tubes)
+        if not 1 <= len(raw_y) <= 8:
+            raise ConfigError(f"config key 'tunnel.centre_y' = {raw_y!r}: give a number or a "
+                              "list of 1 to 8 numbers (the y of each tunnel centre, m)")
+        yc: float | list[float] = [
+            require_range(f"tunnel.centre_y[{i}]", v, -lim, lim, lo_open=True, hi_open=True)
+            for i, v in enumerate(raw_y)
+        ]
+        ys = sorted(yc)
+        gap = 2.5 * ro + 2.0 * h
+        for a, b in zip(ys[:-1], ys[1:], strict=True):
+            if b - a < gap:
+                raise ConfigError(
+                    f"config key 'tunnel.centre_y' = {raw_y!r}: tunnels at {a:g} and {b:g} m "
+                    f"are closer than {gap:g} m (2.5 outer radii + 2 elements), so their O-grid "
+                    "blocks would overlap"
+                )
+        if domain["half_model"] and not np.allclose(ys, sorted(-v for v in ys), atol=1e-9):
+            raise ConfigError(
+                f"config key 'tunnel.centre_y' = {raw_y!r}: a half model needs the tunnels "
+                "symmetric about y = 0 (one at 0 and/or mirror pairs)"
+            )
+    elif domain["half_model"]:
+        yc = require_range("tunnel.centre_y", raw_y, 0.0, 0.0)
+    else:
+        yc = require_range("tunnel.centre_y", raw_y, -lim, lim, lo_open=True, hi_open=True)
     d = require_range("tunnel.base_top_below_centre", t["base_top_below_centre"], 0.0, ri,
                       hi_open=True)
     if h > ro:

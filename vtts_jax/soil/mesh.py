@@ -133,16 +133,16 @@ def _add_optional(breaks: list[float], value: float, h: float, lo: float, hi: fl
 def _y_lines(spec: GeometrySpec, h: float) -> np.ndarray:
     half_w = spec.domain["width_y"] / 2.0
     t = spec.absorbing_thickness
-    yc = spec.tunnel["centre_y"] if spec.tunnel is not None else 0.0
-    symmetric = abs(yc) < _TOL
+    centres = tunnel_centres(spec.tunnel) if spec.tunnel is not None else [0.0]
+    symmetric = np.allclose(np.sort(centres), np.sort(-np.asarray(centres)), atol=_TOL)
     if symmetric:
         # build y >= 0 and mirror, so the section is exactly symmetric about y = 0
-        breaks = [0.0, half_w]
+        breaks = [0.0, half_w] + [abs(y) for y in centres if abs(y) > _TOL]
         if t > 0:
             _add_optional(breaks, half_w - t, h, 0.0, half_w)
         pos = _split(breaks, h)
         return np.concatenate([-pos[:0:-1], pos])
-    breaks = [-half_w, half_w, yc]
+    breaks = [-half_w, half_w] + centres
     if t > 0:
         _add_optional(breaks, -half_w + t, h, -half_w, half_w)
         _add_optional(breaks, half_w - t, h, -half_w, half_w)
@@ -245,33 +245,65 @@ def _block_perimeter(ys: np.ndarray, zs: np.ndarray, yc: float):
     return np.array(bottom_r + right + top + left + bottom_l, dtype=float)
 
 
-def _tunnel_section(spec: GeometrySpec, ys: np.ndarray, zs: np.ndarray, names: list[str],
-                    h: float, notes: list[str]):
-    tn = spec.tunnel
-    yc, zc = tn["centre_y"], -tn["centre_depth"]
-    ri, ro = tn["inner_radius"], tn["outer_radius"]
-    z_track = zc - tn["base_top_below_centre"]
-    i_lining = names.index(tn["lining_material"])
-    has_base = tn["base_material"] != ""
+def tunnel_centres(tunnel: dict[str, Any]) -> list[float]:
+    """The y of every tunnel centre [m] (``tunnel.centre_y`` is a number or a list)."""
+    yc = tunnel["centre_y"]
+    return [float(v) for v in yc] if isinstance(yc, list | tuple) else [float(yc)]
 
+
+def _block(ys: np.ndarray, zs: np.ndarray, yc: float, zc: float, ro: float):
+    """The O-grid block around a tunnel: the grid lines just outside 1.25 R_o from the centre."""
     a_min = 1.25 * ro
     yl = ys[ys <= yc - a_min + _TOL]
     yr = ys[ys >= yc + a_min - _TOL]
     zb = zs[zs <= zc - a_min + _TOL]
     zt = zs[zs >= zc + a_min - _TOL]
-    by0 = yl.max() if yl.size else ys[0]
-    by1 = yr.min() if yr.size else ys[-1]
-    bz0 = zb.max() if zb.size else zs[0]
-    bz1 = zt.min() if zt.size else zs[-1]
-    bys = ys[(ys >= by0 - _TOL) & (ys <= by1 + _TOL)]
-    bzs = zs[(zs >= bz0 - _TOL) & (zs <= bz1 + _TOL)]
+    return (float(yl.max() if yl.size else ys[0]), float(yr.min() if yr.size else ys[-1]),
+            float(zb.max() if zb.size else zs[0]), float(zt.min() if zt.size else zs[-1]))
 
-    # background cells outside the block
+
+def _tunnel_section(spec: GeometrySpec, ys: np.ndarray, zs: np.ndarray, names: list[str],
+                    h: float, notes: list[str]):
+    """The background grid with one O-grid block per tunnel: (parts, info per tunnel)."""
+    zc = -spec.tunnel["centre_depth"]
+    ro = spec.tunnel["outer_radius"]
+    centres = tunnel_centres(spec.tunnel)
+    blocks = [_block(ys, zs, yc, zc, ro) for yc in centres]
+    order = np.argsort(centres)
+    for i, j in zip(order[:-1], order[1:], strict=True):
+        if blocks[i][1] > blocks[j][0] + _TOL:
+            raise ConfigError(
+                f"config key 'tunnel.centre_y' = {spec.tunnel['centre_y']!r}: tunnels "
+                f"{centres[i]:g} and {centres[j]:g} m are too close for their O-grid blocks "
+                f"(about 2.5 outer radii wide each) not to overlap; keep them at least "
+                f"{2.5 * ro + 2 * spec.mesh['element_size']:g} m apart"
+            )
     nodes_bg, quads_bg, _ = structured_section(ys, zs)
     cen = nodes_bg[quads_bg].mean(axis=1)
-    inside = ((cen[:, 0] > by0) & (cen[:, 0] < by1) & (cen[:, 1] > bz0) & (cen[:, 1] < bz1))
-    quads_bg = quads_bg[~inside]
-    mat_bg = _soil_material(spec, names, cen[~inside, 1])
+    inside = np.zeros(len(quads_bg), dtype=bool)
+    for by0, by1, bz0, bz1 in blocks:
+        inside |= (cen[:, 0] > by0) & (cen[:, 0] < by1) & (cen[:, 1] > bz0) & (cen[:, 1] < bz1)
+    parts = [(nodes_bg, quads_bg[~inside], _soil_material(spec, names, cen[~inside, 1]))]
+    infos = []
+    for yc, blk in zip(centres, blocks, strict=True):
+        p, info = _tunnel_ogrid(spec, ys, zs, names, h, notes, yc, blk)
+        parts += p
+        infos.append(info)
+    return parts, infos
+
+
+def _tunnel_ogrid(spec: GeometrySpec, ys: np.ndarray, zs: np.ndarray, names: list[str],
+                  h: float, notes: list[str], yc: float, block: tuple[float, ...]):
+    """The O-grid, lining and base of the tunnel at y = yc inside ``block``: (parts, info)."""
+    tn = spec.tunnel
+    zc = -tn["centre_depth"]
+    ri, ro = tn["inner_radius"], tn["outer_radius"]
+    z_track = zc - tn["base_top_below_centre"]
+    i_lining = names.index(tn["lining_material"])
+    has_base = tn["base_material"] != ""
+    by0, by1, bz0, bz1 = block
+    bys = ys[(ys >= by0 - _TOL) & (ys <= by1 + _TOL)]
+    bzs = zs[(zs >= bz0 - _TOL) & (zs <= bz1 + _TOL)]
 
     perim = _block_perimeter(bys, bzs, yc)
     n = len(perim)
@@ -350,11 +382,11 @@ def _tunnel_section(spec: GeometrySpec, ys: np.ndarray, zs: np.ndarray, names: l
         trial = {**anchors, **pair}
         if pair and compatible(trial) and ring_quality(trial) >= q_ref:
             anchors = trial
-            notes.append(f"layer interface at depth {-zi:g} m meets the tunnel: rays snapped "
-                         "to it")
+            notes.append(f"layer interface at depth {-zi:g} m meets the tunnel at y = "
+                         f"{yc:g} m: rays snapped to it")
         elif pair:
-            notes.append(f"layer interface at depth {-zi:g} m meets the tunnel: snapping it "
-                         "would distort the O-grid, staircase instead")
+            notes.append(f"layer interface at depth {-zi:g} m meets the tunnel at y = "
+                         f"{yc:g} m: snapping it would distort the O-grid, staircase instead")
     theta = angles(anchors)
     if np.any(np.diff(theta) <= 0):
         raise ConfigError("internal: non-monotone O-grid angles")
@@ -390,11 +422,10 @@ def _tunnel_section(spec: GeometrySpec, ys: np.ndarray, zs: np.ndarray, names: l
     mat_lin = np.full(len(q_lin), i_lining)
 
     parts = [
-        (nodes_bg, quads_bg, mat_bg),
         (ring.reshape(-1, 2), q_ring, mat_ring),
         (lining.reshape(-1, 2), q_lin, mat_lin),
     ]
-    info = dict(z_track=z_track if has_base else zc - ri, n_ring=n_r, n_around=n,
+    info = dict(centre_y=yc, z_track=z_track if has_base else zc - ri, n_ring=n_r, n_around=n,
                 block=(float(by0), float(by1), float(bz0), float(bz1)))
     if not has_base:
         return parts, info
@@ -626,7 +657,7 @@ def build_mesh(spec: GeometrySpec) -> tuple[ExtrudedMesh, MaterialTable, MeshRep
     x_nodes = spec.domain["x_min"] + np.linspace(0.0, length, nx + 1)
     dx = length / nx
     depth = spec.domain["depth"]
-    extra: dict[str, Any] = {}
+    extra: list[dict[str, Any]] = []
 
     if spec.section is not None:
         nodes, quads, mat = spec.section.nodes, spec.section.quads, spec.section.material
@@ -666,10 +697,20 @@ def build_mesh(spec: GeometrySpec) -> tuple[ExtrudedMesh, MaterialTable, MeshRep
         if mname in names:
             sets[set_name] = _free_boundary_nodes(nodes, quads, mat, names.index(mname), bbox, tol)
     if "lining_inner" in sets and "track" not in sets and spec.tunnel is not None:
-        # no base: loads go to the invert, the lowest node(s) of the lining's inner face
+        # no base: loads go to the invert, the lowest node(s) of each lining's inner face
         li = sets["lining_inner"]
         zl = nodes[li, 1]
         sets["track"] = li[zl < zl.min() + tol]
+    if spec.tunnel is not None and len(tunnel_centres(spec.tunnel)) > 1:
+        # several tunnels: their own track and lining faces, numbered by increasing y
+        zc, ri = -spec.tunnel["centre_depth"], spec.tunnel["inner_radius"]
+        kept = [y for y in sorted(tunnel_centres(spec.tunnel))
+                if not spec.domain["half_model"] or y >= -_TOL]
+        for i, yc in enumerate(kept):
+            near = np.hypot(nodes[:, 0] - yc, nodes[:, 1] - zc) <= ri * (1 + 1e-9)
+            for name in ("track", "lining_inner"):
+                if name in sets:
+                    sets[f"{name}_{i}"] = sets[name][near[sets[name]]]
     if spec.lining_material in names:
         lin = names.index(spec.lining_material)
         lin_nodes = np.unique(quads[mat == lin])
@@ -719,13 +760,13 @@ def build_mesh(spec: GeometrySpec) -> tuple[ExtrudedMesh, MaterialTable, MeshRep
             report_warnings.append(msg)
     soil_ids = [names.index(m) for _, _, m in spec.layers]
     interfaces = _interface_report(spec, nodes, quads, mat, names, soil_ids) if spec.layers else []
-    if extra:
-        blk = extra["block"]
+    for info in extra:
+        blk = info["block"]
         notes.append(
-            f"tunnel O-grid: block y {blk[0]:g}..{blk[1]:g} m, z {blk[2]:g}..{blk[3]:g} m, "
-            f"{extra['n_around']} nodes around, {extra['n_ring']} soil rings, "
-            f"{spec.mesh['lining_elements']} lining rings; track level z = "
-            f"{extra['z_track']:.3f} m"
+            f"tunnel O-grid at y = {info['centre_y']:g} m: block y {blk[0]:g}..{blk[1]:g} m, "
+            f"z {blk[2]:g}..{blk[3]:g} m, {info['n_around']} nodes around, {info['n_ring']} soil "
+            f"rings, {spec.mesh['lining_elements']} lining rings; track level z = "
+            f"{info['z_track']:.3f} m"
         )
     report = MeshReport(
         n_section_nodes=mesh.n_section_nodes,
