@@ -101,12 +101,16 @@ def test_absorbing_boundary_removes_the_energy_of_a_pulse():
     for name, spec in (("free", AbsorbingSpec(enabled=False)),
                        ("absorbing", AbsorbingSpec(thickness=3.0, reflection=0.1))):
         s = SoilSolver(mesh, mat, absorbing=spec, dt=6e-4)
-        sys = s.system(mat)
+        sys = s.arrays
         st = State(jnp.asarray(mesh.flat_to_field(u0), jnp.float32), jnp.zeros(mesh.field_shape))
 
-        def energy(st, s=s, sys=sys):
+        @jax.jit
+        def _energy(sys, st, s=s):
             ku = s.internal_force(st.u, sys.ke)
-            return float(0.5 * jnp.sum(sys.mass[None] * st.v**2) + 0.5 * jnp.sum(st.u * ku))
+            return 0.5 * jnp.sum(sys.mass[None] * st.v**2) + 0.5 * jnp.sum(st.u * ku)
+
+        def energy(st, sys=sys, f=_energy):
+            return float(f(sys, st))
 
         e0 = energy(st)
         # sys as an argument, not a closure: closed-over arrays become constants that XLA
@@ -116,3 +120,41 @@ def test_absorbing_boundary_removes_the_energy_of_a_pulse():
         energies[name] = energy(run(sys, st)) / e0  # after 0.15 s: ~4 crossings of the box by P
     assert energies["free"] > 0.9  # undamped, closed box: the energy stays
     assert energies["absorbing"] < 0.05, energies
+
+
+def _quarter(L):
+    b = box_mesh(L, L, L, 1.0, y_min=0.0)
+    return half(b)
+
+
+def _quarter_run(L, spec, t_end, rec, dt):
+    from vtts_jax.soil.loads import PointLoad, Ricker
+    from vtts_jax.soil.simulate import SoilSolver
+
+    mesh = _quarter(L)
+    mat = MaterialTable.from_velocities(("soil",), [400.0], [200.0], [RHO], [0.0])
+    # quarter model (symmetry planes x = 0 and y = 0 through the load): a quarter of the force
+    s = SoilSolver(mesh, mat, loads=PointLoad(mesh, (0, 0, 0), "z", Ricker(-2.5e3, 20.0)),
+                   receivers=rec, symmetry_x0=True, absorbing=spec, dt=dt, chunk_steps=100)
+    return s.run(s.n_steps_for(t_end), progress=False).displacement
+
+
+@pytest.mark.slow
+def test_reflection_measured_against_a_model_three_times_as_large():
+    """Half-space, Cs = 200 m/s, Cp = 400 m/s, 1 m elements, Ricker 20 Hz vertical surface force;
+    quarter models 20^3 m (standard) and 60^3 m (reference) with the same absorbing layer;
+    receivers 2 m inside the layer's inner edge. Results in docs/soil_solver.md."""
+    rec = np.array([[13.0, 0, 0], [13.0, 13.0, 0], [3.0, 3.0, -13.0]])
+    t_end, dt = 0.3, 6e-4  # before the reference model's own first reflection returns
+    ref = _quarter_run(60.0, AbsorbingSpec(), t_end, rec, dt)
+    err = {}
+    for name, L, spec in (("5 m", 20.0, AbsorbingSpec()),
+                          ("10 m", 25.0, AbsorbingSpec(thickness=10.0)),
+                          ("none", 20.0, AbsorbingSpec(enabled=False))):
+        u = _quarter_run(L, spec, t_end, rec, dt)
+        err[name] = [float(np.abs(u[i] - ref[i]).max() / np.abs(ref[i]).max())
+                     for i in range(len(rec))]
+    print("max |u - u_ref| / max |u_ref| per receiver (axis, diagonal corner, deep):", err)
+    assert max(err["10 m"][0], err["10 m"][2]) <= 0.05  # the issue's 5 % with a 10 m layer
+    assert err["5 m"][0] <= 0.08  # the paper's 5 m layer: ~7 % (not 5 %), see the docs
+    assert all(a < 0.5 * b for a, b in zip(err["5 m"], err["none"], strict=True))

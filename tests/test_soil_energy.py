@@ -20,7 +20,7 @@ def _energy_history(n_steps, dt_factor=0.9):
         mesh, mat, absorbing=AbsorbingSpec(enabled=False), dtype=jnp.float64, dt="auto",
         cfl=dt_factor,
     )
-    sys = solver.system(mat)
+    sys = solver.arrays
     xyz = mesh.nodes()
     r2 = ((xyz - [4.0, 0.0, -3.0]) ** 2).sum(axis=1)
     u0 = np.zeros((mesh.n_nodes, 3))

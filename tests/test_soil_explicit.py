@@ -46,13 +46,17 @@ def test_damped_stable_step_matches_the_modal_formula():
     # bisection must reproduce the root of w^2 dt^2 + 2 (alpha + beta w^2) dt = 4, w = 2/dt0.
     mesh = small_mesh()
     for xi in (0.02, 0.2):
-        s = SoilSolver(mesh, soil(xi), absorbing=NO_ABS)
+        s = SoilSolver(mesh, soil(xi), absorbing=NO_ABS, stiffness_damping="all")
         alpha, beta = (float(v) for v in rayleigh_coefficients(xi, 5.0, 40.0))
         w = 2.0 / s.dt_undamped
         a, b = w**2, 2.0 * (alpha + beta * w**2)
         want = (-b + np.sqrt(b * b + 16.0 * a)) / (2.0 * a)
         assert s.dt_stable == pytest.approx(want, rel=1e-9)
         assert s.dt_stable < s.dt_undamped
+    # "auto" keeps beta K only where it damps the highest element frequency by <= 25 %
+    s = SoilSolver(mesh, soil(0.2), absorbing=NO_ABS)
+    assert s.stiffness_xi_at_omega_max["soil"] > 0.25 and s.beta_keep[0] == 0.0
+    assert SoilSolver(mesh, soil(0.02), absorbing=NO_ABS).beta_keep[0] == 1.0
 
 
 def _blow_up_ratio(solver, sys, dt_run, n_steps, seed=0):
@@ -74,8 +78,8 @@ def test_stability_limit_is_sharp_with_strong_stiffness_damping():
     with jax.enable_x64(True):
         mesh = small_mesh()
         mat = soil(0.3, jnp.float64)
-        s = SoilSolver(mesh, mat, absorbing=NO_ABS, dtype=jnp.float64)
-        sys = s.system(mat)
+        s = SoilSolver(mesh, mat, absorbing=NO_ABS, dtype=jnp.float64, stiffness_damping="all")
+        sys = s.arrays
         # true highest frequency (power iteration) and the true damped limit for it
         w = power_iteration_omega_max(mesh, sys.ke, sys.mass, n_iter=2000)
         alpha, beta = (float(v) for v in rayleigh_coefficients(0.3, 5.0, 40.0))
@@ -91,7 +95,7 @@ def test_absorbing_layer_run_at_auto_dt_is_stable():
     spec = AbsorbingSpec(thickness=3.0)
     s = SoilSolver(mesh, soil(), absorbing=spec, cfl=0.99)
     assert s.dt_stable < s.dt_undamped
-    assert _blow_up_ratio(s, s.system(soil()), s.dt, 2000) < 10.0
+    assert _blow_up_ratio(s, s.arrays, s.dt, 2000) < 10.0
 
 
 @functools.cache

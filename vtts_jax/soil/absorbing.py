@@ -15,9 +15,12 @@ mechanisms act together, both as diagonal damping ``C_d`` in the explicit update
    normal-incidence reflection ``R = exp(-d_max L / ((p + 1) c))``, hence
    ``d_max = (p + 1) c ln(1 / R) / L``. c is the local S-wave speed by default (the surface and
    shear waves carry most of the energy; P waves are attenuated less: ``R_P = R^(Cs/Cp)``).
-   For omega < d the layer is overdamped and its gradient itself reflects; grading (p = 2)
-   keeps that small for short waves. For long waves (wavelength >> L) no 5 m layer of damping
-   works, which is what the dashpots are for.
+   For omega < d the layer is overdamped and its damping gradient itself reflects. Measured
+   against a model three times as large (docs/soil_solver.md), a strong layer (R = 1e-3)
+   reflected more than a weak one; the defaults (R = 0.5, p = 1, i.e. d_max = 0.28 Cs [1/s] for
+   L = 5 m) were the best of the combinations tried: the damping takes the short waves, the
+   dashpots the rest. For long waves (wavelength >> L) no 5 m layer of damping works, which is
+   what the dashpots are for.
 
 2. Viscous dashpots on the outer faces (Lysmer & Kuhlemeyer 1969, J. Eng. Mech. Div. ASCE 95,
    859-877): traction ``t = -rho Cp v_n n - rho Cs v_t``, lumped to nodes with the face's
@@ -58,8 +61,8 @@ class AbsorbingSpec:
 
     enabled: bool = True
     thickness: float = 5.0
-    power: float = 2.0
-    reflection: float = 1e-3
+    power: float = 1.0
+    reflection: float = 0.5
     reference_speed: str = "cs"
     dashpots: bool = True
 

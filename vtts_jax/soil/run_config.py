@@ -51,8 +51,8 @@ RUN_TABLES: tuple[str, ...] = ("absorbing", "time", "solver", "loads", "receiver
 ABSORBING_DEFAULTS: dict[str, Any] = {
     "enabled": True,
     "thickness": 5.0,  # [m] the paper's 5 m infinite-element layer
-    "power": 2.0,
-    "reflection": 1e-3,
+    "power": 1.0,  # linear grading (measured best of 0.5, 1, 2, 3: docs/soil_solver.md)
+    "reflection": 0.5,  # target round-trip reflection of the damping alone (dashpots do more)
     "reference_speed": "cs",
     "dashpots": True,
 }

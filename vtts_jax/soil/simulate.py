@@ -247,6 +247,8 @@ class SoilSolver:
                 )
             self.dt = dt
         self._sys0 = sys0
+        #: the SystemArrays of ``materials`` as set up (what :meth:`run` uses by default)
+        self.arrays = sys0
         self._step = make_step(self.internal_force, self.dt, self.loads, self.receivers)
         self._compiled: dict[Any, Any] = {}
 
