@@ -66,7 +66,8 @@ def main() -> None:
     res["single_wall_s_runs"] = walls
     res["single_wall_s_median"] = statistics.median(walls)
     res["compile_s_estimate"] = first - res["single_wall_s_median"]
-    print(f"single: first call {first:.2f} s, after compilation median {statistics.median(walls):.3f} s "
+    med = statistics.median(walls)
+    print(f"single: first call {first:.2f} s, after compilation median {med:.3f} s "
           f"({walls})", flush=True)
 
     if not args.no_batch:

@@ -1,0 +1,83 @@
+"""``vtts forces CONFIG --out DIR``: run one vehicle-track scenario and write its results.
+
+Writes ``forces.npz`` (t, wheel_force, fastener_force, support_x, irregularity_x,
+irregularity_z), ``summary.json``, ``config.resolved.json`` and ``wheel_force.png``.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import jax
+import numpy as np
+
+from vtts_jax.config import load_toml
+from vtts_jax.io import write_json, write_npz
+from vtts_jax.progress import Progress
+from vtts_jax.track import config as tc
+from vtts_jax.track import plots
+from vtts_jax.track import simulate as sm
+
+
+def summary_dict(out: dict, model, cfg: dict) -> dict:
+    """summary.json content from a :func:`~vtts_jax.track.simulate.simulate` result."""
+    s = model.settings
+    wheels = []
+    for w in range(np.asarray(out["max"]).shape[0]):
+        wheels.append({
+            "wheel": w + 1,
+            "car": w // 4 + 1,
+            "max_N": float(out["max"][w]),
+            "min_N": float(out["min"][w]),
+            "mean_N": float(out["mean"][w]),
+            "std_N": float(out["std"][w]),
+        })
+    return {
+        "static_wheel_load_N": float(out["static_wheel_load"]),
+        "statistics_window_s": [s.stats_start, s.duration],
+        "statistics_note": "per wheel, every time step with t >= stats_start (the start-up "
+                           "transient from the static initial state is excluded)",
+        "speed_kmh": cfg["scenario"]["speed_kmh"],
+        "track_class": cfg["scenario"]["track_class"],
+        "seed": cfg["scenario"]["seed"],
+        "wheels": wheels,
+        "all_wheels": {
+            "max_N": float(np.max(out["max"])),
+            "min_N": float(np.min(out["min"])),
+            "mean_N": float(np.mean(out["mean"])),
+        },
+    }
+
+
+def run_forces(config_path, out_dir, progress: bool = True) -> dict:
+    """Run the scenario of ``config_path`` and write the result files into ``out_dir``."""
+    cfg = tc.resolve(load_toml(config_path))
+    model = tc.build_model(cfg)
+    speed, cls, seed = tc.scenario(cfg)
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    write_json(out_dir / "config.resolved.json", tc.resolved_si(cfg, model))
+    geo = sm.geometry(model)
+    prog = Progress(geo.n_out, label="vtts forces", enabled=progress)
+    t0 = time.perf_counter()
+    n_chunks = max(1, min(20, geo.n_out // 500))
+    with jax.enable_x64(cfg["simulation"]["precision"] == "float64"):
+        out = sm.simulate_chunked(model, speed, cls, jax.random.PRNGKey(seed), n_chunks, prog)
+        out = {k: np.asarray(v) for k, v in out.items()}
+    arrays = {k: out[k] for k in ("t", "wheel_force", "support_x", "irregularity_x",
+                                  "irregularity_z")}
+    if "fastener_force" in out:
+        arrays["fastener_force"] = out["fastener_force"]
+    write_npz(out_dir / "forces.npz", **arrays)
+    summ = summary_dict(out, model, cfg)
+    summ["wall_s"] = time.perf_counter() - t0
+    write_json(out_dir / "summary.json", summ)
+    fig = plots.force_history_figure(
+        out["t"], out["wheel_force"], out["static_wheel_load"],
+        title=(f"wheel-rail force, {cfg['scenario']['speed_kmh']:g} km/h, AAR class {cls}, "
+               f"seed {seed}"),
+        wheels=(0,), stats_start=model.settings.stats_start,
+    )
+    plots.save(fig, out_dir / "wheel_force.png")
+    return summ
