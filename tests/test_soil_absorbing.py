@@ -136,7 +136,8 @@ def _quarter_run(L, spec, t_end, rec, dt):
     # quarter model (symmetry planes x = 0 and y = 0 through the load): a quarter of the force
     s = SoilSolver(mesh, mat, loads=PointLoad(mesh, (0, 0, 0), "z", Ricker(-2.5e3, 20.0)),
                    receivers=rec, symmetry_x0=True, absorbing=spec, dt=dt, chunk_steps=100)
-    return s.run(s.n_steps_for(t_end), progress=False).displacement
+    res = s.run(s.n_steps_for(t_end), progress=False)
+    return res.displacement, s.energy()
 
 
 @pytest.mark.slow
@@ -146,15 +147,17 @@ def test_reflection_measured_against_a_model_three_times_as_large():
     receivers 2 m inside the layer's inner edge. Results in docs/soil_solver.md."""
     rec = np.array([[13.0, 0, 0], [13.0, 13.0, 0], [3.0, 3.0, -13.0]])
     t_end, dt = 0.3, 6e-4  # before the reference model's own first reflection returns
-    ref = _quarter_run(60.0, AbsorbingSpec(), t_end, rec, dt)
-    err = {}
+    ref, e_ref = _quarter_run(60.0, AbsorbingSpec(), t_end, rec, dt)
+    err, left = {}, {}
     for name, L, spec in (("5 m", 20.0, AbsorbingSpec()),
                           ("10 m", 25.0, AbsorbingSpec(thickness=10.0)),
                           ("none", 20.0, AbsorbingSpec(enabled=False))):
-        u = _quarter_run(L, spec, t_end, rec, dt)
+        u, e_end = _quarter_run(L, spec, t_end, rec, dt)
+        left[name] = e_end / e_ref  # the reference still holds all the energy put in
         err[name] = [float(np.abs(u[i] - ref[i]).max() / np.abs(ref[i]).max())
                      for i in range(len(rec))]
     print("max |u - u_ref| / max |u_ref| per receiver (axis, diagonal corner, deep):", err)
+    print("energy left in the standard box at t_end / energy put in:", left)
     assert max(err["10 m"][0], err["10 m"][2]) <= 0.05  # the issue's 5 % with a 10 m layer
     assert err["5 m"][0] <= 0.08  # the paper's 5 m layer: ~7 % (not 5 %), see the docs
     assert all(a < 0.5 * b for a, b in zip(err["5 m"], err["none"], strict=True))

@@ -315,6 +315,23 @@ class SoilSolver:
         inv_mass = self.mask / mass[None]
         return SystemArrays(ke, ke_beta, beta, inv_mass, damping * self.mask, mass, self.mask)
 
+    def energy(self, state: State | None = None) -> float:
+        """Kinetic + strain energy [J] of ``state`` (default: the state after the last run).
+
+        Uses the stored half-step velocity: ``1/2 v^T M v + 1/2 u^T K u`` (for a state after
+        the waves have passed, the O(dt) offset between u and v does not matter).
+        """
+        state = self.last_state if state is None else state
+        if not hasattr(self, "_energy_fn"):
+            f = self.internal_force
+
+            def e(sys, st):
+                ku = f(st.u, sys.ke)
+                return 0.5 * jnp.sum(sys.mass[None] * st.v**2) + 0.5 * jnp.sum(st.u * ku)
+
+            self._energy_fn = jax.jit(e)
+        return float(self._energy_fn(self.arrays, state))
+
     # -- differentiable run ----------------------------------------------------------------
     def records(
         self,
@@ -354,7 +371,7 @@ class SoilSolver:
         progress: bool = True,
         callback: Callable[[dict[str, Any]], None] | None = None,
         state: State | None = None,
-        materials: MaterialTable | None = None,
+        materials: MaterialTable | None = None,  # other values, same stable step (not checked)
         write_every_s: float = 2.0,
     ) -> SimulationResult:
         """Run ``n_steps`` steps from rest (or ``state``) in chunks; see the module docstring.
@@ -366,7 +383,7 @@ class SoilSolver:
         An exception (e.g. KeyboardInterrupt, in the callback or anywhere in the loop) ends
         the run after the record up to the last finished chunk was written, and is re-raised.
         """
-        sys = self._sys0 if materials is None else self.system(materials)
+        sys = self._sys0 if materials is None else jax.jit(self.system)(materials)
         state = zero_state(self.mesh, self.dtype) if state is None else state
         nodes = self.mesh.node_sets.get("surface") if self.snapshot_every else None
         if self.snapshot_every and nodes is None:
