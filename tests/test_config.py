@@ -50,3 +50,14 @@ def test_atomic_writers_leave_no_temp_files(tmp_path):
     assert json.loads((tmp_path / "s.json").read_text()) == {"x": [0, 1, 2], "y": 1.5}
     assert np.load(tmp_path / "a.npz")["t"].shape == (5,)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a.npz", "s.json"]
+
+
+def test_atomic_writer_uses_umask_permissions(tmp_path):
+    import os
+
+    mask = os.umask(0o022)
+    try:
+        p = write_json(tmp_path / "p.json", {"a": 1})
+    finally:
+        os.umask(mask)
+    assert (p.stat().st_mode & 0o777) == 0o644
