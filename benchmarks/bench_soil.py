@@ -129,9 +129,7 @@ def main(argv: list[str] | None = None) -> dict:
         "projected_wall_time_1s_simulated_s": steps_1s * per_step,
         "peak_rss_after_setup_gb": rss_setup,
         "peak_rss_gb": peak_rss_gb(),
-        "stiffness_damping_applied": dict(
-            zip(materials.names, (bool(k) for k in solver.beta_keep), strict=True)
-        ),
+        "stiffness_damping_fraction_of_elements": solver.stiffness_damping_fraction,
         "receiver_peak_uz_m": np.abs(np.asarray(recs[0])[..., 2]).max(axis=0).tolist(),
     }
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)

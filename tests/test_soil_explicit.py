@@ -55,8 +55,9 @@ def test_damped_stable_step_matches_the_modal_formula():
         assert s.dt_stable < s.dt_undamped
     # "auto" keeps beta K only where it damps the highest element frequency by <= 25 %
     s = SoilSolver(mesh, soil(0.2), absorbing=NO_ABS)
-    assert s.stiffness_xi_at_omega_max["soil"] > 0.25 and s.beta_keep[0] == 0.0
-    assert SoilSolver(mesh, soil(0.02), absorbing=NO_ABS).beta_keep[0] == 1.0
+    assert s.stiffness_xi_at_omega_max["soil"] > 0.25 and np.all(s.beta_keep == 0.0)
+    assert s.stiffness_damping_fraction["soil"] == 0.0
+    assert np.all(SoilSolver(mesh, soil(0.02), absorbing=NO_ABS).beta_keep == 1.0)
 
 
 def _blow_up_ratio(solver, sys, dt_run, n_steps, seed=0):

@@ -122,14 +122,14 @@ def run_soil(config_path: str | Path, out_dir: str | Path, progress: bool = True
             "rayleigh": {
                 name: {
                     "alpha": float(a),
-                    "beta": float(b) * float(k),
-                    "beta_from_damping_ratio": float(b),
-                    "stiffness_damping_applied": bool(k),
+                    "beta": float(b),
+                    "beta_applied_fraction_of_elements": solver.stiffness_damping_fraction.get(
+                        name
+                    ),
                     "xi_of_beta_at_element_omega_max": solver.stiffness_xi_at_omega_max.get(name),
                 }
-                for name, a, b, k in zip(
-                    materials.names, np.asarray(alpha), np.asarray(beta), solver.beta_keep,
-                    strict=True,
+                for name, a, b in zip(
+                    materials.names, np.asarray(alpha), np.asarray(beta), strict=True
                 )
             },
             "absorbing_faces": list(solver.geom.faces) if solver.geom is not None else [],

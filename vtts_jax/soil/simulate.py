@@ -107,11 +107,11 @@ class SoilSolver:
         dtype: float32 (default) or float64 (inside ``jax.enable_x64``).
         beta_mode: "auto" (one operator call when all materials have the same Rayleigh beta),
             "uniform" or "per_element" (exact for any betas, two operator calls).
-        stiffness_damping: which materials get the Rayleigh beta K term: "all", "none" or
+        stiffness_damping: which elements get the Rayleigh beta K term: "all", "none" or
             "auto": those whose highest element frequency gets a damping ratio
-            ``beta omega_max / 2 <= stiffness_xi_max`` from it (beta K shortens the stable step
-            by ``sqrt(1 + xi^2) - xi``; the thin stiff lining would cut it ~5x). The others
-            keep only alpha M. See docs/soil_solver.md.
+            ``beta omega_max,e / 2 <= stiffness_xi_max`` from it (beta K shortens the stable
+            step by ``sqrt(1 + xi^2) - xi``; the thin stiff lining would cut it ~5x). The
+            others keep only alpha M. See docs/soil_solver.md.
         chunk_steps: steps per compiled chunk.
         snapshot_every: record u on the "surface" node set every this many steps (0: off).
     """
@@ -189,7 +189,7 @@ class SoilSolver:
         self.stiffness_xi_max = float(stiffness_xi_max)
 
         # One compiled call (all betas, per element) gives everything the setup needs.
-        self.beta_keep = np.ones(materials.n_materials)
+        self.beta_keep = np.ones(mesh.n_section_quads)  # per section quad: 1 = beta K applied
         self.uniform_beta = False
         raw = self._system_jit()(materials)
         ke = np.asarray(raw.ke, dtype=np.float64)
@@ -201,20 +201,23 @@ class SoilSolver:
         _, beta_m = rayleigh_coefficients(
             np.asarray(materials.damping_ratio, dtype=np.float64), *self.rayleigh_hz
         )
-        beta_m = np.asarray(beta_m)
-        # damping ratio that beta K gives each material's highest element frequency
+        beta_all_q = np.asarray(beta_m)[mesh.section_material]
+        # damping ratio that beta K gives each element's highest frequency
+        xi_q = beta_all_q * omega_q / 2.0
+        if stiffness_damping == "none":
+            self.beta_keep[:] = 0.0
+        elif stiffness_damping == "auto":
+            self.beta_keep[xi_q > self.stiffness_xi_max] = 0.0
         self.stiffness_xi_at_omega_max = {}
+        self.stiffness_damping_fraction = {}
         for m in used:
-            xi_hi = float(beta_m[m] * omega_q[mesh.section_material == m].max() / 2.0)
-            self.stiffness_xi_at_omega_max[materials.names[m]] = xi_hi
-            if stiffness_damping == "none" or (
-                stiffness_damping == "auto" and xi_hi > self.stiffness_xi_max
-            ):
-                self.beta_keep[m] = 0.0
-        beta_q = (beta_m * self.beta_keep)[mesh.section_material]
+            sel = mesh.section_material == m
+            self.stiffness_xi_at_omega_max[materials.names[m]] = float(xi_q[sel].max())
+            self.stiffness_damping_fraction[materials.names[m]] = float(self.beta_keep[sel].mean())
+        beta_q = beta_all_q * self.beta_keep
         equal = bool(np.allclose(beta_q, beta_q[0], rtol=1e-12, atol=0.0))
         self.uniform_beta = beta_mode == "uniform" or (beta_mode == "auto" and equal)
-        keep_q = jnp.asarray(self.beta_keep[mesh.section_material], self.dtype)
+        keep_q = jnp.asarray(self.beta_keep, self.dtype)
         if self.uniform_beta:
             sys0 = eqx.tree_at(
                 lambda s: (s.ke_beta, s.beta),
@@ -274,15 +277,15 @@ class SoilSolver:
         q = self._quad_material()
         alpha, beta = rayleigh_coefficients(materials.damping_ratio, *self.rayleigh_hz)
         keep = self.beta_keep if keep is None else keep
-        beta = jnp.asarray(beta) * jnp.asarray(keep, jnp.asarray(beta).dtype)
-        return jnp.asarray(alpha)[q], beta[q]
+        beta_q = jnp.asarray(beta)[q]
+        return jnp.asarray(alpha)[q], beta_q * jnp.asarray(keep, beta_q.dtype)
 
     def system(
         self, materials: MaterialTable, per_element_beta: bool | None = None, keep=None
     ) -> SystemArrays:
         """Stiffness, mass and damping arrays for ``materials`` (pure, differentiable).
 
-        ``keep`` (n_materials,) 0/1 overrides which materials get beta K (default: the setup's).
+        ``keep`` (nq,) 0/1 overrides which section quads get beta K (default: the setup's).
         """
         dt_ = self.dtype
         q = self._quad_material()
