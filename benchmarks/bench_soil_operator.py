@@ -4,8 +4,9 @@ Each (mesh, layout) case runs in its own subprocess so its peak memory (ru_maxrs
 time are its own. A case builds the mesh and Ke, jit-compiles ``inner`` explicit-like updates
 ``u <- u - c K u`` in a ``fori_loop`` (as the solver's chunked scan does, so temporary buffers are
 reused between steps), and times ``repeats`` calls after compilation. Reported: median and
-min wall time per step, million element updates per second (MEU/s = elements / time per step),
-compile time, peak RSS, and each layout's ratio to the naive one from the same run.
+min wall time per step, CPU time per step (all threads of the case's process), million element
+updates per second (MEU/s = elements / median wall time per step), compile time, peak RSS, and
+each layout's ratio to the naive one from the same run.
 
 Usage (results also go to benchmarks/results/bench_soil_operator.json):
 
@@ -96,11 +97,12 @@ def run_case(args) -> dict:
     compiled = steps.lower(u0, ke).compile()
     compile_s = time.perf_counter() - t0
     out = jax.block_until_ready(compiled(u0, ke))
-    times = []
+    times, cpu = [], []
     for _ in range(args.repeats):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         out = jax.block_until_ready(compiled(out, ke))
         times.append((time.perf_counter() - t0) / args.inner)
+        cpu.append((time.process_time() - c0) / args.inner)
     # correctness guard against the naive layout on the same data (one step)
     ref = jax.jit(op.make_internal_force(mesh, layout="naive"))(u0, ke)
     got = jax.jit(f)(u0, ke)
@@ -115,6 +117,8 @@ def run_case(args) -> dict:
         "steps_timed": args.repeats * args.inner,
         "ms_per_step_median": 1e3 * med,
         "ms_per_step_min": 1e3 * float(np.min(times)),
+        # CPU seconds of this process (all threads) per step: robust to other users' load
+        "cpu_ms_per_step_median": 1e3 * float(np.median(cpu)),
         "meu_per_s_median": mesh.n_elements / med / 1e6,
         "meu_per_s_best": mesh.n_elements / float(np.min(times)) / 1e6,
         "compile_s": compile_s,
@@ -128,7 +132,7 @@ def run_case(args) -> dict:
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--mesh", nargs="+", default=["paper", "box"], choices=["paper", "box"])
-    p.add_argument("--layouts", nargs="+", default=["naive", "stencil", "grouped"])
+    p.add_argument("--layouts", nargs="+", default=["naive", "blocked"])
     p.add_argument("--repeats", type=int, default=10)
     p.add_argument("--inner", type=int, default=5, help="steps per timed call (fori_loop)")
     p.add_argument("--small", action="store_true", help="small meshes (smoke test)")
@@ -157,7 +161,8 @@ def main() -> None:
             results.append(r)
             print(
                 f"{mesh:6s} {layout:8s} {r['ms_per_step_median']:8.2f} ms/step (min "
-                f"{r['ms_per_step_min']:.2f})  {r['meu_per_s_median']:6.2f} MEU/s  compile "
+                f"{r['ms_per_step_min']:.2f}, cpu {r['cpu_ms_per_step_median']:.2f})  "
+                f"{r['meu_per_s_median']:6.2f} MEU/s  compile "
                 f"{r['compile_s']:.2f} s  peak {r['peak_rss_mb']:.0f} MB  "
                 f"rel.diff {r['max_rel_diff_vs_naive']:.1e}  load {load:.1f}",
                 flush=True,

@@ -150,117 +150,144 @@ def quad_groups(mesh: ExtrudedMesh, min_group: int = 16):
     return np.asarray(order, dtype=np.int64), groups, misc_start
 
 
-def _node_incidence(quads: np.ndarray, n2: int) -> np.ndarray:
-    """(n2, max_inc) rows ``k * nq + p`` of (quad p, local node k) touching each section node.
+def _face_blocks(ke: jax.Array):
+    """Split Ke (..., 24, 24) into its 12x12 face blocks (rows/cols local dof 3k + c of a face).
 
-    Padded with ``4 * nq`` (an appended zero row), so the section scatter-add becomes a gather.
+    Returns (A, B, Bt, C): A couples the lower face to itself, C the upper face to itself, B the
+    lower-face rows to the upper-face columns and Bt = B^T the reverse.
     """
-    nq = quads.shape[0]
-    rows = (np.arange(4)[None, :] * nq + np.arange(nq)[:, None]).ravel()
-    nodes = quads.ravel()
-    srt = np.argsort(nodes, kind="stable")
-    counts = np.bincount(nodes, minlength=n2)
-    if np.any(counts == 0):
-        raise ValueError("section node not used by any quad")
-    inc = np.full((n2, int(counts.max())), 4 * nq, dtype=np.int64)
-    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
-    slot = np.arange(nodes.size) - np.repeat(starts, counts)
-    inc[nodes[srt], slot] = rows[srt]
-    return inc
+    k = ke.reshape(ke.shape[:-2] + (2, 12, 2, 12))
+    return k[..., 0, :, 0, :], k[..., 0, :, 1, :], k[..., 1, :, 0, :], k[..., 1, :, 1, :]
 
 
-def _stencil_blocks(ke: jax.Array):
-    """Split Ke (n, 24, 24) into the x-stencil blocks, rows/cols ordered (component, node).
+def _banded_matrix(ke: jax.Array, block: int) -> jax.Array:
+    """(12 b, 12 (b + 2)) matrix mapping planes i0-1 .. i0+b to the forces on planes i0 .. i0+b-1.
 
-    Returns W (n, 36, 12) = [A + C; B; B^T] and A, C (n, 12, 12), where A couples the lower
-    face to itself, C the upper face to itself and B the lower-face rows to upper-face columns.
+    Node plane i of a section quad receives ``B^T u_{i-1} + (A + C) u_i + B u_{i+1}`` from its two
+    x-slabs (every slab of the quad has the same Ke), so ``block`` consecutive planes are one
+    block-tridiagonal product.
     """
-    n = ke.shape[0]
-    k = ke.reshape(n, 2, 4, 3, 2, 4, 3)  # f, k, c, f', k', c'
-    k = jnp.transpose(k, (0, 1, 3, 2, 4, 6, 5)).reshape(n, 2, 12, 2, 12)
-    a, b, bt, c = k[:, 0, :, 0], k[:, 0, :, 1], k[:, 1, :, 0], k[:, 1, :, 1]
-    return jnp.concatenate([a + c, b, bt], axis=1), a, c
+    a, b, bt, c = _face_blocks(ke)
+    rows = []
+    for p in range(block):
+        blocks = [jnp.zeros_like(a)] * (block + 2)
+        blocks[p], blocks[p + 1], blocks[p + 2] = bt, a + c, b
+        rows.append(jnp.concatenate(blocks, axis=1))
+    return jnp.concatenate(rows, axis=0)
 
 
-def _internal_force_stencil(mesh: ExtrudedMesh, dtype, min_group: int | None) -> Callable:
-    """x-stencil form: per section quad, ``f_i = (A + C) u_i + B u_{i+1} + B^T u_{i-1}``.
+def _internal_force_blocked(
+    mesh: ExtrudedMesh, dtype, min_group: int, block: int
+) -> Callable:
+    """Grouped, x-blocked form: one large GEMM per group of quads with identical Ke.
 
-    Uses that all x-slabs of a quad share Ke: one (36 x 12) product per quad and node plane
-    (25% fewer flops than 24 x 24 per element, half the gathered data), then a shift-add
-    along x and a gather over the node incidence table instead of a scatter. With
-    ``min_group`` set, quads sharing (shape, material) are multiplied as one large GEMM.
+    For a group, the columns of the GEMM are (quad, block of ``block`` node planes) and the rows
+    the 12 (block + 2) displacements of the block and its two neighbour planes; the matrix is the
+    banded ``_banded_matrix``. Compared with one 24x24 product per element this moves 18 + 12
+    instead of 24 + 24 numbers per quad and node plane through the product and lets the GEMM run
+    with 48 x 72 tiles (better use of the CPU's vector units), at 1.5x the flops. Quads in groups
+    smaller than ``min_group`` (the distorted ones round a tunnel) take the per-element path.
+    One segment-sum assembles all contributions over the section nodes.
     """
-    n2, nq = mesh.n_section_nodes, mesh.n_section_quads
-    if min_group is None:
-        order, groups, misc_start = np.arange(nq), [], 0
-    else:
-        order, groups, misc_start = quad_groups(mesh, min_group)
-    quads_p = np.asarray(mesh.section_quads)[order]  # (nq, 4) in group order
-    inc = jnp.asarray(_node_incidence(quads_p, n2), jnp.int32)
-    gather_idx = jnp.asarray(quads_p.T, jnp.int32)  # (4, nq)
-    order_j = jnp.asarray(order, jnp.int32)
+    n2, nxn = mesh.n_section_nodes, mesh.n_x_nodes
+    order, groups, misc_start = quad_groups(mesh, min_group)
+    quads_all = np.asarray(mesh.section_quads)
+    gq, mq = order[:misc_start], order[misc_start:]
+    ng, nm = gq.size, mq.size
+    nb = -(-nxn // block)  # blocks of node planes along x
+    pad_hi = nb * block + 1 - nxn  # zero planes after the last (and one before the first)
+    quads_g = jnp.asarray(quads_all[gq], jnp.int32)
+    quads_m = jnp.asarray(quads_all[mq], jnp.int32)
+    seg = jnp.asarray(np.concatenate([quads_all[gq].ravel(), quads_all[mq].ravel()]), jnp.int32)
     reps = jnp.asarray([g[2] for g in groups], jnp.int32)
-    misc = order_j[misc_start:]
+    gq_j, mq_j = jnp.asarray(gq, jnp.int32), jnp.asarray(mq, jnp.int32)
+
+    def grouped(u, ke):
+        up = jnp.pad(u, ((0, 0), (0, 0), (1, pad_hi)))  # plane i at index i + 1
+        # window s of block beta holds node plane beta * block + s - 1
+        win = jnp.stack(
+            [up[:, :, s : s + (nb - 1) * block + 1 : block] for s in range(block + 2)]
+        )  # (b + 2, 3, n2, nb)
+        x = jnp.transpose(win[:, :, quads_g, :], (0, 3, 1, 2, 4))  # (b+2, 4, 3, ng, nb)
+        x = x.reshape(12 * (block + 2), ng, nb)
+        t_rep = jax.vmap(lambda k: _banded_matrix(k, block))(ke[reps])
+        ys = []
+        for gi, (s0, e0, _) in enumerate(groups):
+            xg = x[:, s0:e0, :].reshape(12 * (block + 2), -1)
+            ys.append((t_rep[gi] @ xg).reshape(12 * block, e0 - s0, nb))
+        y = ys[0] if len(ys) == 1 else jnp.concatenate(ys, axis=1)  # rows (p, k, c)
+        y = jnp.transpose(y.reshape(block, 4, 3, ng, nb), (3, 1, 2, 4, 0))
+        y = y.reshape(ng * 4, 3, nb * block)[:, :, :nxn]
+        # planes 0 and nx have one slab only: remove the C u_0 and A u_nx of the missing ones
+        a, _, _, c = _face_blocks(ke[gq_j])
+        u0 = jnp.transpose(u[:, quads_g, 0], (1, 2, 0)).reshape(ng, 12)
+        u1 = jnp.transpose(u[:, quads_g, -1], (1, 2, 0)).reshape(ng, 12)
+        e0 = jnp.einsum("qab,qb->qa", c, u0).reshape(ng * 4, 3)
+        e1 = jnp.einsum("qab,qb->qa", a, u1).reshape(ng * 4, 3)
+        return y.at[:, :, 0].add(-e0).at[:, :, -1].add(-e1)
+
+    def per_element(u, ke):
+        ug = u[:, quads_m, :]  # (3, nm, 4, nxn)
+        ue = jnp.stack([ug[..., :-1], ug[..., 1:]], axis=0)
+        ue = jnp.transpose(ue, (2, 0, 3, 1, 4)).reshape(nm, 24, -1)
+        fe = jnp.einsum("qab,qbi->qai", ke[mq_j], ue).reshape(nm, 2, 4, 3, -1)
+        fn = jnp.pad(fe[:, 0], ((0, 0), (0, 0), (0, 0), (0, 1))) + jnp.pad(
+            fe[:, 1], ((0, 0), (0, 0), (0, 0), (1, 0))
+        )
+        return fn.reshape(nm * 4, 3, nxn)
 
     def f(u, ke):
         u = u.astype(dtype)
         ke = ke.astype(dtype)
-        nxn = u.shape[-1]
-        x = u[:, gather_idx, :].reshape(12, nq, nxn)  # rows (c, k), quads in group order
         parts = []
-        if groups:
-            w_rep, _, _ = _stencil_blocks(ke[reps])
-            for gi, (s, e, _) in enumerate(groups):
-                yg = w_rep[gi] @ x[:, s:e, :].reshape(12, -1)
-                parts.append(yg.reshape(36, e - s, nxn))
-        if misc_start < nq:
-            w_m, _, _ = _stencil_blocks(ke[misc])
-            parts.append(jnp.einsum("qab,bqi->aqi", w_m, x[:, misc_start:, :]))
-        y = parts[0] if len(parts) == 1 else jnp.concatenate(parts, axis=1)  # (36, nq, nxn)
-        _, a_all, c_all = _stencil_blocks(ke[order_j])
-        e0 = jnp.einsum("qab,bq->aq", c_all, x[:, :, 0])  # the missing slab -1 at plane 0
-        e1 = jnp.einsum("qab,bq->aq", a_all, x[:, :, -1])  # the missing slab nx at plane nx
-        zero = jnp.zeros((12, nq, 1), dtype)
-        t = (
-            y[:12]
-            + jnp.concatenate([y[12:24, :, 1:], zero], axis=2)
-            + jnp.concatenate([zero, y[24:, :, :-1]], axis=2)
-        )
-        t = t.at[:, :, 0].add(-e0).at[:, :, -1].add(-e1)
-        t = jnp.concatenate([t.reshape(3, 4 * nq, nxn), jnp.zeros((3, 1, nxn), dtype)], axis=1)
-        return jnp.sum(t[:, inc, :], axis=2)
+        if ng:
+            parts.append(grouped(u, ke))
+        if nm:
+            parts.append(per_element(u, ke))
+        rows = parts[0] if len(parts) == 1 else jnp.concatenate(parts, axis=0)
+        out = jax.ops.segment_sum(rows, seg, num_segments=n2)  # (n2, 3, nxn)
+        return jnp.transpose(out, (1, 0, 2))
 
     return f
 
 
-LAYOUTS = ("naive", "stencil", "grouped")
+LAYOUTS = ("naive", "blocked")
 
 
 def make_internal_force(
-    mesh: ExtrudedMesh, dtype=jnp.float32, layout: str = "grouped", min_group: int = 16
+    mesh: ExtrudedMesh,
+    dtype=jnp.float32,
+    layout: str = "naive",
+    min_group: int = 16,
+    block: int = 4,
 ) -> Callable[[jax.Array, jax.Array], jax.Array]:
     """The matrix-free internal force ``f(u, Ke) = K u``.
 
     Args:
         mesh: the extruded mesh.
         dtype: compute dtype (float32 default; float64 needs ``jax.enable_x64``).
-        layout: "naive" (element columns, batched matmul, segment-sum scatter), "stencil"
-            (x-stencil per quad, gather over node incidence, any per-quad Ke) or "grouped"
-            (as "stencil", with one GEMM per group of >= ``min_group`` quads of equal shape
-            and material id; it uses the group's first Ke for all its quads, so Ke must depend
-            on a quad only through its shape and material, as with per-material properties).
-        min_group: smallest group multiplied as one GEMM ("grouped" only).
+        layout: "naive" (default, the fastest measured on this project's 2-core CPU: one
+            batched 24x24 product per element, any per-quad Ke; see docs/soil_operator.md) or
+            "blocked" (one banded GEMM per group of >= ``min_group`` quads of equal shape and
+            material id; it uses the group's first Ke for all its quads, so Ke must depend on
+            a quad only through its shape and material, as it does for per-material
+            properties; other quads as "naive"; slower on that CPU, kept for GPU-like
+            back ends where large GEMMs are cheap).
+        min_group: smallest group multiplied as one GEMM ("blocked" only).
+        block: node planes per GEMM column ("blocked" only).
 
     Returns:
         ``f(u, Ke)``: u (3, n2, nx+1) [m] in the canonical layout, Ke (nq, 24, 24) [N/m] from
         :func:`section_stiffness` -> K u (3, n2, nx+1) [N]. Pure, jit-able, differentiable in
-        both arguments.
+        both arguments (for "blocked", with respect to the Ke of each group's first quad).
     """
     if layout not in LAYOUTS:
         raise ValueError(f"layout must be one of {LAYOUTS}, got {layout!r}")
     if layout == "naive":
         return _internal_force_naive(mesh, dtype)
-    return _internal_force_stencil(mesh, dtype, min_group if layout == "grouped" else None)
+    if not (isinstance(block, int) and block >= 1):
+        raise ValueError(f"block must be a positive int, got {block!r}")
+    return _internal_force_blocked(mesh, dtype, int(min_group), block)
 
 
 # --------------------------------------------------------------------------------------------
