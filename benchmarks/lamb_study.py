@@ -7,6 +7,7 @@ radial surface displacement with Pekeris's closed form convolved with the same R
     python benchmarks/lamb_study.py                       # h = 0.5, 0.4, 0.25 m
     python benchmarks/lamb_study.py --sizes 0.5 0.4 0.25 0.2 --out out/lamb_study \
         --figure docs/verification_lamb.png
+    python benchmarks/lamb_study.py --formulation full --out out/lamb_study_full
 
 JSON (``OUT/lamb_study.json``): per size the mesh counts, dt, steps, wall/compile time, million
 element updates per second, and per receiver r [m] and the relative L2 errors of u_z and u_r
@@ -30,10 +31,13 @@ from vtts_jax.soil import lamb
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def run(config: Path, sizes: list[float]) -> dict:
+def run(config: Path, sizes: list[float], formulation: str | None = None) -> dict:
     cfg = load_toml(config)
+    if formulation is not None:
+        cfg.setdefault("solver", {})["formulation"] = formulation
     case = lamb.lamb_case(cfg)
-    study: dict = {"config": str(config), "sizes": sizes, "runs": []}
+    study: dict = {"config": str(config), "sizes": sizes, "runs": [],
+                   "formulation": cfg.get("solver", {}).get("formulation", "incompatible")}
     traces = {}
     for h in sizes:
         t0 = time.perf_counter()
@@ -136,9 +140,11 @@ def main() -> None:
     ap.add_argument("--sizes", type=float, nargs="+", default=[0.5, 0.4, 0.25])
     ap.add_argument("--out", default=str(ROOT / "out" / "lamb_study"))
     ap.add_argument("--figure", default=None, help="PNG path (default OUT/lamb_study.png)")
+    ap.add_argument("--formulation", choices=("incompatible", "full"), default=None,
+                    help="override solver.formulation (default: the config's)")
     args = ap.parse_args()
     sizes = sorted(args.sizes, reverse=True)
-    study, traces = run(Path(args.config), sizes)
+    study, traces = run(Path(args.config), sizes, args.formulation)
     out = Path(args.out)
     write_json(out / "lamb_study.json", study)
     fig_path = Path(args.figure) if args.figure else out / "lamb_study.png"
