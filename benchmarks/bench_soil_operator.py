@@ -132,7 +132,7 @@ def run_case(args) -> dict:
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--mesh", nargs="+", default=["paper", "box"], choices=["paper", "box"])
-    p.add_argument("--layouts", nargs="+", default=["naive", "blocked"])
+    p.add_argument("--layouts", nargs="+", default=["naive"])
     p.add_argument("--repeats", type=int, default=10)
     p.add_argument("--inner", type=int, default=5, help="steps per timed call (fori_loop)")
     p.add_argument("--small", action="store_true", help="small meshes (smoke test)")

@@ -149,28 +149,6 @@ def test_matrix_free_float32_box(layout):
     np.testing.assert_allclose(got, want, rtol=0, atol=2e-5 * np.abs(want).max())
 
 
-@pytest.mark.parametrize(("min_group", "block"), [(1, 4), (2, 1), (2, 3), (5, 7)])
-def test_blocked_layout_with_real_groups(min_group, block):
-    """Layered box with one distorted column: big groups use one GEMM, the rest per quad."""
-    with jax.enable_x64(True):
-        nodes, quads, mat = structured_section(
-            np.linspace(-2.0, 2.0, 5), np.linspace(-3.0, 0.0, 4), np.array([[0] * 4, [1] * 4,
-                                                                         [1] * 4])
-        )
-        nodes = nodes.copy()
-        nodes[6] += [0.2, -0.15]  # distorts the four quads around node 6
-        mesh = ExtrudedMesh(nodes, quads, mat, np.linspace(0.0, 3.0, 6), ("a", "b"))
-        order, groups, misc_start = op.quad_groups(mesh, min_group)
-        assert sorted(order.tolist()) == list(range(mesh.n_section_quads))
-        assert len(groups) >= 1
-        lam_q, mu_q = material_lame(mesh)
-        ke = op.section_stiffness(mesh, jnp.asarray(lam_q), jnp.asarray(mu_q))
-        f = jax.jit(op.make_internal_force(mesh, jnp.float64, "blocked", min_group, block))
-        u = jax.random.normal(jax.random.PRNGKey(7), mesh.field_shape, jnp.float64)
-        want = apply_dense(mesh, dense_k(mesh, ke), np.asarray(u))
-        np.testing.assert_allclose(np.asarray(f(u, ke)), want, atol=1e-11 * np.abs(want).max())
-
-
 # ---------------------------------------------------------------------------------------------
 # patch test
 
@@ -353,15 +331,11 @@ def test_central_differences_stable_below_bound_unstable_above_limit():
 # gradients
 
 
-@pytest.mark.parametrize(("form", "layout"), [("full", "naive"), ("incompatible", "naive"),
-                                             ("incompatible", "blocked")])
-def test_grad_wrt_lame_matches_central_difference(form, layout):
-    """Blocked: on an undistorted mesh with min_group 2, so equal quads share one GEMM."""
+@pytest.mark.parametrize("form", FORMS)
+def test_grad_wrt_lame_matches_central_difference(form):
     with jax.enable_x64(True):
-        mesh = distorted_mesh(seed=13, amp=0.0 if layout == "blocked" else 0.25)
-        f = op.make_internal_force(mesh, dtype=jnp.float64, layout=layout, min_group=2)
-        if layout == "blocked":
-            assert op.quad_groups(mesh, 2)[1]
+        mesh = distorted_mesh(seed=13)
+        f = op.make_internal_force(mesh, dtype=jnp.float64)
         u = jax.random.normal(jax.random.PRNGKey(4), mesh.field_shape, jnp.float64)
         w = jax.random.normal(jax.random.PRNGKey(5), mesh.field_shape, jnp.float64)
         mat = jnp.asarray(mesh.section_material)

@@ -125,169 +125,30 @@ def _internal_force_naive(mesh: ExtrudedMesh, dtype) -> Callable:
     return f
 
 
-def quad_groups(mesh: ExtrudedMesh, min_group: int = 16):
-    """Partition of the section quads into groups that share one element matrix.
-
-    Quads with the same shape (up to translation) and the same material id have identical
-    ``Ke`` when it comes from :func:`section_stiffness` with per-material Lame parameters.
-    Returns (order (nq,) quad indices, groups [(start, stop, representative quad)] over
-    ``order`` for groups of at least ``min_group`` quads, misc_start: ``order[misc_start:]``
-    are the remaining quads, handled one matrix per quad).
-    """
-    _, shape_id = hex8.unique_shapes(mesh)
-    mat = np.asarray(mesh.section_material, dtype=np.int64)
-    key = shape_id.astype(np.int64) * (int(mat.max()) + 1) + mat
-    _, inv, counts = np.unique(key, return_inverse=True, return_counts=True)
-    inv = inv.reshape(-1)
-    order: list[int] = []
-    groups = []
-    for g in np.flatnonzero(counts >= min_group):
-        qs = np.flatnonzero(inv == g)
-        groups.append((len(order), len(order) + qs.size, int(qs[0])))
-        order.extend(qs.tolist())
-    misc_start = len(order)
-    order.extend(np.flatnonzero(counts[inv] < min_group).tolist())
-    return np.asarray(order, dtype=np.int64), groups, misc_start
-
-
-def _face_blocks(ke: jax.Array):
-    """Split Ke (..., 24, 24) into its 12x12 face blocks (rows/cols local dof 3k + c of a face).
-
-    Returns (A, B, Bt, C): A couples the lower face to itself, C the upper face to itself, B the
-    lower-face rows to the upper-face columns and Bt = B^T the reverse.
-    """
-    k = ke.reshape(ke.shape[:-2] + (2, 12, 2, 12))
-    return k[..., 0, :, 0, :], k[..., 0, :, 1, :], k[..., 1, :, 0, :], k[..., 1, :, 1, :]
-
-
-def _banded_matrix(ke: jax.Array, block: int) -> jax.Array:
-    """(12 b, 12 (b + 2)) matrix mapping planes i0-1 .. i0+b to the forces on planes i0 .. i0+b-1.
-
-    Node plane i of a section quad receives ``B^T u_{i-1} + (A + C) u_i + B u_{i+1}`` from its two
-    x-slabs (every slab of the quad has the same Ke), so ``block`` consecutive planes are one
-    block-tridiagonal product.
-    """
-    a, b, bt, c = _face_blocks(ke)
-    rows = []
-    for p in range(block):
-        blocks = [jnp.zeros_like(a)] * (block + 2)
-        blocks[p], blocks[p + 1], blocks[p + 2] = bt, a + c, b
-        rows.append(jnp.concatenate(blocks, axis=1))
-    return jnp.concatenate(rows, axis=0)
-
-
-def _internal_force_blocked(
-    mesh: ExtrudedMesh, dtype, min_group: int, block: int
-) -> Callable:
-    """Grouped, x-blocked form: one large GEMM per group of quads with identical Ke.
-
-    For a group, the columns of the GEMM are (quad, block of ``block`` node planes) and the rows
-    the 12 (block + 2) displacements of the block and its two neighbour planes; the matrix is the
-    banded ``_banded_matrix``. Compared with one 24x24 product per element this moves 18 + 12
-    instead of 24 + 24 numbers per quad and node plane through the product and lets the GEMM run
-    with 48 x 72 tiles (better use of the CPU's vector units), at 1.5x the flops. Quads in groups
-    smaller than ``min_group`` (the distorted ones round a tunnel) take the per-element path.
-    One segment-sum assembles all contributions over the section nodes.
-    """
-    n2, nxn = mesh.n_section_nodes, mesh.n_x_nodes
-    order, groups, misc_start = quad_groups(mesh, min_group)
-    quads_all = np.asarray(mesh.section_quads)
-    gq, mq = order[:misc_start], order[misc_start:]
-    ng, nm = gq.size, mq.size
-    nb = -(-nxn // block)  # blocks of node planes along x
-    pad_hi = nb * block + 1 - nxn  # zero planes after the last (and one before the first)
-    quads_g = jnp.asarray(quads_all[gq], jnp.int32)
-    quads_m = jnp.asarray(quads_all[mq], jnp.int32)
-    seg = jnp.asarray(np.concatenate([quads_all[gq].ravel(), quads_all[mq].ravel()]), jnp.int32)
-    reps = jnp.asarray([g[2] for g in groups], jnp.int32)
-    gq_j, mq_j = jnp.asarray(gq, jnp.int32), jnp.asarray(mq, jnp.int32)
-
-    def grouped(u, ke):
-        up = jnp.pad(u, ((0, 0), (0, 0), (1, pad_hi)))  # plane i at index i + 1
-        # window s of block beta holds node plane beta * block + s - 1
-        win = jnp.stack(
-            [up[:, :, s : s + (nb - 1) * block + 1 : block] for s in range(block + 2)]
-        )  # (b + 2, 3, n2, nb)
-        x = jnp.transpose(win[:, :, quads_g, :], (0, 3, 1, 2, 4))  # (b+2, 4, 3, ng, nb)
-        x = x.reshape(12 * (block + 2), ng, nb)
-        t_rep = jax.vmap(lambda k: _banded_matrix(k, block))(ke[reps])
-        ys = []
-        for gi, (s0, e0, _) in enumerate(groups):
-            xg = x[:, s0:e0, :].reshape(12 * (block + 2), -1)
-            ys.append((t_rep[gi] @ xg).reshape(12 * block, e0 - s0, nb))
-        y = ys[0] if len(ys) == 1 else jnp.concatenate(ys, axis=1)  # rows (p, k, c)
-        y = jnp.transpose(y.reshape(block, 4, 3, ng, nb), (3, 1, 2, 4, 0))
-        y = y.reshape(ng * 4, 3, nb * block)[:, :, :nxn]
-        # planes 0 and nx have one slab only: remove the C u_0 and A u_nx of the missing ones
-        a, _, _, c = _face_blocks(ke[gq_j])
-        u0 = jnp.transpose(u[:, quads_g, 0], (1, 2, 0)).reshape(ng, 12)
-        u1 = jnp.transpose(u[:, quads_g, -1], (1, 2, 0)).reshape(ng, 12)
-        e0 = jnp.einsum("qab,qb->qa", c, u0).reshape(ng * 4, 3)
-        e1 = jnp.einsum("qab,qb->qa", a, u1).reshape(ng * 4, 3)
-        return y.at[:, :, 0].add(-e0).at[:, :, -1].add(-e1)
-
-    def per_element(u, ke):
-        ug = u[:, quads_m, :]  # (3, nm, 4, nxn)
-        ue = jnp.stack([ug[..., :-1], ug[..., 1:]], axis=0)
-        ue = jnp.transpose(ue, (2, 0, 3, 1, 4)).reshape(nm, 24, -1)
-        fe = jnp.einsum("qab,qbi->qai", ke[mq_j], ue).reshape(nm, 2, 4, 3, -1)
-        fn = jnp.pad(fe[:, 0], ((0, 0), (0, 0), (0, 0), (0, 1))) + jnp.pad(
-            fe[:, 1], ((0, 0), (0, 0), (0, 0), (1, 0))
-        )
-        return fn.reshape(nm * 4, 3, nxn)
-
-    def f(u, ke):
-        u = u.astype(dtype)
-        ke = ke.astype(dtype)
-        parts = []
-        if ng:
-            parts.append(grouped(u, ke))
-        if nm:
-            parts.append(per_element(u, ke))
-        rows = parts[0] if len(parts) == 1 else jnp.concatenate(parts, axis=0)
-        out = jax.ops.segment_sum(rows, seg, num_segments=n2)  # (n2, 3, nxn)
-        return jnp.transpose(out, (1, 0, 2))
-
-    return f
-
-
-LAYOUTS = ("naive", "blocked")
+LAYOUTS = ("naive",)
 
 
 def make_internal_force(
-    mesh: ExtrudedMesh,
-    dtype=jnp.float32,
-    layout: str = "naive",
-    min_group: int = 16,
-    block: int = 4,
+    mesh: ExtrudedMesh, dtype=jnp.float32, layout: str = "naive"
 ) -> Callable[[jax.Array, jax.Array], jax.Array]:
     """The matrix-free internal force ``f(u, Ke) = K u``.
 
     Args:
         mesh: the extruded mesh.
         dtype: compute dtype (float32 default; float64 needs ``jax.enable_x64``).
-        layout: "naive" (default, the fastest measured on this project's 2-core CPU: one
-            batched 24x24 product per element, any per-quad Ke; see docs/soil_operator.md) or
-            "blocked" (one banded GEMM per group of >= ``min_group`` quads of equal shape and
-            material id; it uses the group's first Ke for all its quads, so Ke must depend on
-            a quad only through its shape and material, as it does for per-material
-            properties; other quads as "naive"; slower on that CPU, kept for GPU-like
-            back ends where large GEMMs are cheap).
-        min_group: smallest group multiplied as one GEMM ("blocked" only).
-        block: node planes per GEMM column ("blocked" only).
+        layout: "naive": gather the (nq, 24, nx) element columns, one batched 24x24 product per
+            element, pad-add along x, segment-sum over section nodes. The other layouts tried
+            (x-stencil, grouped GEMMs, banded blocked GEMMs, even/odd split) were slower on this
+            project's CPU and were removed; docs/soil_operator.md has the measurements.
 
     Returns:
         ``f(u, Ke)``: u (3, n2, nx+1) [m] in the canonical layout, Ke (nq, 24, 24) [N/m] from
-        :func:`section_stiffness` -> K u (3, n2, nx+1) [N]. Pure, jit-able, differentiable in
-        both arguments (for "blocked", with respect to the Ke of each group's first quad).
+        :func:`section_stiffness` (any per-quad values) -> K u (3, n2, nx+1) [N]. Pure,
+        jit-able, differentiable in both arguments (K is symmetric, so the VJP in u is K v).
     """
     if layout not in LAYOUTS:
         raise ValueError(f"layout must be one of {LAYOUTS}, got {layout!r}")
-    if layout == "naive":
-        return _internal_force_naive(mesh, dtype)
-    if not (isinstance(block, int) and block >= 1):
-        raise ValueError(f"block must be a positive int, got {block!r}")
-    return _internal_force_blocked(mesh, dtype, int(min_group), block)
+    return _internal_force_naive(mesh, dtype)
 
 
 # --------------------------------------------------------------------------------------------
