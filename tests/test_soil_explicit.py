@@ -111,7 +111,7 @@ def test_chunked_run_equals_one_long_scan(tmp_path):
     s = _solver(37)
     n = 150  # not a multiple of the chunk
     res = s.run(n, progress=False, out_dir=tmp_path)
-    long = s.records(s.materials, n, chunk_steps=n, checkpoint=False)
+    long = jax.jit(lambda m: s.records(m, n, chunk_steps=n, checkpoint=False))(s.materials)
     np.testing.assert_allclose(
         res.displacement, np.transpose(np.asarray(long.displacement), (1, 0, 2)),
         rtol=1e-5, atol=1e-6 * np.abs(res.displacement).max(),

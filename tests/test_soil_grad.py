@@ -74,6 +74,7 @@ def test_gradient_matches_float64_central_difference():
                 assert abs(g) > 0
 
 
+@pytest.mark.slow
 def test_gradient_with_respect_to_wave_speeds():
     with jax.enable_x64(True):
         solver, mat = setup()
