@@ -129,6 +129,81 @@ def run_case(args) -> dict:
     }
 
 
+def run_ablation(args) -> dict:
+    """Where the naive step's time goes: the same pipeline with parts replaced by cheap stand-ins.
+
+    "no matmul" replaces the batched 24x24 product by a scaling, "no gather" builds the element
+    columns from the first nq section nodes by broadcasting, "no scatter" replaces the
+    segment-sum by a strided slice; the variants run interleaved in one process and report
+    CPU time per step (all threads), which other users' load inflates less than wall time.
+    """
+    import jax
+    import jax.numpy as jnp
+    import numpy as np
+
+    from vtts_jax.soil import operator as op
+
+    mesh, lam_q, mu_q = build_mesh(args.mesh, args.small)
+    ke = op.section_stiffness(mesh, jnp.asarray(lam_q, jnp.float32), jnp.asarray(mu_q, jnp.float32))
+    n2, nq, nxn = mesh.n_section_nodes, mesh.n_section_quads, mesh.n_x_nodes
+    quads = jnp.asarray(mesh.section_quads, jnp.int32)
+    seg = jnp.asarray(np.asarray(mesh.section_quads).ravel(), jnp.int32)
+    if nq > n2:
+        raise SystemExit("ablation needs n_section_quads <= n_section_nodes")
+
+    def make(gather=True, matmul=True, scatter=True):
+        def f(u):
+            ug = u[:, quads, :] if gather else jnp.broadcast_to(u[:, :nq, None, :], (3, nq, 4, nxn))
+            ue = jnp.stack([ug[..., :-1], ug[..., 1:]], axis=0)
+            ue = jnp.transpose(ue, (2, 0, 3, 1, 4)).reshape(nq, 24, -1)
+            fe = jnp.einsum("qab,qbi->qai", ke, ue) if matmul else ue * 1e3
+            fe = fe.reshape(nq, 2, 4, 3, -1)
+            fn = jnp.pad(fe[:, 0], ((0, 0), (0, 0), (0, 0), (0, 1))) + jnp.pad(
+                fe[:, 1], ((0, 0), (0, 0), (0, 0), (1, 0))
+            )
+            rows = fn.reshape(nq * 4, 3, -1)
+            if scatter:
+                out = jax.ops.segment_sum(rows, seg, num_segments=n2)
+            else:
+                out = jnp.pad(rows[::4], ((0, n2 - nq), (0, 0), (0, 0)))
+            return jnp.transpose(out, (1, 0, 2))
+
+        return f
+
+    variants = {
+        "full step": make(),
+        "no gather": make(gather=False),
+        "no matmul": make(matmul=False),
+        "no scatter": make(scatter=False),
+        "matmul only": make(False, True, False),
+        "gather only": make(True, False, False),
+        "scatter only": make(False, False, True),
+        "data movement only": make(False, False, False),
+    }
+    c = jnp.float32(1e-12)
+    u0 = jax.random.normal(jax.random.PRNGKey(0), mesh.field_shape, jnp.float32)
+    runs = {}
+    for name, fn in variants.items():
+        def run(u, fn=fn):
+            return jax.lax.fori_loop(0, args.inner, lambda i, u: u - c * fn(u), u)
+
+        run = jax.jit(run)
+        jax.block_until_ready(run(u0))
+        runs[name] = run
+    cpu = {k: [] for k in runs}
+    for _ in range(args.repeats):
+        for name, run in runs.items():
+            c0 = time.process_time()
+            jax.block_until_ready(run(u0))
+            cpu[name].append((time.process_time() - c0) / args.inner)
+    return {
+        "mesh": args.mesh,
+        "n_elements": mesh.n_elements,
+        "cpu_ms_per_step_median": {k: 1e3 * float(np.median(v)) for k, v in cpu.items()},
+        "xla_flags": os.environ.get("XLA_FLAGS", ""),
+    }
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--mesh", nargs="+", default=["paper", "box"], choices=["paper", "box"])
@@ -136,6 +211,8 @@ def main() -> None:
     p.add_argument("--repeats", type=int, default=10)
     p.add_argument("--inner", type=int, default=5, help="steps per timed call (fori_loop)")
     p.add_argument("--small", action="store_true", help="small meshes (smoke test)")
+    p.add_argument("--ablation", action="store_true",
+                   help="time the naive step with parts replaced (where the time goes)")
     p.add_argument("--case", action="store_true", help=argparse.SUPPRESS)
     p.add_argument("--layout", help=argparse.SUPPRESS)
     p.add_argument("--out", type=Path, default=RESULTS)
@@ -143,6 +220,18 @@ def main() -> None:
     if args.case:
         args.mesh = args.mesh[0]
         print(json.dumps(run_case(args)))
+        return
+    if args.ablation:
+        args.mesh = args.mesh[0]
+        res = run_ablation(args)
+        for k, v in res["cpu_ms_per_step_median"].items():
+            print(f"{k:20s} {v:8.2f} CPU ms/step")
+        out = args.out.with_name(args.out.stem + "_ablation.json")
+        from vtts_jax.io import write_json
+
+        out.parent.mkdir(parents=True, exist_ok=True)
+        write_json(out, {"command": " ".join(sys.argv), "load_avg": os.getloadavg(), **res})
+        print(f"wrote {out}")
         return
     results = []
     for mesh in args.mesh:

@@ -347,7 +347,8 @@ def test_grad_wrt_lame_matches_central_difference(form):
             return jnp.sum(w * r) + 1e-9 * jnp.sum(r**2)
 
         p0 = jnp.array([1.5e8, 2.0e9, 0.8e8, 1.1e9])
-        g = np.asarray(jax.grad(loss)(p0))
+        g = np.asarray(jax.jit(jax.grad(loss))(p0))
+        loss = jax.jit(loss)
         for i in range(4):
             h = 1e-4 * float(p0[i])
             e = jnp.zeros(4).at[i].set(h)
