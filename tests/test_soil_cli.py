@@ -189,3 +189,24 @@ def test_vtts_mesh_writes_a_mesh(tmp_path, capsys):
     m = meshio.read(out)
     assert m.points.shape == (9 * 9 * 7, 3)
     assert "hex8" in capsys.readouterr().out
+
+
+def test_vtts_soil_with_train_loads_from_a_forces_file(tmp_path):
+    from vtts_jax.io import write_npz
+
+    t = np.arange(0.0, 0.1, 1e-3)
+    sx = np.array([2.0, 2.6, 3.2, 3.8, 4.4])
+    ff = 1e4 * (1.0 + np.outer(np.arange(5), t))  # [N], pushing the base down
+    write_npz(tmp_path / "forces.npz", t=t, fastener_force=ff, support_x=sx)
+    cfg = write(tmp_path, BASE + RECEIVERS + '[train_loads]\nforces = "forces.npz"\n'
+                'track_set = "surface"\n[output]\nfigure = false\n')
+    out = tmp_path / "out"
+    run_soil(cfg, out, progress=False)
+    d = np.load(out / "receivers.npz")
+    # full model: both rails, each carrying the per-rail force, downward
+    want = -2.0 * np.array([np.interp(tt, t, ff.sum(axis=0)) for tt in d["t"]])
+    np.testing.assert_allclose(d["load"], want, rtol=1e-5)
+    assert np.abs(d["displacement"]).max() > 0
+    r = json.loads((out / "config.resolved.json").read_text())
+    assert r["train_loads"]["forces"] == "forces.npz"
+    assert r["derived"]["train_loads"]["n_rails"] == 2

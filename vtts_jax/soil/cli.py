@@ -7,7 +7,8 @@ writes into ``out_dir``:
 
 * ``receivers.npz``: ``t`` (n_t,) [s], ``coords`` (n_rec, 3) [m], ``names``, ``displacement``,
   ``velocity``, ``acceleration`` (n_rec, n_t, 3) [m, m/s, m/s^2], ``load`` (n_t,) [N] (the first
-  load's force), ``load_xyz`` (3,) [m] (its point of application; at t = 0 for a moving load),
+  load's force; loads are ordered point, moving, train -- for a train the sum of its forces),
+  ``load_xyz`` (3,) [m] (its point of application; at t = 0 for a moving load),
   ``loads`` (n_loads, n_t), ``loads_xyz`` (n_loads, n_t, 3), ``dt``, ``steps_done``,
   ``n_steps``, ``complete``;
 * ``summary.json``: peaks per receiver, dt, stable dt, steps, wall and compile time, speed,
@@ -70,9 +71,11 @@ def run_soil(config_path: str | Path, out_dir: str | Path, progress: bool = True
     )
     from vtts_jax.soil.simulate import SoilSolver
 
-    _, spec, run = _load(config_path)
-    if not run["loads"]["point"] and not run["loads"]["moving"]:
-        raise ConfigError("config has no loads: add [[loads.point]] or [[loads.moving]]")
+    cfg, spec, run = _load(config_path)
+    if not run["loads"]["point"] and not run["loads"]["moving"] and run["train_loads"] is None:
+        raise ConfigError(
+            "config has no loads: add [[loads.point]], [[loads.moving]] or [train_loads]"
+        )
     if not run["receivers"]:
         raise ConfigError("config has no receivers: add [[receivers]] or a [receivers] line")
     out = Path(out_dir)
@@ -83,6 +86,16 @@ def run_soil(config_path: str | Path, out_dir: str | Path, progress: bool = True
         mesh, materials, report = build_mesh(spec)
         dtype = jnp.float64 if float64 else jnp.float32
         loads = build_loads(mesh, run)
+        train_info = None
+        if run["train_loads"] is not None:
+            from vtts_jax.soil.train_loads import train_loads_from_config
+
+            train = train_loads_from_config(
+                mesh, cfg["train_loads"], duration=run["time"]["duration"],
+                base_dir=Path(config_path).parent,
+            )
+            loads.append(train.load)
+            train_info = train.info()
         pts, names, keys = receiver_points(run)
         sv = run["solver"]
         solver = SoilSolver(
@@ -134,6 +147,8 @@ def run_soil(config_path: str | Path, out_dir: str | Path, progress: bool = True
             },
             "absorbing_faces": list(solver.geom.faces) if solver.geom is not None else [],
         }
+        if train_info is not None:
+            resolved["derived"]["train_loads"] = train_info
         write_json(out / "config.resolved.json", resolved)
         res = solver.run(n_steps, out_dir=out, progress=progress)
     write_json(out / "summary.json", _summary(res, names, report, setup_time, mesh))

@@ -15,6 +15,8 @@ belong to :mod:`vtts_jax.soil.geometry_config`; this module owns
   rise_time [s], times [s] / values [N];
 * ``[[loads.moving]]``: x0 [m], y [m], z [m], speed [m/s] or speed_kmh [km/h], component and a
   time function as above (the amplitude history of the moving force);
+* ``[train_loads]``: a train's fastener forces from ``vtts forces`` (``forces.npz``) as point
+  loads on the track level (:mod:`vtts_jax.soil.train_loads`, keys and checks there);
 * ``[[receivers]]`` (name, x, y, z [m]) or ``[receivers]`` (a line: start, stop [m], n, prefix;
   optional extra ``points = [[x, y, z], ...]``);
 * ``[output]``: snapshots (surface displacement field on/off), snapshot_interval [steps],
@@ -46,7 +48,9 @@ from vtts_jax.soil.loads import MovingLoad, PointLoad, Ricker, Sampled, Smoothed
 from vtts_jax.soil.mesh_types import ExtrudedMesh
 
 #: The tables this module owns.
-RUN_TABLES: tuple[str, ...] = ("absorbing", "time", "solver", "loads", "receivers", "output")
+RUN_TABLES: tuple[str, ...] = (
+    "absorbing", "time", "solver", "loads", "train_loads", "receivers", "output",
+)
 
 ABSORBING_DEFAULTS: dict[str, Any] = {
     "enabled": True,
@@ -244,6 +248,11 @@ def parse_run(cfg: Mapping[str, Any]) -> dict[str, Any]:
         moving.append(m)
 
     receivers = _parse_receivers(cfg.get("receivers", []))
+    train = None
+    if "train_loads" in cfg:
+        from vtts_jax.soil.train_loads import parse_train_loads
+
+        train = parse_train_loads(cfg["train_loads"])
 
     output = merge_defaults(cfg.get("output", {}), OUTPUT_DEFAULTS, "output")
     output["snapshots"] = _bool("output.snapshots", output["snapshots"])
@@ -256,6 +265,7 @@ def parse_run(cfg: Mapping[str, Any]) -> dict[str, Any]:
         "time": time_,
         "solver": solver,
         "loads": {"point": points, "moving": moving},
+        "train_loads": train,
         "receivers": receivers,
         "output": output,
     }
@@ -336,5 +346,7 @@ def receiver_points(run: Mapping[str, Any]) -> tuple[np.ndarray, list[str], list
 def resolved_run(run: Mapping[str, Any]) -> dict[str, Any]:
     """The run tables with every default filled, for config.resolved.json."""
     out = copy.deepcopy(dict(run))
+    if out.get("train_loads") is None:
+        out.pop("train_loads", None)
     out["receivers"] = [{k: r[k] for k in RECEIVER_KEYS} for r in run["receivers"]]
     return out
