@@ -204,6 +204,59 @@ def run_ablation(args) -> dict:
     }
 
 
+def run_stable_dt(args) -> dict:
+    """Rigorous element bound of the stable step against power iteration on the assembled K."""
+    import jax.numpy as jnp
+    import numpy as np
+
+    from vtts_jax.soil import operator as op
+
+    mesh, lam_q, mu_q = build_mesh(args.mesh, args.small)
+    rho_q = _densities(args)
+    out = {"mesh": args.mesh, "n_iter": args.power_iter, "rows": []}
+    for form in ("incompatible", "full"):
+        ke = op.section_stiffness(
+            mesh, jnp.asarray(lam_q, jnp.float32), jnp.asarray(mu_q, jnp.float32), form
+        )
+        mass = op.lumped_mass(mesh, jnp.asarray(rho_q, jnp.float32))
+        w_el = op.element_omega_max(mesh, ke, mass, rho_q)
+        dt_rho = float(2.0 / w_el.max())
+        dt_vol = op.stable_time_step(mesh, ke, mass)
+        w_pow = op.power_iteration_omega_max(mesh, ke, mass, n_iter=args.power_iter)
+        crit = int(mesh.section_material[int(np.argmax(w_el))])
+        out["rows"].append({
+            "formulation": form,
+            "dt_bound_rho_split_s": dt_rho,
+            "dt_bound_volume_split_s": dt_vol,
+            "dt_power_iteration_s": 2.0 / w_pow,
+            "bound_over_power": dt_rho * w_pow / 2.0,
+            "governing_material": mesh.material_names[crit],
+        })
+    return out
+
+
+def _densities(args):
+    """Per-quad density [kg/m^3] of the benchmark meshes (as build_mesh's materials)."""
+    import numpy as np
+
+    if args.mesh == "paper":
+        import warnings
+
+        from vtts_jax.config import load_toml
+        from vtts_jax.soil.geometry_config import parse_geometry
+        from vtts_jax.soil.mesh import build_mesh as build
+
+        cfg = load_toml(ROOT / "configs" / "paper" / "h13.toml")
+        if args.small:
+            raise SystemExit("--stable-dt uses the full paper mesh")
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            mesh, mats, _ = build(parse_geometry(cfg))
+        return np.asarray(mats.density)[mesh.section_material]
+    mesh, _, _ = build_mesh(args.mesh, args.small)
+    return np.array([1600.0, 1800.0, 1900.0, 2000.0, 2100.0])[mesh.section_material]
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--mesh", nargs="+", default=["paper", "box"], choices=["paper", "box"])
@@ -213,6 +266,9 @@ def main() -> None:
     p.add_argument("--small", action="store_true", help="small meshes (smoke test)")
     p.add_argument("--ablation", action="store_true",
                    help="time the naive step with parts replaced (where the time goes)")
+    p.add_argument("--stable-dt", action="store_true",
+                   help="element bound of the stable step vs power iteration")
+    p.add_argument("--power-iter", type=int, default=400)
     p.add_argument("--case", action="store_true", help=argparse.SUPPRESS)
     p.add_argument("--layout", help=argparse.SUPPRESS)
     p.add_argument("--out", type=Path, default=RESULTS)
@@ -220,6 +276,23 @@ def main() -> None:
     if args.case:
         args.mesh = args.mesh[0]
         print(json.dumps(run_case(args)))
+        return
+    if args.stable_dt:
+        args.mesh = args.mesh[0]
+        res = run_stable_dt(args)
+        for r in res["rows"]:
+            print(
+                f"{r['formulation']:12s} bound (rho) {r['dt_bound_rho_split_s']:.4e} s, "
+                f"(volume) {r['dt_bound_volume_split_s']:.4e} s, power iteration "
+                f"{r['dt_power_iteration_s']:.4e} s, ratio {r['bound_over_power']:.3f}, "
+                f"governing {r['governing_material']}"
+            )
+        out = args.out.with_name(args.out.stem + "_stable_dt.json")
+        from vtts_jax.io import write_json
+
+        out.parent.mkdir(parents=True, exist_ok=True)
+        write_json(out, {"command": " ".join(sys.argv), **res})
+        print(f"wrote {out}")
         return
     if args.ablation:
         args.mesh = args.mesh[0]
