@@ -40,8 +40,11 @@ sys.path.insert(0, str(ROOT))
 from vtts_jax.config import load_toml  # noqa: E402
 from vtts_jax.io import save_figure, write_json, write_npz  # noqa: E402
 
-LOWPASS_HZ = (40.0, 80.0)  # [Hz] filtered comparisons: 4th-order Butterworth, zero-phase
+LOWPASS_HZ = (40.0, 160.0)  # [Hz] filtered comparisons: 4th-order Butterworth, zero-phase
 COMMON_FS = 10000.0  # [Hz] common time grid of the stored / compared histories
+#: one-third-octave bands 10 Hz .. 1.6 kHz (base-2 centres, IEC 61260 style)
+BAND_CENTRES = 1000.0 * 2.0 ** (np.arange(-20, 3) / 3.0)
+BAND_EDGES = np.concatenate([BAND_CENTRES / 2 ** (1 / 6), BAND_CENTRES[-1:] * 2 ** (1 / 6)])
 
 
 def track_forces(cfg: dict) -> dict:
@@ -84,8 +87,15 @@ def geometry_cfg(cfg: dict, h: float, fmax: float) -> dict:
 
 
 def run_case(cfg: dict, forces: dict, h: float, fmax: float, dt_factor: float,
-             duration: float, x_offset: float, t_track0: float) -> dict:
+             duration: float, x_offset: float, t_track0: float, float64: bool = False) -> dict:
     """One soil run; returns the record at A and the run's figures."""
+    import jax
+
+    with jax.enable_x64(float64):
+        return _run_case(cfg, forces, h, fmax, dt_factor, duration, x_offset, t_track0, float64)
+
+
+def _run_case(cfg, forces, h, fmax, dt_factor, duration, x_offset, t_track0, float64):
     import jax.numpy as jnp
 
     from vtts_jax.soil.geometry_config import parse_geometry
@@ -113,7 +123,8 @@ def run_case(cfg: dict, forces: dict, h: float, fmax: float, dt_factor: float,
         receiver_keys=["study.point_a"], receiver_names=["A"],
         cfl=run["time"]["cfl"], absorbing=absorbing_spec(run),
         rayleigh_hz=(sv["rayleigh_f1_hz"], sv["rayleigh_f2_hz"]), formulation=sv["formulation"],
-        dtype=jnp.float32, beta_mode=sv["beta_mode"], stiffness_damping=sv["stiffness_damping"],
+        dtype=jnp.float64 if float64 else jnp.float32, beta_mode=sv["beta_mode"],
+        stiffness_damping=sv["stiffness_damping"],
         stiffness_xi_max=sv["stiffness_xi_max"], chunk_steps=run["time"]["chunk_steps"],
     )
     solver = SoilSolver(mesh, materials, dt="auto", **kw)
@@ -130,6 +141,7 @@ def run_case(cfg: dict, forces: dict, h: float, fmax: float, dt_factor: float,
         "element_size": h,
         "fmax_hz": fmax,
         "dt_factor": dt_factor,
+        "dtype": "float64" if float64 else "float32",
         "dt": solver.dt,
         "dt_auto": dt_auto,
         "dt_stable": solver.dt_stable,
@@ -165,7 +177,7 @@ def lowpass(y: np.ndarray, fs: float, fc: float) -> np.ndarray:
     return sosfiltfilt(sos, y)
 
 
-def compare(cases: dict, names: list[str], ref: str, grid: np.ndarray) -> dict:
+def compare(cases: dict, names: list[str], ref: str) -> dict:
     """Relative L2 differences to ``ref`` and peaks, unfiltered and lowpassed."""
     out = {}
     r = cases[ref]["a_grid"]
@@ -173,20 +185,50 @@ def compare(cases: dict, names: list[str], ref: str, grid: np.ndarray) -> dict:
         a = cases[n]["a_grid"]
         d = {
             "peak_abs_a_z": float(np.max(np.abs(a))),
-            "rel_l2_to_" + ref: float(np.linalg.norm(a - r) / np.linalg.norm(r)),
+            "reference": ref,
+            "rel_l2": float(np.linalg.norm(a - r) / np.linalg.norm(r)),
         }
         for fc in LOWPASS_HZ:
             af, rf = lowpass(a, COMMON_FS, fc), lowpass(r, COMMON_FS, fc)
             d[f"peak_abs_a_z_lowpass_{fc:g}Hz"] = float(np.max(np.abs(af)))
-            d[f"rel_l2_to_{ref}_lowpass_{fc:g}Hz"] = float(
+            d[f"rel_l2_lowpass_{fc:g}Hz"] = float(
                 np.linalg.norm(af - rf) / np.linalg.norm(rf)
+            )
+        # one-third-octave bands: level difference to the reference [dB]
+        db = 20.0 * np.log10(band_rms(a, COMMON_FS, BAND_EDGES) / band_rms(r, COMMON_FS,
+                                                                            BAND_EDGES))
+        d["band_centres_hz"] = [round(float(c), 2) for c in BAND_CENTRES]
+        d["band_level_diff_db"] = [round(float(x), 3) for x in db]
+        for tol in (1.0, 3.0):
+            bad = np.flatnonzero(np.abs(db) > tol)
+            d[f"bands_within_{tol:g}dB_up_to_hz"] = (
+                float(BAND_CENTRES[bad[0] - 1]) if bad.size and bad[0] > 0
+                else (None if bad.size else float(BAND_CENTRES[-1]))
             )
         out[n] = d
     return out
 
 
+def studies(cases: dict, mesh_names: list, dt_names: list, f64_names: list) -> dict:
+    """The comparisons: mesh (ref. finest), dt (ref. smallest), float32 vs float64."""
+    out = {}
+    for key, names in (("mesh_study", mesh_names), ("dt_study", dt_names),
+                       ("dt_study_float64", f64_names)):
+        present = [n for n in names if n in cases]
+        out[key] = compare(cases, present, present[-1]) if present else {}
+    out["precision_study"] = {
+        n: compare(cases, [n[:-4]], n)[n[:-4]]
+        for n in f64_names if n in cases and n[:-4] in cases
+    }
+    return out
+
+
 def band_rms(a: np.ndarray, fs: float, edges: np.ndarray) -> np.ndarray:
-    spec = np.fft.rfft(a)
+    """|FFT| summed in bands, after a Tukey(0.2) window (the records do not end at zero: without
+    it the end jump leaks a 1/f floor into the high bands)."""
+    from scipy.signal.windows import tukey
+
+    spec = np.fft.rfft(a * tukey(a.size, 0.2))
     f = np.fft.rfftfreq(a.size, 1.0 / fs)
     p = np.abs(spec) ** 2
     return np.array([np.sqrt(p[(f >= lo) & (f < hi)].sum()) for lo, hi in zip(edges[:-1],
@@ -200,13 +242,13 @@ def figures(cases: dict, mesh_names, dt_names, fig_dir: Path, forces_info: dict)
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    styles = ["-", "--", ":"]
+    styles = ["-", "--", ":", "-.", (0, (5, 1))]
     for names, label, fname, lab in (
         (mesh_names, "element size", "paper_convergence_mesh.png",
          lambda c: f"h = {c['element_size']:g} m (fmax {c['fmax_hz']:g} Hz)"),
         (dt_names, "time step", "paper_convergence_dt.png",
          lambda c: f"dt = {c['dt'] * 1e6:.2f} us (auto x {c['dt_factor']:g}), h = "
-                   f"{c['element_size']:g} m"),
+                   f"{c['element_size']:g} m, {c.get('dtype') or 'float32'}"),
     ):
         present = [n for n in names if n in cases]
         if not present:
@@ -214,8 +256,9 @@ def figures(cases: dict, mesh_names, dt_names, fig_dir: Path, forces_info: dict)
         fig, axes = plt.subplots(2, 1, figsize=(9, 6.5), sharex=True)
         for i, n in enumerate(present):
             c = cases[n]
-            axes[0].plot(c["t_grid"], c["a_grid"], styles[i % 3], lw=0.8, label=lab(c))
-            axes[1].plot(c["t_grid"], lowpass(c["a_grid"], COMMON_FS, 40.0), styles[i % 3],
+            ls = styles[i % len(styles)]
+            axes[0].plot(c["t_grid"], c["a_grid"], linestyle=ls, lw=0.8, label=lab(c))
+            axes[1].plot(c["t_grid"], lowpass(c["a_grid"], COMMON_FS, 40.0), linestyle=ls,
                          lw=1.0, label=lab(c))
         axes[0].set_ylabel("a_z at A [m/s²] (unfiltered)")
         axes[1].set_ylabel("a_z at A [m/s²], lowpass 40 Hz")
@@ -232,15 +275,14 @@ def figures(cases: dict, mesh_names, dt_names, fig_dir: Path, forces_info: dict)
         plt.close(fig)
 
     # one-third-octave band spectra of the unfiltered records
-    centres = 1000.0 * 2.0 ** (np.arange(-20, 3) / 3.0)  # 10 Hz .. 1.6 kHz
-    edges = np.concatenate([centres / 2 ** (1 / 6), centres[-1:] * 2 ** (1 / 6)])
+    centres, edges = BAND_CENTRES, BAND_EDGES
     fig, ax = plt.subplots(figsize=(8, 4.5))
-    for i, n in enumerate([n for n in mesh_names + dt_names if n in cases]):
+    for i, n in enumerate([n for n in dict.fromkeys(mesh_names + dt_names) if n in cases]):
         c = cases[n]
-        ax.loglog(centres, band_rms(c["a_grid"], COMMON_FS, edges), styles[i % 3] + "o",
-                  ms=3, lw=0.8, label=n)
+        ax.loglog(centres, band_rms(c["a_grid"], COMMON_FS, edges), marker="o",
+                  linestyle=styles[i % len(styles)], ms=3, lw=0.8, label=n)
     ax.set_xlabel("1/3-octave band centre [Hz]")
-    ax.set_ylabel("band amplitude of a_z at A (|FFT| sum, rel.)")
+    ax.set_ylabel("band amplitude of a_z at A (rel.; Tukey 0.2 window)")
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3, which="both")
     ax.set_title("Point A: band spectra of the whole records", fontsize=9)
@@ -266,7 +308,9 @@ def main(argv: list[str] | None = None) -> int:
     factors = [float(f) for f in study["dt_factors"]]
     mesh_names = [f"h{h:g}" for h in sizes]
     dt_names = [f"h{h_dt:g}" if f == 1.0 else f"dt{f:g}" for f in factors]
-    order = mesh_names[:2] + [n for n in dt_names if n not in mesh_names] + mesh_names[2:]
+    f64_names = [dt_names[0] + "_f64", dt_names[-1] + "_f64"]
+    order = (mesh_names[:2] + [n for n in dt_names if n not in mesh_names] + mesh_names[2:]
+             + f64_names)
     want = [c for c in args.cases.split(",") if c] or order
     npz_path = out / "paper_convergence_histories.npz"
     grid = np.arange(int(np.floor(duration * COMMON_FS)) + 1) / COMMON_FS
@@ -278,10 +322,13 @@ def main(argv: list[str] | None = None) -> int:
 
         meta = json.loads((out / "paper_convergence.json").read_text())["cases"]
         for n in cases:
-            cases[n].update({k: meta[n][k] for k in ("element_size", "fmax_hz", "dt",
-                                                     "dt_factor")})
-        figures(cases, mesh_names, dt_names, Path(args.figures), {"seed": cfg["train"]
-                                                                  ["scenario"]["seed"]})
+            cases[n].update({k: meta[n].get(k) for k in ("element_size", "fmax_hz", "dt",
+                                                         "dt_factor", "dtype")})
+        full = json.loads((out / "paper_convergence.json").read_text())
+        full.update(studies(cases, mesh_names, dt_names, f64_names))
+        write_json(out / "paper_convergence.json", full)
+        figures(cases, mesh_names, dt_names + f64_names, Path(args.figures),
+                {"seed": cfg["train"]["scenario"]["seed"]})
         return 0
 
     forces = track_forces(cfg)
@@ -297,7 +344,7 @@ def main(argv: list[str] | None = None) -> int:
         "config": str(Path(args.config).resolve().relative_to(ROOT))
         if Path(args.config).resolve().is_relative_to(ROOT) else args.config,
         "duration_s": duration,
-        "dtype": "float32",
+        "dtype": "float32 (cases named *_f64: float64, to measure float32 round-off)",
         "point_a": study["point_a"],
         "x_offset_m": x_offset,
         "t_track0_s": t_track0,
@@ -322,13 +369,14 @@ def main(argv: list[str] | None = None) -> int:
     for name in order:
         if name not in want:
             continue
-        if name.startswith("h"):
-            h, f = float(name[1:]), 1.0
+        base, f64 = (name[:-4], True) if name.endswith("_f64") else (name, False)
+        if base.startswith("h"):
+            h, f = float(base[1:]), 1.0
         else:
-            h, f = h_dt, float(name[2:])
+            h, f = h_dt, float(base[2:])
         fmax = float(cfg["mesh"]["fmax_hz"]) if h <= 1.0 + 1e-9 else float(study["fmax_hz_coarse"])
         print(f"case {name}: h = {h} m, fmax = {fmax} Hz, dt factor {f}", flush=True)
-        c = run_case(cfg, forces, h, fmax, f, duration, x_offset, t_track0)
+        c = run_case(cfg, forces, h, fmax, f, duration, x_offset, t_track0, f64)
         c["t_grid"], c["a_grid"] = grid, on_grid(c["t"], c["a_z"], grid)
         cases[name] = c
         stored[name] = c["a_grid"]
@@ -340,15 +388,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"  {name}: {c['n_steps']} steps, dt {c['dt']:.4g} s, wall {c['wall_s']:.1f} s "
               f"({c['million_element_updates_per_s']:.2f} M el/s), peak |a_z| "
               f"{result['cases'][name]['peak_abs_a_z_raw']:.4g} m/s^2", flush=True)
-        mesh_present = [n for n in mesh_names if n in cases]
-        dt_present = [n for n in dt_names if n in cases]
-        result["mesh_study"] = (compare(cases, mesh_present, mesh_present[-1], grid)
-                                if mesh_present else {})
-        result["dt_study"] = (compare(cases, dt_present, dt_present[-1], grid)
-                              if dt_present else {})
+        result.update(studies(cases, mesh_names, dt_names, f64_names))
         write_json(out / "paper_convergence.json", result)
         write_npz(npz_path, **stored)
-    figures(cases, mesh_names, dt_names, Path(args.figures),
+    figures(cases, mesh_names, dt_names + f64_names, Path(args.figures),
             {"seed": forces["seed"]})
     print(f"wrote {out / 'paper_convergence.json'}")
     return 0
