@@ -43,25 +43,30 @@ def newmark_constants(dt, beta: float = 0.25, gamma: float = 0.5):
     )
 
 
-def zhai_amplification(omega_dt: float, psi: float = ZHAI_PSI, phi: float = ZHAI_PHI):
-    """Amplification matrix of Zhai's method on x'' = -w^2 x, state (x, v dt, a_prev dt^2)."""
+def zhai_amplification(omega_dt: float, zeta: float = 0.0, psi: float = ZHAI_PSI,
+                       phi: float = ZHAI_PHI):
+    """Amplification matrix of Zhai's method on x'' + 2 zeta w x' + w^2 x = 0, state
+    (x, v dt, a_prev dt^2), with a_n dt^2 = -W^2 x_n - 2 zeta W v_n dt, W = w dt."""
     w2 = omega_dt**2
-    # a_n dt^2 = -w2 x_n
+    wz = 2.0 * zeta * omega_dt
     return np.array(
         [
-            [1.0 - (0.5 + psi) * w2, 1.0, -psi],
-            [-(1.0 + phi) * w2, 1.0, -phi],
-            [-w2, 0.0, 0.0],
+            [1.0 - (0.5 + psi) * w2, 1.0 - (0.5 + psi) * wz, -psi],
+            [-(1.0 + phi) * w2, 1.0 - (1.0 + phi) * wz, -phi],
+            [-w2, -wz, 0.0],
         ]
     )
 
 
 @functools.cache
-def zhai_critical_omega_dt(psi: float = ZHAI_PSI, phi: float = ZHAI_PHI) -> float:
-    """Largest omega*dt for which Zhai's method is stable (spectral radius <= 1), undamped."""
+def zhai_critical_omega_dt(zeta: float = 0.0, psi: float = ZHAI_PSI,
+                           phi: float = ZHAI_PHI) -> float:
+    """Largest omega*dt for which Zhai's method is stable (spectral radius <= 1) for a mode of
+    damping ratio ``zeta`` (2.0 undamped with psi = phi = 1/2; the explicit velocity makes
+    damping lower it)."""
 
     def rho(x):
-        return np.max(np.abs(np.linalg.eigvals(zhai_amplification(x, psi, phi))))
+        return np.max(np.abs(np.linalg.eigvals(zhai_amplification(x, zeta, psi, phi))))
 
     lo, hi = 1e-3, 1e-3
     while rho(hi) <= 1.0 + 1e-9:

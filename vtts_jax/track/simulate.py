@@ -581,4 +581,7 @@ def explicit_dt_limit(model: TrackModel) -> float:
     kv[vh.WHEEL_DOFS, vh.WHEEL_DOFS] += kcr
     sv = 1.0 / np.sqrt(mvd)
     w2_veh = np.max(np.linalg.eigvalsh(sv[:, None] * kv * sv[None, :]))
-    return zhai_critical_omega_dt() / math.sqrt(max(w2_rail, w2_veh))
+    w_max = math.sqrt(max(w2_rail, w2_veh))
+    m_node = float(tp.density) * float(tp.area) * tp.fastener_spacing
+    zeta = float(tp.fastener_damping) / (2.0 * m_node * w_max)
+    return zhai_critical_omega_dt(round(zeta, 6)) / w_max
