@@ -238,17 +238,18 @@ def power_iteration_omega_max(
         constraint_mask, dtype
     )
 
-    def apply(v):
-        return mask * s * internal_force(mask * s * v, ke)
-
-    def body(_, v):
-        w = apply(v)
-        return w / jnp.linalg.norm(w)
-
+    # the arrays are arguments, not closed-over constants, so XLA does not constant-fold them
     @jax.jit
-    def run(v0):
+    def run(v0, ke, s, mask):
+        def apply(v):
+            return mask * s * internal_force(mask * s * v, ke)
+
+        def body(_, v):
+            w = apply(v)
+            return w / jnp.linalg.norm(w)
+
         v = jax.lax.fori_loop(0, n_iter, body, v0 / jnp.linalg.norm(v0))
         return jnp.vdot(v, apply(v)) / jnp.vdot(v, v)
 
     v0 = mask * jax.random.normal(key, mesh.field_shape, dtype)
-    return float(jnp.sqrt(run(v0)))
+    return float(jnp.sqrt(run(v0, ke, s, mask)))
