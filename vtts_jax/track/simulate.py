@@ -81,7 +81,7 @@ class Operators(eqx.Module):
     mv: Any
     cv: Any
     kv: Any
-    fg: Any
+    fg: Any  # gravity minus K u_ref (the vehicle dofs are relative to u_ref)
     hv: Any  # Newmark: vehicle Khat^-1 (10x10); Zhai: M^-1 diagonal (10,)
     kb: Any
     mb: Any
@@ -99,7 +99,12 @@ def operators(model: TrackModel, geo: Geometry) -> Operators:
     """Assemble the vehicle and rail matrices for the model's method (pure, differentiable)."""
     s, vp, tp = model.settings, model.vehicle, model.track
     mv, cv, kv = vh.matrices(vp)
-    fg = vh.gravity_force(vp, s.gravity)
+    # The vehicle state is carried relative to u_ref, the suspension sag under gravity with
+    # the wheels at 0 (car body ~0.25 m): a float32 total displacement of 0.25 m has an ulp of
+    # 3e-8 m, comparable with a step's increment, and the rounding biased the 6-car mean wheel
+    # force by +0.3 %. fg_ref = f_g - K u_ref is the constant load of the relative problem.
+    u_ref = vh.static_state(vp, s.gravity, jnp.zeros((1, 4), mv.dtype))[0]
+    fg = vh.gravity_force(vp, s.gravity) - kv @ u_ref
     ei = tp.youngs_modulus * tp.second_moment
     m = tp.density * tp.area
     kb, mb, cd = rl.rail_matrices(
@@ -419,7 +424,8 @@ def prepare(model: TrackModel, speed, track_class, key):
     delta0 = ct.static_compression(model.settings.contact, ops.p0, ops.g_hertz, ops.k_lin)
     zw0 = jnp.sum(nn * ur0[d], axis=1) + eta0 - delta0
     nc = model.settings.n_cars
-    uv0 = vh.static_state(model.vehicle, model.settings.gravity, zw0.reshape(nc, 4))
+    u_ref = vh.static_state(model.vehicle, model.settings.gravity, jnp.zeros((1, 4), dtype))
+    uv0 = vh.static_state(model.vehicle, model.settings.gravity, zw0.reshape(nc, 4)) - u_ref
     f0 = _contact_force(model, ops, jnp.sum(nn * ur0[d], axis=1) + eta0 - zw0)
     fv = (ops.fg - uv0 @ ops.kv).at[:, 6:].add(f0.reshape(nc, 4))
     av0 = fv / jnp.diag(ops.mv)
