@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import dataclasses
 import functools
 
 import jax
@@ -166,6 +167,13 @@ def test_bad_input_errors():
         fastener_loads(mesh, t, ff_nan, sx, t_start=0.5)
     with pytest.raises(ConfigError, match=r"train_loads\.track_set.*allowed \['track'"):
         fastener_loads(mesh, t, ff, sx, t_start=0.5, track_set="rails")
+    # two tunnels' track faces in one set (a gap much wider than the node spacing)
+    j = np.asarray(mesh.node_sets["track"])
+    far = np.flatnonzero(mesh.section_nodes[:, 0] > 8.0)[:3]
+    twin = dataclasses.replace(mesh, node_sets={**mesh.node_sets,
+                                                "track": np.concatenate([j, far])})
+    with pytest.raises(ConfigError, match=r"train_loads\.track_set.*not one connected"):
+        fastener_loads(twin, t, ff, sx, t_start=0.5)
 
 
 def test_config_table_and_forces_file(tmp_path):

@@ -150,7 +150,16 @@ def _track_level(mesh: ExtrudedMesh, set_name: str, key: str) -> tuple[np.ndarra
         )
     yz = mesh.section_nodes[np.asarray(mesh.node_sets[set_name])]
     order = np.argsort(yz[:, 0])
-    return yz[order, 0], yz[order, 1]
+    ys, zs = yz[order, 0], yz[order, 1]
+    gaps = np.diff(ys)
+    # a union of several tunnels' track faces has a gap far wider than its node spacing
+    if ys.size < 2 or gaps.max() > 4.0 * max(float(np.median(gaps)), 1e-12):
+        others = sorted(k for k in mesh.node_sets if k.startswith("track_"))
+        raise ConfigError(
+            f"config key '{key}.track_set' = {set_name!r} is not one connected track face "
+            f"(several tunnels?): allowed one of {others or ['a set with one track face']}"
+        )
+    return ys, zs
 
 
 def fastener_loads(
