@@ -518,10 +518,13 @@ def finish(model, geo, ops, aux, carry, out0, xp, fws, ffs):
 simulate_jit = eqx.filter_jit(simulate)
 
 
+_simulate_batch = eqx.filter_jit(jax.vmap(simulate, in_axes=(None, 0, 0, 0)))
+
+
 def simulate_batch(model: TrackModel, speeds, classes, keys) -> dict:
-    """vmap of :func:`simulate` over (speed, class, key) arrays of one length, jitted."""
-    return eqx.filter_jit(jax.vmap(simulate, in_axes=(None, 0, 0, 0)))(model, speeds, classes,
-                                                                          keys)
+    """vmap of :func:`simulate` over (speed, class, key) arrays of one length, jitted (one
+    compiled program per model structure and batch size)."""
+    return _simulate_batch(model, speeds, classes, keys)
 
 
 def simulate_chunked(model: TrackModel, speed, track_class, key, n_chunks: int = 20,
