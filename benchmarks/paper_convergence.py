@@ -245,7 +245,7 @@ def figures(cases: dict, mesh_names, dt_names, fig_dir: Path, forces_info: dict)
     styles = ["-", "--", ":", "-.", (0, (5, 1))]
     for names, label, fname, lab in (
         (mesh_names, "element size", "paper_convergence_mesh.png",
-         lambda c: f"h = {c['element_size']:g} m (fmax {c['fmax_hz']:g} Hz)"),
+         lambda c: f"h = {c['element_size']:g} m (fmax {c['fmax_hz']:g} Hz), float32"),
         (dt_names, "time step", "paper_convergence_dt.png",
          lambda c: f"dt = {c['dt'] * 1e6:.2f} us (auto x {c['dt_factor']:g}), h = "
                    f"{c['element_size']:g} m, {c.get('dtype') or 'float32'}"),
@@ -265,7 +265,7 @@ def figures(cases: dict, mesh_names, dt_names, fig_dir: Path, forces_info: dict)
         axes[1].set_xlabel("soil time t [s]")
         axes[0].set_title(
             f"Point A, {label} study: 60 km/h, AAR class 6 (seed {forces_info['seed']}), "
-            "H = 13 m, reduced half model, float32", fontsize=9)
+            "H = 13 m, reduced half model (dtype as labelled)", fontsize=9)
         axes[0].legend(fontsize=8)
         axes[1].text(0.01, 0.02, "4th-order Butterworth, zero-phase (sosfiltfilt)",
                      transform=axes[1].transAxes, fontsize=7)
