@@ -198,3 +198,27 @@ def test_config_table_and_forces_file(tmp_path):
     write_npz(tmp_path / "wheels.npz", t=t, wheel_force=ff[:8], support_x=sx)
     with pytest.raises(ConfigError, match=r"lacks \['fastener_force'\]"):
         read_forces(tmp_path / "wheels.npz")
+
+
+def test_real_track_output_total_force_equals_the_wheel_loads(tmp_path):
+    """`vtts forces` output -> soil loads: with every support inside the model, the force on
+    the base at t = 0 (static equilibrium) is the sum of the wheel loads, on each rail."""
+    from vtts_jax.track.cli import run_forces
+
+    cfg = tmp_path / "forces.toml"
+    cfg.write_text("[train]\nn_cars = 1\n[simulation]\nduration = 0.02\nstats_start = 0.0\n"
+                   "margin = 20.0\n")
+    run_forces(cfg, tmp_path / "out", progress=False)
+    z = np.load(tmp_path / "out" / "forces.npz")
+    g = copy.deepcopy(GEOM)
+    g["domain"]["length_x"] = 64.0  # the 60 m rail of this run fits with 2 m to spare
+    mesh, _, _ = build_mesh(parse_geometry(g))
+    tl = train_loads_from_config(mesh, {"forces": "out/forces.npz", "x_offset": 2.0},
+                                 base_dir=tmp_path, duration=0.02)
+    assert tl.support_index.size == z["support_x"].size and tl.n_rails == 2
+    wheels = z["wheel_force"].sum(axis=0)
+    got = tl.total_vertical_force(np.array([0.0, 0.02]))
+    np.testing.assert_allclose(got[0], -2.0 * wheels[0], rtol=1e-5)
+    # moving: the rail's inertia and damping take a little of it
+    np.testing.assert_allclose(got[1], -2.0 * wheels[-1], rtol=1e-2)
+    np.testing.assert_allclose(got, -2.0 * z["fastener_force"].sum(axis=0)[[0, -1]], rtol=1e-5)
