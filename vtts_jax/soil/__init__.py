@@ -10,12 +10,16 @@ Public API (re-exported from the modules below):
 * loads and receivers: :class:`PointLoad`, :class:`MovingLoad`, :class:`NodalSeries`,
   :class:`LoadSet`, :class:`Ricker`, :class:`SmoothedStep`, :class:`Sampled` (loads),
   :func:`locate_points`, :func:`line_receivers` (receivers);
+* train loads from the track model: :func:`fastener_loads`, :class:`TrainLoads` (train_loads);
+* Lamb's problem reference: :class:`HalfSpace`, :func:`step_response`,
+  :func:`convolved_response` (lamb);
 * the command line: :func:`run_soil`, :func:`run_mesh` (cli).
 """
 
 from vtts_jax.soil.absorbing import AbsorbingSpec
 from vtts_jax.soil.cli import run_mesh, run_soil
 from vtts_jax.soil.explicit import constraint_mask, discrete_energy
+from vtts_jax.soil.lamb import HalfSpace, convolved_response, step_response
 from vtts_jax.soil.loads import (
     LoadSet,
     MovingLoad,
@@ -29,10 +33,12 @@ from vtts_jax.soil.materials import MaterialTable, rayleigh_coefficients
 from vtts_jax.soil.mesh_types import ExtrudedMesh, box_mesh
 from vtts_jax.soil.receivers import line_receivers, locate_points
 from vtts_jax.soil.simulate import SimulationResult, SoilSolver, simulate
+from vtts_jax.soil.train_loads import TrainLoads, fastener_loads
 
 __all__ = [
     "AbsorbingSpec",
     "ExtrudedMesh",
+    "HalfSpace",
     "LoadSet",
     "MaterialTable",
     "MovingLoad",
@@ -43,13 +49,17 @@ __all__ = [
     "SimulationResult",
     "SmoothedStep",
     "SoilSolver",
+    "TrainLoads",
     "box_mesh",
     "constraint_mask",
+    "convolved_response",
     "discrete_energy",
+    "fastener_loads",
     "line_receivers",
     "locate_points",
     "rayleigh_coefficients",
     "run_mesh",
     "run_soil",
     "simulate",
+    "step_response",
 ]
