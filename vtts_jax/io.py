@@ -9,7 +9,8 @@ from __future__ import annotations
 import json
 import os
 import tempfile
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -22,15 +23,19 @@ def _umask() -> int:
     return mask
 
 
-def _atomic(path: str | Path, write: Callable[[Any], None], mode: str = "wb") -> Path:
+@contextmanager
+def atomic_path(path: str | Path) -> Iterator[str]:
+    """Yield a temporary file name beside ``path`` (same suffix); on success rename it to ``path``.
+
+    For writers that want a file name rather than a handle (meshio). On an exception the
+    temporary file is removed and ``path`` is left as it was.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
+    os.close(fd)
     try:
-        with os.fdopen(fd, mode) as fh:
-            write(fh)
-            fh.flush()
-            os.fsync(fh.fileno())
+        yield tmp
         # mkstemp makes the file owner-only; give it the usual permissions of a new file.
         os.chmod(tmp, 0o666 & ~_umask())
         os.replace(tmp, path)
@@ -38,7 +43,14 @@ def _atomic(path: str | Path, write: Callable[[Any], None], mode: str = "wb") ->
         if os.path.exists(tmp):
             os.unlink(tmp)
         raise
-    return path
+
+
+def _atomic(path: str | Path, write: Callable[[Any], None], mode: str = "wb") -> Path:
+    with atomic_path(path) as tmp, open(tmp, mode) as fh:
+        write(fh)
+        fh.flush()
+        os.fsync(fh.fileno())
+    return Path(path)
 
 
 def _jsonable(obj: Any) -> Any:

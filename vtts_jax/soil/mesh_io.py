@@ -17,8 +17,6 @@ Both files are written atomically (temporary file in the same folder, then renam
 from __future__ import annotations
 
 import io
-import os
-import tempfile
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -26,7 +24,7 @@ from xml.sax.saxutils import escape, quoteattr
 
 import numpy as np
 
-from vtts_jax.io import write_json
+from vtts_jax.io import atomic_path, write_json
 from vtts_jax.soil.mesh_types import ExtrudedMesh
 
 SUFFIXES = (".vtu", ".xdmf")
@@ -79,10 +77,7 @@ def write_mesh(
             mask = np.zeros(mesh.n_section_nodes, dtype=np.int8)
             mask[ids] = 1
             pdata[f"set_{name}"] = np.tile(mask, mesh.n_x_nodes)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=suffix, dir=path.parent)
-    os.close(fd)
-    try:
+    with atomic_path(path) as tmp:
         if suffix == ".vtu":
             import meshio
 
@@ -91,15 +86,6 @@ def write_mesh(
             meshio.write(tmp, m, file_format="vtu")
         else:
             _write_xdmf(tmp, points, hexes, {"material_id": mat}, pdata, mesh.material_names)
-        # mkstemp makes the file owner-only; give it the usual permissions (umask applied)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
     write_json(
         sidecar_path(path),
         {
@@ -138,19 +124,8 @@ def write_section(mesh: ExtrudedMesh, path: str | Path) -> Path:
         cell_data, field_data, kwargs = {"material_id": [ids]}, {}, {}
     m = meshio.Mesh(pts, [("quad", np.asarray(mesh.section_quads))], cell_data=cell_data,
                     field_data=field_data)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
-    os.close(fd)
-    try:
+    with atomic_path(path) as tmp:
         meshio.write(tmp, m, **kwargs)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
     return path
 
 
