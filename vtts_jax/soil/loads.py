@@ -21,6 +21,7 @@ negative ``amplitude``.
 
 from __future__ import annotations
 
+import abc
 from collections.abc import Sequence
 
 import equinox as eqx
@@ -37,8 +38,9 @@ COMPONENTS = ("x", "y", "z")
 class TimeFunction(eqx.Module):
     """A scalar force history f(t) [N]; subclasses implement ``__call__``."""
 
-    def __call__(self, t: jnp.ndarray) -> jnp.ndarray:  # pragma: no cover - abstract
-        raise NotImplementedError
+    @abc.abstractmethod
+    def __call__(self, t: jnp.ndarray) -> jnp.ndarray:
+        """f(t) [N] at times ``t`` [s]."""
 
 
 class Ricker(TimeFunction):
@@ -102,16 +104,17 @@ class Sampled(TimeFunction):
 class Load(eqx.Module):
     """Base class: ``nodal(t) -> (flat_index (K,), force (K,))`` in the canonical field."""
 
-    def nodal(self, t: jnp.ndarray) -> tuple[jnp.ndarray, jnp.ndarray]:  # pragma: no cover
-        raise NotImplementedError
+    @abc.abstractmethod
+    def nodal(self, t: jnp.ndarray) -> tuple[jnp.ndarray, jnp.ndarray]:
+        """(flat indices (K,), nodal forces (K,) [N]) into the canonical field at time ``t``."""
 
-    def amplitude(self, t: jnp.ndarray) -> jnp.ndarray:  # pragma: no cover
+    @abc.abstractmethod
+    def amplitude(self, t: jnp.ndarray) -> jnp.ndarray:
         """The applied force [N] (for a set of loads: their sum)."""
-        raise NotImplementedError
 
-    def position(self, t: jnp.ndarray) -> jnp.ndarray:  # pragma: no cover
+    @abc.abstractmethod
+    def position(self, t: jnp.ndarray) -> jnp.ndarray:
         """Point of application (3,) [m] (for a set of loads: the first)."""
-        raise NotImplementedError
 
 
 class PointLoad(Load):
