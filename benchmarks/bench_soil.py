@@ -6,8 +6,8 @@ load on the track, surface receivers) and measures
 
 * setup time (mesh, element matrices, stable step), compile time of one chunk,
 * wall time per step: the median over several chunks after compilation,
-* million element updates per second (elements / time per step; with a per-element beta the
-  operator runs twice per step, also reported),
+* million element updates per second (elements / time per step; one fused operator call per
+  step also with a per-element beta),
 * peak resident memory of the process (ru_maxrss),
 * the stable step and the projected wall time for 1 s of simulated time at 0.9 x that step.
 
@@ -93,7 +93,7 @@ def main(argv: list[str] | None = None) -> dict:
         times.append((time.perf_counter() - ts) / solver.chunk_steps)
     per_step = statistics.median(times[1:])  # the first call includes one-off transfers
     n_el = mesh.n_elements
-    operator_calls = 1 if solver.uniform_beta else 2
+    operator_calls = 1  # the per-element beta K v rides on the same product (fused operator)
     dt = 0.9 * solver.dt_stable
     steps_1s = int(np.ceil(1.0 / dt))
     result = {

@@ -8,8 +8,8 @@ Velocities live at half steps (leapfrog form of the central difference method):
 ``C = alpha M + beta K + C_d``: Rayleigh damping (alpha M is diagonal and goes into C_d with the
 absorbing layer's graded damping and the Lysmer dashpots); the beta K term costs no extra
 operator application because it rides on the internal force of ``u_n + beta v_{n-1/2}``. Where
-beta differs between materials, ``K u + sum_e beta_e K_e v`` takes a second application of the
-same operator with ``beta_e K_e`` (exact, twice the cost).
+beta differs between elements, ``K u + sum_e beta_e K_e v`` is evaluated element by element as
+``K_e (u_e + beta_e v_e)`` (exact, still one product and one scatter per element).
 
 Damping terms use the lagged velocity v_{n-1/2}, so the scheme stays explicit. For one mode
 (omega, damping c = alpha + beta omega^2 per unit mass) the amplification matrix has
@@ -48,8 +48,8 @@ class SystemArrays(eqx.Module):
 
     Attributes:
         ke: (nq, 24, 24) element stiffness per section quad [N/m].
-        ke_beta: (nq, 24, 24) ``beta_q * Ke`` [N s/m] when beta differs between materials,
-            else None.
+        beta_q: (nq,) Rayleigh stiffness coefficient of each section quad [s] when beta differs
+            between quads, else None.
         beta: () Rayleigh stiffness coefficient [s] used when it is the same everywhere.
         inv_mass: (3, n2, nxn) ``mask / m`` [1/kg] (0 at fixed dofs).
         damping: (3, n2, nxn) diagonal damping C_d [N s/m] (alpha M + layer + dashpots).
@@ -58,7 +58,7 @@ class SystemArrays(eqx.Module):
     """
 
     ke: jax.Array
-    ke_beta: jax.Array | None
+    beta_q: jax.Array | None
     beta: jax.Array
     inv_mass: jax.Array
     damping: jax.Array
@@ -163,10 +163,10 @@ def make_step(
         u, v = state.u, state.v
         dtype = u.dtype
         t = n.astype(dtype) * jnp.asarray(dt, dtype)
-        if sys.ke_beta is None:
+        if sys.beta_q is None:
             ku = internal_force(u + sys.beta.astype(dtype) * v, sys.ke)
         else:
-            ku = internal_force(u, sys.ke) + internal_force(v, sys.ke_beta)
+            ku = internal_force(u, sys.ke, v, sys.beta_q)
         r = -ku - sys.damping * v
         if loads is not None:
             idx, vals = loads.nodal(t)

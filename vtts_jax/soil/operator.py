@@ -109,11 +109,17 @@ def _internal_force_naive(mesh: ExtrudedMesh, dtype) -> Callable:
     seg = jnp.asarray(np.asarray(mesh.section_quads).ravel(), jnp.int32)
     n2, nq = mesh.n_section_nodes, mesh.n_section_quads
 
-    def f(u, ke):
-        u = u.astype(dtype)
-        ug = u[:, quads, :]  # (3, nq, 4, nxn)
+    def columns(u):
+        ug = u.astype(dtype)[:, quads, :]  # (3, nq, 4, nxn)
         ue = jnp.stack([ug[..., :-1], ug[..., 1:]], axis=0)  # (2 face, 3, nq, 4, nx)
-        ue = jnp.transpose(ue, (2, 0, 3, 1, 4)).reshape(nq, 24, -1)  # dof 3*(4f+k)+c
+        return jnp.transpose(ue, (2, 0, 3, 1, 4)).reshape(nq, 24, -1)  # dof 3*(4f+k)+c
+
+    def f(u, ke, v=None, beta_q=None):
+        ue = columns(u)
+        if v is not None:
+            # per-element Rayleigh stiffness damping rides on the same product:
+            # K_e u_e + beta_e K_e v_e = K_e (u_e + beta_e v_e), one matmul and one scatter.
+            ue = ue + beta_q.astype(dtype)[:, None, None] * columns(v)
         fe = jnp.einsum("qab,qbi->qai", ke.astype(dtype), ue)
         fe = fe.reshape(nq, 2, 4, 3, -1)
         fn = jnp.pad(fe[:, 0], ((0, 0), (0, 0), (0, 0), (0, 1))) + jnp.pad(
@@ -130,8 +136,8 @@ LAYOUTS = ("naive",)
 
 def make_internal_force(
     mesh: ExtrudedMesh, dtype=jnp.float32, layout: str = "naive"
-) -> Callable[[jax.Array, jax.Array], jax.Array]:
-    """The matrix-free internal force ``f(u, Ke) = K u``.
+) -> Callable[..., jax.Array]:
+    """The matrix-free internal force ``f(u, Ke) = K u`` (or ``K u + sum_e beta_e K_e v``).
 
     Args:
         mesh: the extruded mesh.
@@ -145,6 +151,9 @@ def make_internal_force(
         ``f(u, Ke)``: u (3, n2, nx+1) [m] in the canonical layout, Ke (nq, 24, 24) [N/m] from
         :func:`section_stiffness` (any per-quad values) -> K u (3, n2, nx+1) [N]. Pure,
         jit-able, differentiable in both arguments (K is symmetric, so the VJP in u is K v).
+        ``f(u, Ke, v, beta_q)`` with v (3, n2, nx+1) [m/s] and beta_q (nq,) [s] adds the
+        per-element Rayleigh stiffness-damping force ``sum_e beta_e K_e v`` [N] at no extra
+        matmul or scatter (the element columns of u and v are combined before the product).
     """
     if layout not in LAYOUTS:
         raise ValueError(f"layout must be one of {LAYOUTS}, got {layout!r}")

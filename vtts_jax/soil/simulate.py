@@ -106,7 +106,8 @@ class SoilSolver:
         formulation: element formulation passed to ``operator.section_stiffness``.
         dtype: float32 (default) or float64 (inside ``jax.enable_x64``).
         beta_mode: "auto" (one operator call when all materials have the same Rayleigh beta),
-            "uniform" or "per_element" (exact for any betas, two operator calls).
+            "uniform" or "per_element" (exact for any betas: K_e (u_e + beta_e v_e) per element,
+            still one operator call).
         stiffness_damping: which elements get the Rayleigh beta K term: "all", "none" or
             "auto": those whose highest element frequency gets a damping ratio
             ``beta omega_max,e / 2 <= stiffness_xi_max`` from it (beta K shortens the stable
@@ -220,13 +221,13 @@ class SoilSolver:
         keep_q = jnp.asarray(self.beta_keep, self.dtype)
         if self.uniform_beta:
             sys0 = eqx.tree_at(
-                lambda s: (s.ke_beta, s.beta),
+                lambda s: (s.beta_q, s.beta),
                 raw,
                 (None, jnp.asarray(beta_q[0], self.dtype)),
                 is_leaf=lambda x: x is None,
             )
         else:
-            sys0 = eqx.tree_at(lambda s: s.ke_beta, raw, keep_q[:, None, None] * raw.ke_beta)
+            sys0 = eqx.tree_at(lambda s: s.beta_q, raw, keep_q * raw.beta_q)
 
         # stable step from concrete values (float64 numpy)
         self.dt_stable, self.dt_undamped = damped_stable_time_step(
@@ -312,11 +313,11 @@ class SoilSolver:
             )
         per_element = (not self.uniform_beta) if per_element_beta is None else per_element_beta
         if per_element:
-            ke_beta, beta = beta_q[:, None, None] * ke, jnp.zeros((), dt_)
+            beta_per_quad, beta = beta_q, jnp.zeros((), dt_)
         else:
-            ke_beta, beta = None, beta_q[0]
+            beta_per_quad, beta = None, beta_q[0]
         inv_mass = self.mask / mass[None]
-        return SystemArrays(ke, ke_beta, beta, inv_mass, damping * self.mask, mass, self.mask)
+        return SystemArrays(ke, beta_per_quad, beta, inv_mass, damping * self.mask, mass, self.mask)
 
     def energy(self, state: State | None = None) -> float:
         """Kinetic + strain energy [J] of ``state`` (default: the state after the last run).
