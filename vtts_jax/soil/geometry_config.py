@@ -156,7 +156,12 @@ class GeometrySpec:
 
     def size_limit(self, name: str) -> float:
         """Section 2.3's element-size limit Cs / (6 fmax) [m] for material ``name``."""
-        return wave_speeds_from_dict(self.materials[name])[1] / (6.0 * self.mesh["fmax_hz"])
+        return element_size_limit(self.materials[name], self.mesh["fmax_hz"])
+
+
+def element_size_limit(material: Mapping[str, Any], fmax_hz: float) -> float:
+    """Section 2.3's rule (its Refs. [27, 28]): elements smaller than Cs / (6 fmax) [m]."""
+    return wave_speeds_from_dict(material)[1] / (6.0 * fmax_hz)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -414,7 +419,7 @@ def parse_geometry(cfg: Mapping[str, Any], base_dir: str | Path | None = None) -
         for i, name in enumerate(used):
             file_size[name] = float(edge[section.material == i].max())
     for name in used:
-        limit = wave_speeds_from_dict(used[name])[1] / (6.0 * fmax)
+        limit = element_size_limit(used[name], fmax)
         size = max(h, file_size.get(name, 0.0))
         if size < limit:
             continue

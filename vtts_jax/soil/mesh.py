@@ -741,7 +741,7 @@ def build_mesh(spec: GeometrySpec) -> tuple[ExtrudedMesh, MaterialTable, MeshRep
     for i, name in enumerate(names):
         sel = mat == i
         cp, cs = wave_speeds_from_dict(spec.materials[name])
-        limit = cs / (6.0 * spec.mesh["fmax_hz"])
+        limit = spec.size_limit(name)
         if sel.any():
             mn = float(min(edges[sel].min(), dx))
             mx = float(max(edges[sel].max(), dx))

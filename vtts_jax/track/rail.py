@@ -325,18 +325,6 @@ class BlockOp(eqx.Module):
         return y.reshape(-1)[: self.n]
 
 
-def pattern_columns(pattern, dofs, weights):
-    """sum_a weights[a] * A[:, dofs[a]] on rows dofs[0] - wd .. dofs[0] + wd + 3 (length
-    2wd+4), for consecutive ``dofs`` (the 4 dofs of one element) of a symmetric periodic band
-    matrix given by its interior ``pattern`` (valid away from the ends)."""
-    period = pattern.shape[0]
-    rows = pattern[(dofs % period)]  # (4, 2wd+1): A[dofs[a], dofs[a] - wd + k] = A[col, row]
-    out = weights[0] * jnp.pad(rows[0], (0, 3))
-    for a in range(1, 4):
-        out = out + weights[a] * jnp.pad(rows[a], (a, 3 - a))
-    return out
-
-
 def pattern_basis(pattern):
     """Q (elements_per_span, 4, 2wd+4): for a contact in element e (r = e mod
     elements_per_span) with shape functions N, sum_a N_a A[:, 2e+a] on rows 2e-wd .. 2e+wd+3
@@ -347,19 +335,6 @@ def pattern_basis(pattern):
         rows = [pattern[(2 * r + a) % period] for a in range(4)]
         qs.append(jnp.stack([jnp.pad(rows[a], (a, 3 - a)) for a in range(4)]))
     return jnp.stack(qs)
-
-
-def band_columns(band, dofs, length: int, start):
-    """Columns of a symmetric band matrix A (band storage, half bandwidth wd) at ``dofs``,
-    restricted to rows ``start .. start+length``: returns (len(dofs), length) (rows outside the
-    matrix or the band give 0). Differentiable, traced ``dofs``/``start``."""
-    n, w = band.shape
-    wd = (w - 1) // 2
-    rows = start + jnp.arange(length)  # (L,)
-    k = dofs[:, None] - rows[None, :] + wd  # A[row, dof] = band[row, dof - row + wd]
-    ok = (k >= 0) & (k < w) & (rows[None, :] >= 0) & (rows[None, :] < n)
-    vals = band[jnp.clip(rows, 0, n - 1)[None, :], jnp.clip(k, 0, w - 1)]
-    return jnp.where(ok, vals, 0.0)
 
 
 def winkler_static_deflection(load, ei, k_per_length):
