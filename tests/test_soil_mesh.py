@@ -629,3 +629,52 @@ def test_twin_tunnels():
     assert resolved_geometry(parse_geometry({**resolved_geometry(spec),
                                              "absorbing": {"thickness": 2.0}})) == \
         resolved_geometry(spec)
+
+
+def test_step_length_is_the_operator_element_bound():
+    # the mesher's geometric step length equals c_p x the operator's element bound 2 / omega_e
+    # (own lumped mass, incompatible modes), so it measures what the solver's time step sees
+    import jax
+    import jax.numpy as jnp
+
+    from vtts_jax.soil.mesh import STEP_LENGTH_POISSON, step_length
+    from vtts_jax.soil.operator import element_omega_max, lumped_mass, section_stiffness
+
+    mesh, _, _ = build(small_tunnel_cfg(domain={"length_x": 2.0}, absorbing={"thickness": 0.5}))
+    e, nu, rho = 1.0e9, STEP_LENGTH_POISSON, 2000.0
+    lam, mu = e * nu / ((1 + nu) * (1 - 2 * nu)), e / (2 * (1 + nu))
+    nq = mesh.n_section_quads
+    with jax.enable_x64(True):
+        ke = np.asarray(section_stiffness(mesh, jnp.full(nq, lam), jnp.full(nq, mu)))
+        mass = np.asarray(lumped_mass(mesh, jnp.full(nq, rho)))
+    dt_e = 2.0 / element_omega_max(mesh, ke, mass, np.full(nq, rho))
+    cp = math.sqrt((lam + 2 * mu) / rho)
+    got = step_length(mesh.section_nodes[mesh.section_quads], mesh.dx)
+    np.testing.assert_allclose(got, cp * dt_e, rtol=1e-9)
+    # a 0.3 x 0.5 m brick extruded by 1 m: close to its 0.3 m thickness
+    brick = np.array([[[0.0, 0.0], [0.5, 0.0], [0.5, 0.3], [0.0, 0.3]]])
+    assert 0.97 * 0.3 < step_length(brick, 1.0)[0] < 0.3
+
+
+@pytest.mark.parametrize("depth,h,ratio", [(13.0, 1.0, 1.0), (21.0, 1.0, 1.0), (9.0, 0.8, 0.9)])
+def test_base_cells_do_not_set_the_step_with_one_lining_element(depth, h, ratio):
+    # the base's corner cells used to set the concrete's stable step with one lining element
+    # (h13: 6.42e-5 s against the lining's 7.96e-5 s). At 1 m every base cell now allows a longer
+    # step than the thinnest lining cell; at 0.8 m (h9) the base still governs, by < 10 %
+    # (it was 24 % before: 5.9e-5 against 7.7e-5 s)
+    from vtts_jax.soil.mesh import step_length
+
+    spec = parse_geometry({"tunnel": {"centre_depth": depth}, "domain": {"length_x": 12.0},
+                           "mesh": {"element_size": h, "lining_elements": 1}})
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        mesh, table, report = build_mesh(spec)
+    lengths = step_length(mesh.section_nodes[mesh.section_quads], mesh.dx)
+    cp, _ = (np.asarray(v) for v in table.wave_speeds())
+    dt = lengths / cp[mesh.section_material]
+    lin = mesh.section_material == table.index("lining")
+    base = mesh.section_material == table.index("base")
+    assert dt[base].min() > ratio * dt[lin].min()
+    if ratio == 1.0:
+        assert dt.min() == dt[lin].min()  # the lining governs the whole section
+    assert report.quality["min_scaled_jacobian"] > 0.5

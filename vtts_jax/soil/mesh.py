@@ -41,6 +41,7 @@ from typing import Any
 import numpy as np
 
 from vtts_jax.config import ConfigError
+from vtts_jax.soil import hex8
 from vtts_jax.soil.geometry_config import GeometrySpec
 from vtts_jax.soil.materials import MaterialTable, wave_speeds_from_dict
 from vtts_jax.soil.mesh_types import ExtrudedMesh, structured_section
@@ -263,7 +264,7 @@ def _block(ys: np.ndarray, zs: np.ndarray, yc: float, zc: float, ro: float):
 
 
 def _tunnel_section(spec: GeometrySpec, ys: np.ndarray, zs: np.ndarray, names: list[str],
-                    h: float, notes: list[str]):
+                    h: float, dx: float, notes: list[str]):
     """The background grid with one O-grid block per tunnel: (parts, info per tunnel)."""
     zc = -spec.tunnel["centre_depth"]
     ro = spec.tunnel["outer_radius"]
@@ -286,20 +287,18 @@ def _tunnel_section(spec: GeometrySpec, ys: np.ndarray, zs: np.ndarray, names: l
     parts = [(nodes_bg, quads_bg[~inside], _soil_material(spec, names, cen[~inside, 1]))]
     infos = []
     for yc, blk in zip(centres, blocks, strict=True):
-        p, info = _tunnel_ogrid(spec, ys, zs, names, h, notes, yc, blk)
+        p, info = _tunnel_ogrid(spec, ys, zs, names, h, dx, notes, yc, blk)
         parts += p
         infos.append(info)
     return parts, infos
 
 
 def _tunnel_ogrid(spec: GeometrySpec, ys: np.ndarray, zs: np.ndarray, names: list[str],
-                  h: float, notes: list[str], yc: float, block: tuple[float, ...]):
+                  h: float, dx: float, notes: list[str], yc: float, block: tuple[float, ...]):
     """The O-grid, lining and base of the tunnel at y = yc inside ``block``: (parts, info)."""
     tn = spec.tunnel
     zc = -tn["centre_depth"]
     ri, ro = tn["inner_radius"], tn["outer_radius"]
-    z_track = zc - tn["base_top_below_centre"]
-    i_lining = names.index(tn["lining_material"])
     has_base = tn["base_material"] != ""
     by0, by1, bz0, bz1 = block
     bys = ys[(ys >= by0 - _TOL) & (ys <= by1 + _TOL)]
@@ -363,7 +362,56 @@ def _tunnel_ogrid(spec: GeometrySpec, ys: np.ndarray, zs: np.ndarray, names: lis
             )
         track[pick] = ang
         track_k.append(pick)
-    anchors = {**fixed, **track}
+    # The base arc then spans about a quarter of the circle's nodes, and its end cells, squeezed
+    # into the 45-degree corners where the track level meets the lining, can set the stable
+    # step with one lining element. Moving the track anchors s rays towards the invert gives
+    # the base fewer, longer arc cells and larger corner cells: take the smallest s (up to 3)
+    # whose base cells allow a step at least as long as a one-element lining's, while the
+    # soil-ring cells stay good. The choice does not depend on lining_elements (same soil mesh).
+    options = [track_k]
+    if has_base:
+        k_b, k_a = track_k
+        for shift in (1, 2, 3):
+            ks = [(k_b - shift) % n, (k_a + shift) % n]
+            trial = {**fixed, ks[0]: -a_t, ks[1]: np.pi + a_t}
+            if (ks[0] - ks[1]) % n < 4 or len(trial) < len(fixed) + 2 or not compatible(trial):
+                break
+            options.append(ks)
+    cp_lin, _ = wave_speeds_from_dict(spec.materials[tn["lining_material"]])
+    cp_base = (wave_speeds_from_dict(spec.materials[tn["base_material"]])[0] if has_base
+               else cp_lin)
+    built = []
+    for ks in options:
+        own_notes: list[str] = []
+        anchors = {**fixed, **({ks[0]: -a_t, ks[1]: np.pi + a_t} if has_base else {})}
+        q_track = ring_quality(anchors)
+        if built and q_track < min(0.5, built[0][3]):
+            break
+        parts, info, base_len, lin1_len = _ogrid_parts(
+            spec, names, h, dx, own_notes, yc, block, perim, centre, anchors, ks, angles,
+            compatible, ring_quality)
+        built.append((parts, info, base_len / cp_base, q_track, own_notes, lin1_len / cp_lin))
+        if built[-1][2] >= built[-1][5]:
+            break
+    best = (len(built) - 1 if built[-1][2] >= built[-1][5]
+            else max(range(len(built)), key=lambda i: built[i][2]))
+    parts, info, _, _, own_notes, _ = built[best]
+    notes.extend(own_notes)
+    return parts, info
+
+
+def _ogrid_parts(spec, names, h, dx, notes, yc, block, perim, centre, anchors, track_k, angles,
+                 compatible, ring_quality):
+    """Soil rings, lining and base of one tunnel for given track anchors: (parts, info, smallest
+    base step length [m] (inf without a base), smallest step length of a one-element lining)."""
+    tn = spec.tunnel
+    zc = -tn["centre_depth"]
+    ri, ro = tn["inner_radius"], tn["outer_radius"]
+    z_track = zc - tn["base_top_below_centre"]
+    i_lining = names.index(tn["lining_material"])
+    has_base = tn["base_material"] != ""
+    by0, by1, bz0, bz1 = block
+    n = len(perim)
     # 2. layer interfaces crossing the outer circle, a left/right pair at a time, kept where the
     #    spacing and the ring cells stay good (else that interface is a staircase)
     q_ref = min(0.5, ring_quality(anchors))
@@ -427,8 +475,10 @@ def _tunnel_ogrid(spec: GeometrySpec, ys: np.ndarray, zs: np.ndarray, names: lis
     ]
     info = dict(centre_y=yc, z_track=z_track if has_base else zc - ri, n_ring=n_r, n_around=n,
                 block=(float(by0), float(by1), float(bz0), float(bz1)))
+    lin1 = float(step_length(np.stack([lining[0], lining[0][k_next], lining[-1][k_next],
+                                       lining[-1]], axis=1), dx).min())
     if not has_base:
-        return parts, info
+        return parts, info, math.inf, lin1
 
     # concrete base: the circular segment below the track level
     inner = lining[0]
@@ -440,10 +490,59 @@ def _tunnel_ogrid(spec: GeometrySpec, ys: np.ndarray, zs: np.ndarray, names: lis
             f"the concrete base: {m} lining element(s) along it, at least 4 needed"
         )
     arc = inner[arc_k]
-    base_nodes, q_base = _base_section(arc, z_track)
+    base_nodes, q_base, base_len = _base_section(arc, z_track, dx)
     mat_base = np.full(len(q_base), names.index(tn["base_material"]))
     parts.append((base_nodes, q_base, mat_base))
-    return parts, info
+    return parts, info, base_len, lin1
+
+
+# --------------------------------------------------------------------------------------------
+# element stable-step length (what the explicit solver's time step sees of a cell's shape)
+STEP_LENGTH_POISSON = 0.2  # concrete-like; the length depends on nu only weakly
+
+
+def step_length(cells: np.ndarray, dx: float, nu: float = STEP_LENGTH_POISSON) -> np.ndarray:
+    """(k,) stable-step length ``c_p dt_e`` [m] of section quads ``cells`` (k, 4, 2) extruded by dx.
+
+    ``dt_e = 2 / omega_e`` is the operator's element bound (``operator.element_omega_max``): the
+    largest eigenvalue of the incompatible-mode hex8 stiffness against the element's own
+    row-sum lumped mass, for an isotropic material of Poisson ratio ``nu``. Since omega_e scales
+    with ``c_p = sqrt((lam + 2 mu) / rho)``, ``c_p dt_e`` is a length of the shape alone: about the
+    cell's smallest width for a well-shaped cell (0.985 x 0.3 m for a 0.3 x 0.5 x 1 m brick), less
+    for a skewed one. A material's stable step is ``min(step_length) / c_p`` over its cells.
+    Plain numpy (float64); cells in any orientation.
+    """
+    c = np.asarray(cells, dtype=float)
+    area2 = np.sum(c[:, :, 0] * np.roll(c[:, :, 1], -1, 1)
+                   - np.roll(c[:, :, 0], -1, 1) * c[:, :, 1], axis=1)
+    c = np.where(area2[:, None, None] < 0, c[:, ::-1], c)
+    b, ba, wdet = hex8.gauss_b_matrices(c, dx)
+    lam, mu = nu / ((1 + nu) * (1 - 2 * nu)), 1.0 / (2 * (1 + nu))  # E = 1, rho = 1
+    d = lam * hex8.D_LAM + mu * hex8.D_MU
+    w = wdet[:, :, None, None]
+    bt = np.swapaxes(b, 2, 3)
+    kuu = np.sum(bt @ ((d @ b) * w), axis=1)
+    kua = np.sum(bt @ ((d @ ba) * w), axis=1)
+    kaa = np.sum(np.swapaxes(ba, 2, 3) @ ((d @ ba) * w), axis=1)
+    ke = kuu - kua @ np.linalg.solve(kaa, np.swapaxes(kua, 1, 2))
+    shares = np.zeros(c.shape[:2])  # integral of each quad shape function [m^2]
+    for eta in hex8.GAUSS_1D:
+        for zeta in hex8.GAUSS_1D:
+            jac, _ = hex8._quad_jacobian(c, eta, zeta)
+            n = (1.0 + eta * hex8.QUAD_ETA) * (1.0 + zeta * hex8.QUAD_ZETA) / 4.0
+            shares += np.linalg.det(jac)[:, None] * n[None, :]
+    s = 1.0 / np.sqrt(np.repeat(np.concatenate([shares, shares], axis=1) * dx / 2.0, 3, axis=1))
+    w2 = np.linalg.eigvalsh(0.5 * (ke + np.swapaxes(ke, 1, 2)) * s[:, :, None] * s[:, None, :])
+    return 2.0 * math.sqrt(lam + 2 * mu) / np.sqrt(w2[:, -1])
+
+
+def _width(cells: np.ndarray) -> np.ndarray:
+    """(k,) area over the longer of the two mid-lines [m]: a cheap screen for step_length."""
+    area2 = np.abs(np.sum(cells[:, :, 0] * np.roll(cells[:, :, 1], -1, 1)
+                          - np.roll(cells[:, :, 0], -1, 1) * cells[:, :, 1], axis=1))
+    m1 = np.linalg.norm(cells[:, 1] + cells[:, 2] - cells[:, 0] - cells[:, 3], axis=1)
+    m2 = np.linalg.norm(cells[:, 2] + cells[:, 3] - cells[:, 0] - cells[:, 1], axis=1)
+    return area2 / np.maximum(m1, m2)
 
 
 # --------------------------------------------------------------------------------------------
@@ -502,7 +601,8 @@ def _scaled_jacobian(cells: np.ndarray) -> np.ndarray:
     return np.where(np.sum(cr, axis=1, keepdims=True) < 0, -sj, sj)
 
 
-def _base_section(arc: np.ndarray, z_track: float) -> tuple[np.ndarray, np.ndarray]:
+def _base_section(arc: np.ndarray, z_track: float,
+                  dx: float) -> tuple[np.ndarray, np.ndarray, float]:
     """Quad mesh of the segment between the arc nodes ``arc`` (A .. B, increasing angle) and the
     chord z = z_track: a middle strip of ``rows`` rows (TFI between chord and arc) closed at both
     ends by :func:`_base_end`. A quad mesh of a disc obeys
@@ -511,7 +611,11 @@ def _base_section(arc: np.ndarray, z_track: float) -> tuple[np.ndarray, np.ndarr
     keeps every boundary cell to one arc or chord edge (no near-180 degree cells on the arc).
 
     The row count (about the centre thickness over the arc spacing), the split of the end
-    triangles and the position of C1 on the chord are chosen for the best worst cell.
+    triangles and the position of C1 on the chord are searched; among the candidates whose worst
+    cell (scaled Jacobian) is within 90% of the best, the one with the largest smallest
+    :func:`step_length` (cells extruded by ``dx``) is taken, because with one lining element the
+    base's smallest cells otherwise set the explicit solver's time step. Returns (nodes, quads,
+    smallest step length [m]).
     """
     m = len(arc) - 1
     thick = z_track - arc[:, 1].min()
@@ -520,7 +624,7 @@ def _base_section(arc: np.ndarray, z_track: float) -> tuple[np.ndarray, np.ndarr
     candidates = []
     # search the small space of row counts, end-triangle splits and C1 positions for the best
     # worst cell (a few hundred tiny candidates, geometry only)
-    for rows in sorted({max(2, rows0 - 1), rows0, rows0 + 1}):
+    for rows in range(2, rows0 + 2):
         for a in range(1, rows):
             b = rows - a
             for c in (1, 2):
@@ -546,18 +650,20 @@ def _base_section(arc: np.ndarray, z_track: float) -> tuple[np.ndarray, np.ndarr
                                           _lerp(c1, c2, n_mid), _lerp(arc[n_t], c1, rows)))
                     cells = np.concatenate([_grid_cells(x) for x in grids])
                     q = float(_scaled_jacobian(cells).min())
-                    edge = float(np.linalg.norm(np.roll(cells, -1, axis=1) - cells,
-                                                axis=2).min())
-                    candidates.append((q, edge, cells))
+                    candidates.append((q, float(_width(cells).min()), cells))
     if not candidates:
         raise ConfigError("the concrete base has too few lining nodes along it (at least 4 "
                           "elements); use a smaller 'mesh.element_size'")
-    # among the near-best shapes take the one with the longest shortest edge: the base's
-    # smallest cells can otherwise set the stable time step (with one lining element)
+    # among the near-best shapes take the one whose smallest cell allows the longest stable
+    # step; the cheap width screen keeps the exact element eigenvalues to a dozen candidates
     q_best = max(c[0] for c in candidates)
-    cells = max((c for c in candidates if c[0] >= 0.9 * q_best), key=lambda c: c[1])[2]
-    nodes = cells.reshape(-1, 2)
-    return nodes, np.arange(len(nodes)).reshape(-1, 4)
+    good = sorted((c for c in candidates if c[0] >= 0.9 * q_best), key=lambda c: -c[1])[:12]
+    lengths = step_length(np.concatenate([c[2] for c in good]), dx)
+    ends = np.cumsum([len(c[2]) for c in good])
+    smallest = [float(seg.min()) for seg in np.split(lengths, ends[:-1])]
+    i_best = int(np.argmax(smallest))
+    nodes = good[i_best][2].reshape(-1, 2)
+    return nodes, np.arange(len(nodes)).reshape(-1, 4), smallest[i_best]
 
 
 # --------------------------------------------------------------------------------------------
@@ -670,7 +776,7 @@ def build_mesh(spec: GeometrySpec) -> tuple[ExtrudedMesh, MaterialTable, MeshRep
             nodes, quads, _ = structured_section(ys, zs)
             mat = _soil_material(spec, names, nodes[quads].mean(axis=1)[:, 1])
         else:
-            parts, extra = _tunnel_section(spec, ys, zs, names, h, notes)
+            parts, extra = _tunnel_section(spec, ys, zs, names, h, dx, notes)
             nodes, quads, mat = _merge(parts, scale)
         quads = _orient_ccw(nodes, quads)
         if spec.domain["half_model"]:
