@@ -234,6 +234,25 @@ def _renumber(nodes: np.ndarray, quads: np.ndarray, mat: np.ndarray):
 
 # --------------------------------------------------------------------------------------------
 # the tunnel O-grid
+def ring_nodes(centre, r_in: float, r_out: float, theta: np.ndarray, n_thick: int) -> np.ndarray:
+    """(n_thick + 1, n, 2) nodes of a ring on the radial lines at angles ``theta`` [rad]
+    (increasing), radii ``r_in + j (r_out - r_in) / n_thick`` [m]: the tunnel lining's layout."""
+    radii = np.linspace(r_in, r_out, n_thick + 1)
+    unit = np.stack([np.cos(theta), np.sin(theta)], axis=1)
+    return np.asarray(centre, dtype=float) + radii[:, None, None] * unit[None]
+
+
+def ring_quads(n_rings: int, n: int) -> np.ndarray:
+    """(n_rings n, 4) quads of a closed ring grid whose nodes are numbered ``ring * n + k`` (k
+    along the circle, increasing angle; ring outwards). They are clockwise (along the inner arc
+    first); ``build_mesh`` orients all quads counter-clockwise at the end."""
+    i = np.arange(n_rings)[:, None]
+    k = np.arange(n)[None, :]
+    k1 = (k + 1) % n
+    return np.stack([i * n + k, i * n + k1, (i + 1) * n + k1, (i + 1) * n + k],
+                    axis=-1).reshape(-1, 4)
+
+
 def _block_perimeter(ys: np.ndarray, zs: np.ndarray, yc: float):
     """Grid nodes on the block boundary, counter-clockwise from the bottom node at y = yc."""
     y0, y1, z0, z1 = ys[0], ys[-1], zs[0], zs[-1]
@@ -447,9 +466,7 @@ def _ogrid_parts(spec, names, h, dx, notes, yc, block, perim, centre, anchors, t
     ring = (1 - sr[:, None, None]) * outer[None] + sr[:, None, None] * perim[None]  # (n_r+1, n, 2)
     ring[-1] = perim
     # lining rings
-    n_l = spec.mesh["lining_elements"]
-    radii = np.linspace(ri, ro, n_l + 1)
-    lining = centre + radii[:, None, None] * unit[None]
+    lining = ring_nodes(centre, ri, ro, theta, spec.mesh["lining_elements"])
     lining[-1] = outer
     if has_base:
         k_b, k_a = track_k
@@ -457,16 +474,9 @@ def _ogrid_parts(spec, names, h, dx, notes, yc, block, perim, centre, anchors, t
     ring[0] = outer
     k_next = (np.arange(n) + 1) % n
 
-    def ring_quads(n_rings: int) -> np.ndarray:
-        i = np.arange(n_rings)[:, None]
-        k = np.arange(n)[None, :]
-        q = np.stack([i * n + k, i * n + k_next[None, :], (i + 1) * n + k_next[None, :],
-                      (i + 1) * n + k], axis=-1)
-        return q.reshape(-1, 4)
-
-    q_ring = ring_quads(n_r)
+    q_ring = ring_quads(n_r, n)
     mat_ring = _soil_material_by_area(spec, names, ring.reshape(-1, 2)[q_ring])
-    q_lin = ring_quads(n_l)
+    q_lin = ring_quads(spec.mesh["lining_elements"], n)
     mat_lin = np.full(len(q_lin), i_lining)
 
     parts = [
