@@ -16,7 +16,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from vtts_jax.soil import hex8
+from vtts_jax.soil import hex8, operator_grid
 from vtts_jax.soil.mesh_types import ExtrudedMesh
 
 FORMULATIONS = ("full", "incompatible")
@@ -103,11 +103,16 @@ def lumped_mass(mesh: ExtrudedMesh, rho_q) -> jax.Array:
 # internal force K u
 
 
-def _internal_force_naive(mesh: ExtrudedMesh, dtype) -> Callable:
-    """Gather (nq, 24, nx) element columns, batched matmul, segment-sum scatter, pad-add in x."""
-    quads = jnp.asarray(np.asarray(mesh.section_quads), jnp.int32)
-    seg = jnp.asarray(np.asarray(mesh.section_quads).ravel(), jnp.int32)
-    n2, nq = mesh.n_section_nodes, mesh.n_section_quads
+def _internal_force_subset(mesh: ExtrudedMesh, quad_ids: np.ndarray | None, dtype) -> Callable:
+    """Dense per-element product on the quads ``quad_ids`` (all if None): gather the (nq, 24, nx)
+    element columns, one batched 24x24 product, pad-add along x, segment-sum over section nodes.
+    """
+    all_quads = np.asarray(mesh.section_quads)
+    ids = None if quad_ids is None else jnp.asarray(np.asarray(quad_ids), jnp.int32)
+    sub = all_quads if quad_ids is None else all_quads[np.asarray(quad_ids)]
+    quads = jnp.asarray(sub, jnp.int32)
+    seg = jnp.asarray(sub.ravel(), jnp.int32)
+    n2, nq = mesh.n_section_nodes, len(sub)
 
     def columns(u):
         ug = u.astype(dtype)[:, quads, :]  # (3, nq, 4, nxn)
@@ -115,6 +120,9 @@ def _internal_force_naive(mesh: ExtrudedMesh, dtype) -> Callable:
         return jnp.transpose(ue, (2, 0, 3, 1, 4)).reshape(nq, 24, -1)  # dof 3*(4f+k)+c
 
     def f(u, ke, v=None, beta_q=None):
+        if ids is not None:
+            ke = ke[ids]
+            beta_q = None if beta_q is None else beta_q[ids]
         ue = columns(u)
         if v is not None:
             # per-element Rayleigh stiffness damping rides on the same product:
@@ -131,11 +139,23 @@ def _internal_force_naive(mesh: ExtrudedMesh, dtype) -> Callable:
     return f
 
 
-LAYOUTS = ("naive",)
+def _internal_force_grid(mesh: ExtrudedMesh, grid: operator_grid.BoxGrid, dtype) -> Callable:
+    """Box cells by the parity-block stencil (``operator_grid``), the other quads densely."""
+    boxes = operator_grid.make_grid_force(mesh, grid, dtype)
+    rest = _internal_force_subset(mesh, grid.general, dtype) if len(grid.general) else None
+
+    def f(u, ke, v=None, beta_q=None):
+        out = boxes(u, ke, v, beta_q)
+        return out if rest is None else out + rest(u, ke, v, beta_q)
+
+    return f
+
+
+LAYOUTS = ("auto", "grid", "naive")
 
 
 def make_internal_force(
-    mesh: ExtrudedMesh, dtype=jnp.float32, layout: str = "naive"
+    mesh: ExtrudedMesh, dtype=jnp.float32, layout: str = "auto"
 ) -> Callable[..., jax.Array]:
     """The matrix-free internal force ``f(u, Ke) = K u`` (or ``K u + sum_e beta_e K_e v``).
 
@@ -143,9 +163,16 @@ def make_internal_force(
         mesh: the extruded mesh.
         dtype: compute dtype (float32 default; float64 needs ``jax.enable_x64``).
         layout: "naive": gather the (nq, 24, nx) element columns, one batched 24x24 product per
-            element, pad-add along x, segment-sum over section nodes. The other layouts tried
-            (x-stencil, grouped GEMMs, banded blocked GEMMs, even/odd split) were slower on this
-            project's CPU and were removed; docs/soil_operator.md has the measurements.
+            element, pad-add along x, segment-sum over section nodes; correct for any per-quad
+            24x24 matrices. "grid": the axis-aligned rectangular quads that tile a tensor grid
+            of the section are done by a 3-point stencil along x of 3x3 parity blocks on the
+            grid (``operator_grid``; 144 instead of 576 multiply-adds per element, no gather or
+            scatter per element), the other quads as "naive"; it requires each box quad's Ke to
+            be the element's own stiffness (symmetric under the element's reflections, as
+            :func:`section_stiffness` gives), and falls back to "naive" if the section has no
+            such grid. "auto" (default): "grid" where the section has one, else "naive".
+            Layouts tried earlier and removed (x-stencil of dense blocks, grouped GEMMs, banded
+            blocked GEMMs, even/odd split) were slower; docs/soil_operator.md has the numbers.
 
     Returns:
         ``f(u, Ke)``: u (3, n2, nx+1) [m] in the canonical layout, Ke (nq, 24, 24) [N/m] from
@@ -157,7 +184,11 @@ def make_internal_force(
     """
     if layout not in LAYOUTS:
         raise ValueError(f"layout must be one of {LAYOUTS}, got {layout!r}")
-    return _internal_force_naive(mesh, dtype)
+    if layout in ("auto", "grid"):
+        grid = operator_grid.find_box_grid(mesh)
+        if grid is not None:
+            return _internal_force_grid(mesh, grid, dtype)
+    return _internal_force_subset(mesh, None, dtype)
 
 
 # --------------------------------------------------------------------------------------------

@@ -1,0 +1,241 @@
+"""Fast path of ``K u`` for the rectangular section quads that lie on a tensor grid ("box" cells).
+
+In the paper's model 97.6 % of the section quads are axis-aligned 1 m rectangles of the layered
+soil (only the O-grid around the tunnel, the lining and the base are not). An element that is a
+rectangular box is symmetric under the reflections y -> -y and z -> -z about its centre planes
+(and x -> -x), so its stiffness commutes with those reflections. In the basis of the section
+Hadamard modes of the four corner values (sums and differences, ``H4`` below) the 24 x 24
+element matrix splits into 4 independent parity classes; within a class each x-face pair
+(lower/upper) couples 3 x 3 blocks. So instead of one dense 24 x 24 product per element:
+
+    h_ms,c = sum_k H4[ms, k] u_c(corner k)                     (section modes, per x-plane)
+    G_ms,c(i) = sum_c' [ A00 h(i) [i < nx] + A11 h(i) [i > 0]  + A01 h(i+1) + A10 h(i-1) ]
+                                                                  (3-point stencil along x)
+    f_c(corner k) = sum_ms H4[ms, k] G_ms,c / 16, then the four corners are pad-added onto the
+    grid nodes
+
+with ``ms = p xor e(c)`` for the parity class p (``EYZ``). That is 144 multiply-adds per element
+instead of 576, all on contiguous slices of a (3, NY, NZ, nx+1) grid field: no per-element
+gather and no scatter. The quads that are not boxes on the grid keep the dense per-element
+product (``operator``'s naive kernel on that subset).
+
+The block coefficients are taken from the caller's Ke (so they stay differentiable and follow
+any per-quad material), which therefore must be the element's own stiffness, symmetric under the
+element's reflections, as ``operator.section_stiffness`` gives for the isotropic prism. Arbitrary
+24 x 24 matrices (e.g. a direction-split block that is odd under a reflection) need the naive
+layout. Equations: docs/soil_operator.md ("Grid layout").
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from vtts_jax.soil.mesh_types import ExtrudedMesh
+
+# canonical corner order of a box quad: (sign y, sign z) relative to its centre, counter-clockwise
+CORNER_SIGNS = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]])
+# section Hadamard modes, ms = 2 * my + mz: H4[ms, k] = sy_k^my * sz_k^mz
+H4 = np.array(
+    [[sy**my * sz**mz for sy, sz in CORNER_SIGNS] for my in (0, 1) for mz in (0, 1)], dtype=float
+)
+# parity flip of each displacement component: u_y is odd under y -> -y (flips my, ms bit 2),
+# u_z under z -> -z (flips mz, ms bit 1), u_x under neither
+EYZ = (0, 2, 1)
+FACE_PAIRS = ((0, 0), (0, 1), (1, 0), (1, 1))  # (test face, trial face): lower = 0, upper = 1
+
+
+@dataclass(frozen=True)
+class BoxGrid:
+    """Which section quads are box cells of a tensor grid, and the maps between layouts.
+
+    Attributes:
+        box: (nb,) quad ids of the box cells.
+        general: (ng,) quad ids of all other quads.
+        dofperm: (nb, 24) local dof of the mesh's node order for each canonical local dof
+            ``3 * (4 f + k) + c`` (k in ``CORNER_SIGNS`` order).
+        cell_src: (NY-1) * (NZ-1) index into ``box`` of the quad filling each cell, nb if empty.
+        node_grid: (NY * NZ,) section node at each grid node, n2 where there is none.
+        grid_of_node: (n2,) grid node of each section node, NY * NZ where it is not one.
+        shape: (NY, NZ) grid nodes along y and z.
+    """
+
+    box: np.ndarray
+    general: np.ndarray
+    dofperm: np.ndarray
+    cell_src: np.ndarray
+    node_grid: np.ndarray
+    grid_of_node: np.ndarray
+    shape: tuple[int, int]
+
+
+def _canonical_corners(mesh: ExtrudedMesh, rtol: float) -> tuple[np.ndarray, np.ndarray]:
+    """(is_box (nq,), perm (nq, 4)): axis-aligned rectangles and their corner order."""
+    yz = np.asarray(mesh.section_nodes, dtype=np.float64)[np.asarray(mesh.section_quads)]
+    d = yz - yz.mean(axis=1, keepdims=True)
+    size = np.abs(d).max(axis=(1, 2))
+    tol = rtol * np.maximum(size, 1e-300)[:, None]
+    hy, hz = np.abs(d[..., 0]), np.abs(d[..., 1])
+    is_box = (np.abs(hy - hy[:, :1]) <= tol).all(1) & (np.abs(hz - hz[:, :1]) <= tol).all(1)
+    is_box &= (hy > tol).all(1) & (hz > tol).all(1)
+    s = np.sign(d)
+    perm = np.zeros((len(yz), 4), dtype=np.int64)
+    for kc, (sy, sz) in enumerate(CORNER_SIGNS):
+        hit = (s[..., 0] == sy) & (s[..., 1] == sz)
+        is_box &= hit.sum(axis=1) == 1
+        perm[:, kc] = hit.argmax(axis=1)
+    return is_box, perm
+
+
+def find_box_grid(mesh: ExtrudedMesh, rtol: float = 1e-9, min_fill: float = 0.5) -> BoxGrid | None:
+    """The box cells of ``mesh``'s section on the tensor grid of their corner coordinates.
+
+    Returns None when there are none, or when they fill less than ``min_fill`` of that grid's
+    cells (the grid arrays would then cost more than they save).
+    """
+    n2, nq = mesh.n_section_nodes, mesh.n_section_quads
+    quads = np.asarray(mesh.section_quads)
+    is_box, perm = _canonical_corners(mesh, rtol)
+    box = np.flatnonzero(is_box)
+    if len(box) == 0:
+        return None
+    qc = quads[box][np.arange(len(box))[:, None], perm[box]]  # canonical corner node ids
+    yz = np.asarray(mesh.section_nodes, dtype=np.float64)
+    scale = max(float(np.ptp(yz, axis=0).max()), 1e-300)
+
+    def key(a):
+        return np.round(a / (rtol * scale)).astype(np.int64)
+
+    ys = np.unique(key(yz[qc[:, [0, 2]], 0]))
+    zs = np.unique(key(yz[qc[:, [0, 2]], 1]))
+    iy0 = np.searchsorted(ys, key(yz[qc[:, 0], 0]))
+    iz0 = np.searchsorted(zs, key(yz[qc[:, 0], 1]))
+    iy2 = np.searchsorted(ys, key(yz[qc[:, 2], 0]))
+    iz2 = np.searchsorted(zs, key(yz[qc[:, 2], 1]))
+    one_cell = (iy2 == iy0 + 1) & (iz2 == iz0 + 1)  # spans exactly one grid cell
+    box, qc, iy0, iz0, perm_b = box[one_cell], qc[one_cell], iy0[one_cell], iz0[one_cell], perm[
+        box[one_cell]
+    ]
+    ny, nz = len(ys), len(zs)
+    nb = len(box)
+    if nb == 0 or nb < min_fill * (ny - 1) * (nz - 1):
+        return None
+    cell = np.full((ny - 1, nz - 1), nb, dtype=np.int64)
+    cell[iy0, iz0] = np.arange(nb)
+    if np.any(cell[iy0, iz0] != np.arange(nb)):
+        return None  # overlapping quads: not a conforming section mesh, leave it to the naive path
+    node_grid = np.full((ny, nz), n2, dtype=np.int64)
+    for k, (dy, dz) in enumerate(((0, 0), (1, 0), (1, 1), (0, 1))):
+        node_grid[iy0 + dy, iz0 + dz] = qc[:, k]
+    flat = node_grid.ravel()
+    grid_of_node = np.full(n2, ny * nz, dtype=np.int64)
+    grid_of_node[flat[flat < n2]] = np.flatnonzero(flat < n2)
+    node_perm = np.concatenate([perm_b, perm_b + 4], axis=1)  # (nb, 8) lower then upper face
+    dofperm = (3 * node_perm[:, :, None] + np.arange(3)).reshape(nb, 24)
+    general = np.setdiff1d(np.arange(nq), box)
+    return BoxGrid(box, general, dofperm, cell.ravel(), flat, grid_of_node, (ny, nz))
+
+
+def box_blocks(ke: jax.Array, grid: BoxGrid) -> jax.Array:
+    """Parity-class blocks of the box cells' stiffness, (4 face pairs, 4 classes, 3, 3, NY-1, NZ-1).
+
+    ``ke`` (nq, 24, 24) [N/m]; entry [fp, p, c, c'] of a cell couples component c' of section
+    mode ``p ^ EYZ[c']`` on the trial face to component c of mode ``p ^ EYZ[c]`` on the test face
+    (face pair ``FACE_PAIRS[fp]``), including the 1/16 of the two unnormalised transforms. Empty
+    cells get zeros. Differentiable in ``ke``.
+    """
+    nb = len(grid.box)
+    ny, nz = grid.shape
+    perm = jnp.asarray(grid.dofperm, jnp.int32)
+    kb = ke[jnp.asarray(grid.box, jnp.int32)]
+    kb = jnp.take_along_axis(kb, perm[:, :, None], axis=1)
+    kb = jnp.take_along_axis(kb, perm[:, None, :], axis=2).reshape(nb, 2, 4, 3, 2, 4, 3)
+    h4 = jnp.asarray(H4, kb.dtype)
+    t = jnp.einsum("mk,qfkcgld,nl->qfmcgnd", h4, kb, h4) / 16.0  # (nb, f, ms, c, g, ns, c')
+    fp = np.array([f for f, _ in FACE_PAIRS])[:, None, None, None]
+    gp = np.array([g for _, g in FACE_PAIRS])[:, None, None, None]
+    p = np.arange(4)[None, :, None, None]
+    c = np.arange(3)[None, None, :, None]
+    c2 = np.arange(3)[None, None, None, :]
+    ms = p ^ np.array(EYZ)[c]
+    ns = p ^ np.array(EYZ)[c2]
+    blocks = t[:, fp, ms, c, gp, ns, c2]  # (nb, 4, 4, 3, 3)
+    blocks = jnp.concatenate([blocks, jnp.zeros((1,) + blocks.shape[1:], blocks.dtype)])
+    blocks = blocks[jnp.asarray(grid.cell_src, jnp.int32)]  # (cells, 4, 4, 3, 3)
+    return jnp.moveaxis(blocks, 0, -1).reshape(4, 4, 3, 3, ny - 1, nz - 1)
+
+
+def _section_modes(g: jax.Array) -> jax.Array:
+    """(4, 3, NY-1, NZ-1, nxn) section Hadamard modes of each cell from the grid field g."""
+    w0, w1, w2, w3 = g[:, :-1, :-1], g[:, 1:, :-1], g[:, 1:, 1:], g[:, :-1, 1:]
+    return jnp.stack([w0 + w1 + w2 + w3, -w0 - w1 + w2 + w3, -w0 + w1 + w2 - w3, w0 - w1 + w2 - w3])
+
+
+def make_grid_force(mesh: ExtrudedMesh, grid: BoxGrid, dtype) -> Callable:
+    """``f(u, ke, v=None, beta_q=None)``: the box cells' part of ``K u (+ sum beta_e K_e v)``.
+
+    u, v (3, n2, nx+1) in the canonical layout, ke (nq, 24, 24), beta_q (nq,); returns the nodal
+    forces of the box cells only (3, n2, nx+1) [N]. Pure, jit-able, differentiable.
+    """
+    ny, nz = grid.shape
+    nxn = mesh.n_x_nodes
+    node_grid = jnp.asarray(grid.node_grid, jnp.int32)
+    grid_of_node = jnp.asarray(grid.grid_of_node, jnp.int32)
+    box = jnp.asarray(grid.box, jnp.int32)
+    cell_src = jnp.asarray(grid.cell_src, jnp.int32)
+    # a plane is the lower face of a slab except the last one, the upper face except the first
+    lower = np.arange(nxn) < nxn - 1
+    upper = np.arange(nxn) > 0
+
+    def to_grid(a):
+        a = jnp.pad(a, ((0, 0), (0, 1), (0, 0)))  # row n2: zeros for grid nodes of no quad
+        return a[:, node_grid, :].reshape(3, ny, nz, nxn)
+
+    def f(u, ke, v=None, beta_q=None):
+        blocks = box_blocks(ke.astype(dtype), grid)
+        h = _section_modes(to_grid(u.astype(dtype)))
+        if v is not None:
+            beta_b = jnp.concatenate([beta_q.astype(dtype)[box], jnp.zeros((1,), dtype)])
+            beta_cell = beta_b[cell_src].reshape(ny - 1, nz - 1)
+            h = h + beta_cell[None, None, :, :, None] * _section_modes(to_grid(v.astype(dtype)))
+        # materialise the modes once: otherwise XLA recomputes them inside every consumer
+        h = jax.lax.optimization_barrier(h)
+        hp = jnp.pad(h, ((0, 0),) * 4 + ((1, 1),))
+        h_prev, h_here, h_next = hp[..., :-2], hp[..., 1:-1], hp[..., 2:]
+        lo = jnp.asarray(lower, dtype)
+        up = jnp.asarray(upper, dtype)
+        modes = [[None] * 3 for _ in range(4)]
+        for p in range(4):
+            for c in range(3):
+                acc = None
+                for c2 in range(3):
+                    ns = p ^ EYZ[c2]
+                    b = blocks[:, p, c, c2, :, :, None]  # (4 face pairs, NY-1, NZ-1, 1)
+                    t = (
+                        (b[0] * lo + b[3] * up) * h_here[ns, c2]
+                        + b[1] * h_next[ns, c2]
+                        + b[2] * h_prev[ns, c2]
+                    )
+                    acc = t if acc is None else acc + t
+                modes[p ^ EYZ[c]][c] = acc
+        g = jax.lax.optimization_barrier(jnp.stack([jnp.stack(m) for m in modes]))
+        g00, g01, g10, g11 = g[0], g[1], g[2], g[3]
+        corners = (
+            g00 - g10 - g01 + g11,
+            g00 + g10 - g01 - g11,
+            g00 + g10 + g01 + g11,
+            g00 - g10 + g01 - g11,
+        )
+        pads = (((0, 1), (0, 1)), ((1, 0), (0, 1)), ((1, 0), (1, 0)), ((0, 1), (1, 0)))
+        out = None
+        for ck, (py, pz) in zip(corners, pads, strict=True):
+            t = jnp.pad(ck, ((0, 0), py, pz, (0, 0)))
+            out = t if out is None else out + t
+        out = jnp.pad(out.reshape(3, ny * nz, nxn), ((0, 0), (0, 1), (0, 0)))
+        return out[:, grid_of_node, :]
+
+    return f
