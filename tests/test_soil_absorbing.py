@@ -40,7 +40,7 @@ def test_dashpots_integrate_the_lysmer_tractions_over_the_faces():
     with jax.enable_x64(True):
         L, W, D = 6.0, 4.0, 3.0
         mesh = box_mesh(L, W, D, 0.5)
-        spec = AbsorbingSpec(reflection=1.0)  # ln(1/R) = 0: dashpots only
+        spec = AbsorbingSpec(reflection=1.0, kind="damping")  # ln(1/R) = 0: dashpots only
         c, _, geom = _coefficients(mesh, spec)
         assert geom.faces == ("x_min", "x_max", "y_min", "y_max", "z_min")
         # each component: normal impedance on the faces normal to it, shear on the others
@@ -60,7 +60,7 @@ def test_dashpots_integrate_the_lysmer_tractions_over_the_faces():
 def test_symmetry_planes_get_no_layer_and_no_dashpots():
     with jax.enable_x64(True):
         mesh = half(box_mesh(6.0, 4.0, 3.0, 0.5, y_min=0.0))
-        spec = AbsorbingSpec(thickness=1.0)
+        spec = AbsorbingSpec(thickness=1.0, kind="damping")
         c, _, geom = _coefficients(mesh, spec, symmetry_x0=True)
         assert geom.faces == absorbing_faces(mesh, True) == ("x_max", "y_max", "z_min")
         y, z = mesh.section_nodes.T
@@ -72,7 +72,8 @@ def test_symmetry_planes_get_no_layer_and_no_dashpots():
 def test_graded_profile_and_d_max():
     with jax.enable_x64(True):
         mesh = box_mesh(20.0, 20.0, 10.0, 1.0)
-        spec = AbsorbingSpec(thickness=5.0, power=2.0, reflection=1e-3, dashpots=False)
+        spec = AbsorbingSpec(thickness=5.0, power=2.0, reflection=1e-3, dashpots=False,
+                             kind="damping")
         c, mass, geom = _coefficients(mesh, spec)
         d = c[2] / mass  # [1/s]
         d_max = 3.0 * CS * np.log(1e3) / 5.0
@@ -99,10 +100,11 @@ def test_absorbing_boundary_removes_the_energy_of_a_pulse():
     u0[:, 2] = 1e-4 * np.exp(-(((xyz - [5.0, 0.0, -3.0]) ** 2).sum(axis=1)) / 2.0)
     energies = {}
     for name, spec in (("free", AbsorbingSpec(enabled=False)),
-                       ("absorbing", AbsorbingSpec(thickness=3.0, reflection=0.1))):
+                       ("damping", AbsorbingSpec(thickness=3.0, reflection=0.1, kind="damping"))):
         s = SoilSolver(mesh, mat, absorbing=spec, dt=6e-4)
         sys = s.arrays
-        st = State(jnp.asarray(mesh.flat_to_field(u0), jnp.float32), jnp.zeros(mesh.field_shape))
+        st = State(jnp.asarray(mesh.flat_to_field(u0), jnp.float32), jnp.zeros(mesh.field_shape),
+                   s.zero_state().pml)
 
         @jax.jit
         def _energy(sys, st, s=s):
@@ -119,7 +121,7 @@ def test_absorbing_boundary_removes_the_energy_of_a_pulse():
             lambda c, n: (s._step(sys, c, n)[0], None), st, jnp.arange(250))[0])
         energies[name] = energy(run(sys, st)) / e0  # after 0.15 s: ~4 crossings of the box by P
     assert energies["free"] > 0.9  # undamped, closed box: the energy stays
-    assert energies["absorbing"] < 0.05, energies
+    assert energies["damping"] < 0.05, energies
 
 
 def _quarter(L):
@@ -127,14 +129,14 @@ def _quarter(L):
     return half(b)
 
 
-def _quarter_run(L, spec, t_end, rec, dt):
+def _quarter_run(L, spec, t_end, rec, dt, f0=20.0):
     from vtts_jax.soil.loads import PointLoad, Ricker
     from vtts_jax.soil.simulate import SoilSolver
 
     mesh = _quarter(L)
     mat = MaterialTable.from_velocities(("soil",), [400.0], [200.0], [RHO], [0.0])
     # quarter model (symmetry planes x = 0 and y = 0 through the load): a quarter of the force
-    s = SoilSolver(mesh, mat, loads=PointLoad(mesh, (0, 0, 0), "z", Ricker(-2.5e3, 20.0)),
+    s = SoilSolver(mesh, mat, loads=PointLoad(mesh, (0, 0, 0), "z", Ricker(-2.5e3, f0)),
                    receivers=rec, symmetry_x0=True, absorbing=spec, dt=dt, chunk_steps=100)
     res = s.run(s.n_steps_for(t_end), progress=False)
     return res.displacement, s.energy()
@@ -150,6 +152,7 @@ def test_reflection_measured_against_a_model_three_times_as_large():
     ref, e_ref = _quarter_run(60.0, AbsorbingSpec(), t_end, rec, dt)
     err, left = {}, {}
     for name, L, spec in (("5 m", 20.0, AbsorbingSpec()),
+                          ("5 m PML", 20.0, AbsorbingSpec(kind="pml")),
                           ("10 m", 25.0, AbsorbingSpec(thickness=10.0)),
                           ("none", 20.0, AbsorbingSpec(enabled=False))):
         u, e_end = _quarter_run(L, spec, t_end, rec, dt)
@@ -160,4 +163,6 @@ def test_reflection_measured_against_a_model_three_times_as_large():
     print("energy left in the standard box at t_end / energy put in:", left)
     assert max(err["10 m"][0], err["10 m"][2]) <= 0.05  # the 5 % with a 10 m layer
     assert err["5 m"][0] <= 0.08  # the paper's 5 m layer: ~7 % (not 5 %), see the docs
+    # the PML (not the default, see docs/soil_pml.md) meets 5 % at all three over this record
+    assert max(err["5 m PML"]) <= 0.03  # measured 1.2 / 0.8 / 1.0 %
     assert all(a < 0.5 * b for a, b in zip(err["5 m"], err["none"], strict=True))

@@ -1,4 +1,9 @@
-"""The absorbing boundary: graded mass-proportional damping plus Lysmer--Kuhlemeyer dashpots.
+"""The absorbing boundary: graded mass-proportional damping (``kind = "damping"``, default) or a
+PML (``kind = "pml"``, :mod:`vtts_jax.soil.pml`; not the default: its semi-discrete system has a
+slowly growing mode, docs/soil_pml.md), plus Lysmer--Kuhlemeyer dashpots.
+
+This module holds the settings, the dashpots and the graded damping; with ``kind = "pml"`` the
+graded damping is off and the PML's stretching terms come from :mod:`vtts_jax.soil.pml`.
 
 The layer lies inside the model box, on the four vertical sides and the bottom (not on the free
 surface, and not on a symmetry plane: y = 0 of a half model, x = x_min of a quarter model). Two
@@ -53,10 +58,17 @@ class AbsorbingSpec:
     Attributes:
         enabled: False for a model with free (or fixed) outer faces.
         thickness: layer thickness L [m] (default 5 m, the paper's infinite-element layer).
-        power: grading power p of ``d(s) = d_max (s/L)^p``.
-        reflection: target theoretical normal-incidence reflection R of the damping layer.
-        reference_speed: "cs" or "cp": the wave speed c in ``d_max = (p+1) c ln(1/R) / L``.
+        power: grading power p of ``d(s) = d_max (s/L)^p`` (kind "damping").
+        reflection: target theoretical normal-incidence reflection R of the damping layer
+            (kind "damping").
+        reference_speed: "cs" or "cp": the wave speed c in ``d_max = (p+1) c ln(1/R) / L``
+            (kind "damping").
         dashpots: add Lysmer--Kuhlemeyer dashpots on the outer faces.
+        kind: "pml" (stretched-coordinate PML, :mod:`vtts_jax.soil.pml`) or "damping".
+        pml_reflection: theoretical reflection R of the continuous PML,
+            ``d_0 = (n + 1) Cp ln(1/R) / (2 L)``.
+        pml_power: grading power n of ``d(s) = d_0 (s/L)^n``.
+        pml_alpha_hz: CFS frequency f_a [Hz], ``alpha = 2 pi f_a`` (0: classical PML).
     """
 
     enabled: bool = True
@@ -65,6 +77,16 @@ class AbsorbingSpec:
     reflection: float = 0.5
     reference_speed: str = "cs"
     dashpots: bool = True
+    kind: str = "damping"
+    pml_reflection: float = 1e-3
+    pml_power: float = 2.0
+    pml_alpha_hz: float = 0.0
+
+    def pml_spec(self):
+        """The :class:`vtts_jax.soil.pml.PMLSpec` of these settings."""
+        from vtts_jax.soil.pml import PMLSpec
+
+        return PMLSpec(self.thickness, self.pml_reflection, self.pml_power, self.pml_alpha_hz)
 
     def d_max_factor(self) -> float:
         """``(p + 1) ln(1/R) / L`` [1/m]: d_max = this times the reference speed [1/s]."""
@@ -225,7 +247,8 @@ def absorbing_damping(
     cp_q: jnp.ndarray,
     cs_q: jnp.ndarray,
 ) -> jnp.ndarray:
-    """Diagonal damping of the absorbing boundary, (3, n2, nxn) [N s/m].
+    """Diagonal damping of the absorbing boundary, (3, n2, nxn) [N s/m]: the dashpots, plus the
+    graded layer for ``kind = "damping"`` (a PML's terms are :mod:`vtts_jax.soil.pml`'s).
 
     ``mass`` (n2, nxn) lumped nodal mass [kg]; ``rho_q``, ``cp_q``, ``cs_q`` (nq,) per section
     quad [kg/m^3, m/s, m/s]. Differentiable in the material arrays.
@@ -234,10 +257,11 @@ def absorbing_damping(
     out = jnp.zeros((3, mesh.n_section_nodes, mesh.n_x_nodes), dtype)
     if not spec.enabled:
         return out
-    c_ref = cs_q if spec.reference_speed == "cs" else cp_q
-    d_max = spec.d_max_factor() * node_average(geom, c_ref)  # (n2,) [1/s]
-    d = d_max[:, None] * jnp.asarray(geom.profile, dtype)
-    out = out + (d * mass)[None, :, :]
+    if spec.kind == "damping":
+        c_ref = cs_q if spec.reference_speed == "cs" else cp_q
+        d_max = spec.d_max_factor() * node_average(geom, c_ref)  # (n2,) [1/s]
+        d = d_max[:, None] * jnp.asarray(geom.profile, dtype)
+        out = out + (d * mass)[None, :, :]
     if geom.dp_node.size == 0:
         return out
     normal_imp = (rho_q * cp_q)[geom.dp_quad] * geom.dp_area  # (rows,)

@@ -32,6 +32,7 @@ Dirichlet and symmetry constraints are per-component masks (1 free, 0 fixed) fol
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import Any
 
 import equinox as eqx
 import jax
@@ -55,6 +56,7 @@ class SystemArrays(eqx.Module):
         damping: (3, n2, nxn) diagonal damping C_d [N s/m] (alpha M + layer + dashpots).
         mass: (n2, nxn) lumped nodal mass [kg].
         mask: (3, n2, nxn) 1 for a free dof, 0 for a fixed one.
+        pml: the PML's material-dependent arrays (:func:`vtts_jax.soil.pml.pml_arrays`) or None.
     """
 
     ke: jax.Array
@@ -64,18 +66,23 @@ class SystemArrays(eqx.Module):
     damping: jax.Array
     mass: jax.Array
     mask: jax.Array
+    pml: Any = None
 
 
 class State(eqx.Module):
-    """Displacement u_n [m] and the velocity v_{n-1/2} [m/s], canonical layout (3, n2, nxn)."""
+    """Displacement u_n [m] and the velocity v_{n-1/2} [m/s], canonical layout (3, n2, nxn);
+    ``pml``: the PML memory variables at t_n (:meth:`vtts_jax.soil.pml.PML.zero_memory`) or
+    None without a PML."""
 
     u: jax.Array
     v: jax.Array
+    pml: Any = None
 
 
-def zero_state(mesh: ExtrudedMesh, dtype=jnp.float32) -> State:
+def zero_state(mesh: ExtrudedMesh, dtype=jnp.float32, pml=None) -> State:
+    """The state at rest; ``pml`` (a :class:`vtts_jax.soil.pml.PML`) adds its zero memory."""
     z = jnp.zeros(mesh.field_shape, dtype)
-    return State(z, z)
+    return State(z, z, None if pml is None else pml.zero_memory(dtype))
 
 
 def constraint_mask(
@@ -152,11 +159,21 @@ def make_step(
     dt: float,
     loads: Load | None,
     receivers: PointWeights | None,
+    pml=None,
 ) -> Callable[[SystemArrays, State, jax.Array], tuple[State, tuple]]:
     """One central-difference step ``step(sys, state, n) -> (state', (u_r, v_r, a_r))``.
 
     ``n`` is the step index (t_n = n dt); the records are the receivers' (P, 3) displacement,
     velocity and acceleration at t_n (empty tuple without receivers).
+
+    ``pml`` (a :class:`vtts_jax.soil.pml.PML`, arrays in ``sys.pml``, memory in ``state.pml``):
+    its element and memory forces are explicit at t_n; its diagonal damping ``m e1`` is centred
+    (``(v_{n-1/2} + v_{n+1/2}) / 2``) and its diagonal stiffness ``m k1`` is averaged
+    ``(u_{n+1} + 2 u_n + u_{n-1}) / 4`` (Newmark beta = 1/4), both solved per dof, so neither
+    shortens the stable step (docs/soil_pml.md):
+
+        v_{n+1/2} (1 + g + h) = v_{n-1/2} (1 - g + h) + dt/m (r_n - m k1 u_n),
+        g = e1 dt / 2,  h = k1 dt^2 / 4.
     """
 
     def step(sys: SystemArrays, state: State, n):
@@ -171,8 +188,20 @@ def make_step(
         if loads is not None:
             idx, vals = loads.nodal(t)
             r = r.reshape(-1).at[idx].add(vals.astype(dtype)).reshape(r.shape)
-        v_new = v + jnp.asarray(dt, dtype) * sys.inv_mass * r
-        u_new = u + jnp.asarray(dt, dtype) * v_new
+        h = jnp.asarray(dt, dtype)
+        if pml is None:
+            v_new = v + h * sys.inv_mass * r
+            mem_new = state.pml
+        else:
+            pa = sys.pml
+            r = r - pml.force(pa, state.pml) - pml.nodal_force(pa, state.pml, sys.mass)
+            r = r - (sys.mass * pa["k1"])[None] * u
+            g = (0.5 * h * pa["e1"])[None]
+            kk = (0.25 * h * h * pa["k1"])[None]
+            v_new = ((1.0 - g + kk) * v + h * sys.inv_mass * r) / (1.0 + g + kk)
+        u_new = u + h * v_new
+        if pml is not None:
+            mem_new = pml.update(pa, state.pml, u, u_new, dt)
         if receivers is None:
             rec = ()
         else:
@@ -181,7 +210,7 @@ def make_step(
                 receivers.sample(0.5 * (v + v_new)),
                 receivers.sample((v_new - v) / jnp.asarray(dt, dtype)),
             )
-        return State(u_new, v_new), rec
+        return State(u_new, v_new, mem_new), rec
 
     return step
 

@@ -4,7 +4,8 @@ The geometry tables (``[domain]``, ``[mesh]``, ``[tunnel]``, ``[[layers]]``, ``[
 belong to :mod:`vtts_jax.soil.geometry_config`; this module owns
 
 * ``[absorbing]``: enabled, thickness [m], power, reflection, reference_speed ("cs" | "cp"),
-  dashpots -- see :mod:`vtts_jax.soil.absorbing`;
+  dashpots, kind ("damping" | "pml"), pml_reflection, pml_power, pml_alpha_hz [Hz] -- see
+  :mod:`vtts_jax.soil.absorbing` and :mod:`vtts_jax.soil.pml`;
 * ``[time]``: duration [s], dt [s] or "auto", cfl (fraction of the stable step used by "auto"),
   chunk_steps, dtype ("float32" | "float64");
 * ``[solver]``: formulation ("incompatible" | "full"), rayleigh_f1_hz, rayleigh_f2_hz,
@@ -59,6 +60,11 @@ ABSORBING_DEFAULTS: dict[str, Any] = {
     "reflection": 0.5,  # target round-trip reflection of the damping alone (dashpots do more)
     "reference_speed": "cs",
     "dashpots": True,
+    # "pml" is available but not the default: docs/soil_pml.md (a slowly growing discrete mode)
+    "kind": "damping",
+    "pml_reflection": 1e-3,  # theoretical R of the continuous PML (d0 from Cp)
+    "pml_power": 2.0,
+    "pml_alpha_hz": 0.0,  # CFS frequency, alpha = 2 pi f (0: classical PML)
 }
 TIME_DEFAULTS: dict[str, Any] = {
     "duration": 0.5,  # [s]
@@ -176,6 +182,15 @@ def parse_run(cfg: Mapping[str, Any]) -> dict[str, Any]:
         "absorbing.reference_speed", absorbing["reference_speed"], ("cs", "cp")
     )
     absorbing["dashpots"] = _bool("absorbing.dashpots", absorbing["dashpots"])
+    absorbing["kind"] = require_choice("absorbing.kind", absorbing["kind"], ("damping", "pml"))
+    absorbing["pml_reflection"] = require_range(
+        "absorbing.pml_reflection", absorbing["pml_reflection"], 0.0, 1.0, lo_open=True,
+        hi_open=True,
+    )
+    absorbing["pml_power"] = require_range("absorbing.pml_power", absorbing["pml_power"], 0.0, 8.0)
+    absorbing["pml_alpha_hz"] = require_range(
+        "absorbing.pml_alpha_hz", absorbing["pml_alpha_hz"], 0.0, 1000.0
+    )
 
     time_ = merge_defaults(cfg.get("time", {}), TIME_DEFAULTS, "time")
     time_["duration"] = require_range(
@@ -317,6 +332,8 @@ def absorbing_spec(run: Mapping[str, Any]) -> AbsorbingSpec:
     return AbsorbingSpec(
         enabled=a["enabled"], thickness=a["thickness"], power=a["power"],
         reflection=a["reflection"], reference_speed=a["reference_speed"], dashpots=a["dashpots"],
+        kind=a["kind"], pml_reflection=a["pml_reflection"], pml_power=a["pml_power"],
+        pml_alpha_hz=a["pml_alpha_hz"],
     )
 
 

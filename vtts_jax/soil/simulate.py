@@ -30,7 +30,12 @@ import numpy as np
 from vtts_jax.config import ConfigError
 from vtts_jax.io import write_npz
 from vtts_jax.progress import Progress
-from vtts_jax.soil.absorbing import AbsorbingSpec, absorbing_damping, absorbing_geometry
+from vtts_jax.soil.absorbing import (
+    AbsorbingSpec,
+    absorbing_damping,
+    absorbing_faces,
+    absorbing_geometry,
+)
 from vtts_jax.soil.explicit import (
     State,
     SystemArrays,
@@ -45,6 +50,7 @@ from vtts_jax.soil.loads import Load, LoadSet
 from vtts_jax.soil.materials import MaterialTable, rayleigh_coefficients
 from vtts_jax.soil.mesh_types import ExtrudedMesh
 from vtts_jax.soil.operator import lumped_mass, make_internal_force, section_stiffness
+from vtts_jax.soil.pml import PML, pml_arrays, pml_geometry
 from vtts_jax.soil.receivers import PointWeights, ReceiverRecord, locate_points
 
 #: Default Rayleigh frequencies [Hz] (see docs/soil_solver.md for the choice).
@@ -168,6 +174,12 @@ class SoilSolver:
             if self.absorbing.enabled
             else None
         )
+        self.pml: PML | None = None
+        if self.absorbing.enabled and self.absorbing.kind == "pml":
+            pspec = self.absorbing.pml_spec()
+            self.pml = PML(
+                mesh, pspec, pml_geometry(mesh, pspec, absorbing_faces(mesh, symmetry_x0))
+            )
         self.mask = constraint_mask(
             mesh, symmetry_x0=symmetry_x0, fixed_bottom=fixed_bottom, dtype=self.dtype
         )
@@ -253,7 +265,9 @@ class SoilSolver:
         self._sys0 = sys0
         #: the SystemArrays of ``materials`` as set up (what :meth:`run` uses by default)
         self.arrays = sys0
-        self._step = make_step(self.internal_force, self.dt, self.loads, self.receivers)
+        self._step = make_step(
+            self.internal_force, self.dt, self.loads, self.receivers, pml=self.pml
+        )
         self._compiled: dict[Any, Any] = {}
 
     # -- material-dependent arrays ---------------------------------------------------------
@@ -317,7 +331,19 @@ class SoilSolver:
         else:
             beta_per_quad, beta = None, beta_q[0]
         inv_mass = self.mask / mass[None]
-        return SystemArrays(ke, beta_per_quad, beta, inv_mass, damping * self.mask, mass, self.mask)
+        pml = None
+        if self.pml is not None:
+            pml = pml_arrays(
+                self.mesh, self.pml.spec, self.pml.geom, lam_q, mu_q, jnp.asarray(cp, dt_)[q],
+                rho_q, dt_,
+            )
+        return SystemArrays(
+            ke, beta_per_quad, beta, inv_mass, damping * self.mask, mass, self.mask, pml
+        )
+
+    def zero_state(self) -> State:
+        """The state at rest (with zero PML memory when the PML is on)."""
+        return zero_state(self.mesh, self.dtype, self.pml)
 
     def energy(self, state: State | None = None) -> float:
         """Kinetic + strain energy [J] of ``state`` (default: the state after the last run).
@@ -358,7 +384,7 @@ class SoilSolver:
         per_element = self.n_used_materials > 1 or not self.uniform_beta
         sys = self.system(materials, per_element_beta=per_element)
         chunk = chunk_steps or max(1, int(round(np.sqrt(n_steps))))
-        state = zero_state(self.mesh, self.dtype) if state is None else state
+        state = self.zero_state() if state is None else state
         _, (u, v, a) = run_checkpointed(self._step, sys, state, n_steps, chunk, checkpoint)
         return ReceiverRecord(u, v, a)
 
@@ -388,7 +414,7 @@ class SoilSolver:
         the run after the record up to the last finished chunk was written, and is re-raised.
         """
         sys = self._sys0 if materials is None else jax.jit(self.system)(materials)
-        state = zero_state(self.mesh, self.dtype) if state is None else state
+        state = self.zero_state() if state is None else state
         nodes = self.mesh.node_sets.get("surface") if self.snapshot_every else None
         if self.snapshot_every and nodes is None:
             raise ValueError("snapshots need a 'surface' node set in the mesh")

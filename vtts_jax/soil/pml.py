@@ -1,0 +1,458 @@
+"""Unsplit complex-frequency-shifted PML for the explicit displacement-based hex8 model.
+
+Derivation and sources: docs/soil_pml.md. Summary (e^{iwt}, p = i w, CFS stretching
+``s_j = 1 + d_j / (alpha + p)``, ``S = s_x s_y s_z``):
+
+    p^2 rho S u_i = d/dx_j [ C_ijkl (S / (s_j s_l)) du_k/dx_l ]
+
+so the element stiffness splits by derivative-direction pair, ``K_e = sum_jl K^{jl}`` (2x2x2
+Gauss), each block filtered by ``F_jl = S / (s_j s_l)``. With G = 1/(alpha + p) and the nodal
+memory fields ``U1 = G u``, ``U2 = G U1``, ``U3 = G U2`` (d-independent, so they are nodal even
+though d is constant per element), and per-element memory ``psi_j = G_j z_j``,
+``G_j = 1/(alpha + d_j + p)``, ``z_j = (1 + d_m G)(1 + d_n G) u``, the PML adds per element
+
+    f_e = sum_m d_m K^{T_m} U1 + sum_{m<n} d_m d_n K^{oo} U2 - sum_j d_j K^{jj} psi_j
+
+(K^{T_m} = the blocks with derivatives transverse to m, o = the third direction of (m, n)), and
+per node the mass-side terms of ``p^2 m S u``:
+
+    m [u'' + e1 u' + (e2 - alpha e1) u + (alpha^2 e1 - 2 alpha e2 + e3) U1
+       + (alpha^2 e2 - 2 alpha e3) U2 + alpha^2 e3 U3],   e1 = sum d, e2 = sum_{i<j} d_i d_j,
+                                                          e3 = d_x d_y d_z (nodal d).
+
+Where every d is zero all of it vanishes and the interior operator is unchanged. Only elements
+with a non-zero d get the correction; they are grouped by which d's are non-zero (x-end slabs:
+only d_x; side layer: d_y; bottom: d_z; edges and corners: two or three), so each group carries
+only the blocks and memory variables it needs, in the operator's (nq, 24, n_slabs) layout.
+
+Geometry is numpy at setup; the coefficients are JAX functions of the material table
+(d_0 = (n + 1) Cp ln(1/R) / (2 L) from each element's Cp), so gradients flow through them.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from vtts_jax.soil import hex8
+from vtts_jax.soil.mesh_types import ExtrudedMesh
+
+DIRS = ("x", "y", "z")
+_AX = {"x": 0, "y": 1, "z": 2}
+
+
+def _third(m: str, n: str) -> str:
+    return next(d for d in DIRS if d not in (m, n))
+
+
+def split_block_parts(coords: np.ndarray, dx: float) -> dict[str, np.ndarray]:
+    """lam- and mu-parts of the derivative-direction blocks K^{jl} (2x2x2 Gauss) [m].
+
+    Returns ``lam`` and ``mu``, each (ns, 3, 3, 24, 24): ``K^{jl} = lam * lam[:, j, l] + mu *
+    mu[:, j, l]`` with ``K^{jl}_{(a,i),(b,k)} = int dN_a/dx_j C_ijkl dN_b/dx_l dV``,
+    ``C_ijkl = lam d_ij d_kl + mu (d_ik d_jl + d_il d_jk)``. Their sum over (j, l) is the fully
+    integrated element stiffness.
+    """
+    b, _, wdet = hex8.gauss_b_matrices(coords, dx)
+    # physical gradients of the 8 shape functions from the B matrix rows xx, yy, zz
+    grad = np.stack([b[:, :, 0, 0::3], b[:, :, 1, 1::3], b[:, :, 2, 2::3]], axis=2)  # (ns,g,3,8)
+    ns = coords.shape[0]
+    # h[q, j, l, a, b] = sum_g w_g dN_a/dx_j dN_b/dx_l
+    h = np.einsum("qgja,qglb,qg->qjlab", grad, grad, wdet)
+    lam = np.zeros((ns, 3, 3, 8, 3, 8, 3))
+    mu = np.zeros((ns, 3, 3, 8, 3, 8, 3))
+    for j in range(3):
+        for ll in range(3):
+            # lam d_ij d_kl: row component i = j, column component k = l
+            lam[:, j, ll, :, j, :, ll] += h[:, j, ll]
+            # mu d_ik d_jl: j = l, i = k
+            if j == ll:
+                for i in range(3):
+                    mu[:, j, ll, :, i, :, i] += h[:, j, ll]
+            # mu d_il d_jk: i = l, k = j
+            mu[:, j, ll, :, ll, :, j] += h[:, j, ll]
+    return {"lam": lam.reshape(ns, 3, 3, 24, 24), "mu": mu.reshape(ns, 3, 3, 24, 24)}
+
+
+@dataclass(frozen=True)
+class PMLSpec:
+    """PML settings (the ``[absorbing]`` keys ``thickness``, ``pml_*``).
+
+    Attributes:
+        thickness: layer thickness L [m].
+        reflection: theoretical normal-incidence reflection R of the continuous layer (rigid
+            back): ``d_0 = (n + 1) Cp ln(1/R) / (2 L)`` [1/s].
+        power: grading power n of ``d(s) = d_0 (s/L)^n``.
+        alpha_hz: CFS frequency f_a [Hz]; ``alpha = 2 pi f_a`` [1/s] (0: classical PML).
+    """
+
+    thickness: float = 5.0
+    reflection: float = 1e-3
+    power: float = 2.0
+    alpha_hz: float = 0.0
+
+    @property
+    def alpha(self) -> float:
+        return 2.0 * math.pi * self.alpha_hz
+
+    def d0_factor(self) -> float:
+        """``(n + 1) ln(1/R) / (2 L)`` [1/m]: d_0 = this times Cp [1/s]."""
+        return (self.power + 1.0) * math.log(1.0 / self.reflection) / (2.0 * self.thickness)
+
+
+@dataclass(frozen=True)
+class PMLGroup:
+    """Elements (quads x slabs) with the same non-zero stretching directions ``active``."""
+
+    active: tuple[str, ...]
+    quads: np.ndarray  # (nq_g,) int32
+    slabs: np.ndarray  # (ns_g,) int32 x-slab indices (contiguous runs)
+    prof_x: np.ndarray  # (ns_g,) (s/L)^n at slab centres
+    prof_y: np.ndarray  # (nq_g,) at quad centroids
+    prof_z: np.ndarray  # (nq_g,)
+    blocks: tuple[str, ...]  # names of the quad matrices needed: "T_x", "xx", ...
+    parts: dict  # name -> (lam (ns, 24, 24), mu (ns, 24, 24)) per shape
+    shape_id: np.ndarray  # (nq_g,) shape index per quad
+    nodes: np.ndarray  # (nn_g,) section nodes touched (sorted)
+    local: np.ndarray  # (nq_g, 4) local index into nodes
+    planes: np.ndarray  # (np_g,) x-planes touched
+    lo: np.ndarray  # (ns_g,) index into planes of each slab's lower plane
+    hi: np.ndarray  # (ns_g,) ... upper plane
+
+    @property
+    def n_elements(self) -> int:
+        return int(self.quads.size * self.slabs.size)
+
+
+@dataclass(frozen=True)
+class PMLGeometry:
+    """Static (numpy) PML layout of one mesh."""
+
+    faces: tuple[str, ...]
+    groups: tuple[PMLGroup, ...]
+    node_px: np.ndarray  # (nxn,) (s/L)^n at x-planes
+    node_py: np.ndarray  # (n2,)
+    node_pz: np.ndarray  # (n2,)
+    node_quads: np.ndarray  # (n2, kmax) adjacent quads, -1 padded
+    el_px: np.ndarray  # (nx,) (s/L)^n at slab centres
+    el_py: np.ndarray  # (nq,) at quad centroids
+    el_pz: np.ndarray  # (nq,)
+    order: int  # 1, 2 or 3: how many nodal memory fields (U1, U2, U3) are needed
+    n_pml_elements: int
+
+
+def _depth(coord: np.ndarray, lo: float | None, hi: float | None, L: float) -> np.ndarray:
+    s = np.zeros_like(coord, dtype=float)
+    if lo is not None:
+        s = np.maximum(s, np.clip((lo + L - coord) / L, 0.0, 1.0))
+    if hi is not None:
+        s = np.maximum(s, np.clip((coord - (hi - L)) / L, 0.0, 1.0))
+    return s
+
+
+def _runs(idx: np.ndarray) -> list[np.ndarray]:
+    """Split sorted indices into contiguous runs."""
+    if idx.size == 0:
+        return []
+    cut = np.flatnonzero(np.diff(idx) != 1) + 1
+    return np.split(idx, cut)
+
+
+def pml_geometry(mesh: ExtrudedMesh, spec: PMLSpec, faces: tuple[str, ...]) -> PMLGeometry:
+    """Group the PML elements of ``mesh`` for the absorbing ``faces`` (see absorbing_faces)."""
+    L, n = spec.thickness, spec.power
+    y = mesh.section_nodes[:, 0]
+    z = mesh.section_nodes[:, 1]
+    x = mesh.x_nodes
+    xlo = x[0] if "x_min" in faces else None
+    xhi = x[-1] if "x_max" in faces else None
+    ylo = y.min() if "y_min" in faces else None
+    yhi = y.max() if "y_max" in faces else None
+    zlo = z.min() if "z_min" in faces else None
+    node_px = _depth(x, xlo, xhi, L) ** n
+    node_py = _depth(y, ylo, yhi, L) ** n
+    node_pz = _depth(z, zlo, None, L) ** n
+    xc = 0.5 * (x[:-1] + x[1:])
+    cen = mesh.section_nodes[mesh.section_quads].mean(axis=1)  # (nq, 2)
+    el_px = _depth(xc, xlo, xhi, L) ** n
+    el_py = _depth(cen[:, 0], ylo, yhi, L) ** n
+    el_pz = _depth(cen[:, 1], zlo, None, L) ** n
+
+    coords = hex8.quad_coordinates(mesh)
+    rep, shape_id_all = hex8.unique_shapes(mesh)
+    quads_all = np.asarray(mesh.section_quads)
+    slab_x = np.flatnonzero(el_px > 0)
+    slab_in = np.flatnonzero(el_px == 0)
+    qy, qz = el_py > 0, el_pz > 0
+    quad_classes = {
+        (): np.flatnonzero(~qy & ~qz),
+        ("y",): np.flatnonzero(qy & ~qz),
+        ("z",): np.flatnonzero(~qy & qz),
+        ("y", "z"): np.flatnonzero(qy & qz),
+    }
+    groups = []
+    order = 0
+    for qact, qsel in quad_classes.items():
+        if qsel.size == 0:
+            continue
+        for in_x, slabs_all in ((False, slab_in), (True, slab_x)):
+            act = (("x",) if in_x else ()) + qact
+            if not act or slabs_all.size == 0:
+                continue
+            order = max(order, len(act))
+            blocks = {f"T_{m}" for m in act} | {f"{m}{m}" for m in act}
+            for i, m in enumerate(act):
+                for nn in act[i + 1:]:
+                    o = _third(m, nn)
+                    blocks.add(f"{o}{o}")
+            blocks = tuple(sorted(blocks))
+            used = np.unique(shape_id_all[qsel])
+            remap = np.full(rep.size, -1, np.int64)
+            remap[used] = np.arange(used.size)
+            sp = split_block_parts(coords[rep[used]], mesh.dx)
+            parts = {}
+            for name in blocks:
+                if name.startswith("T_"):
+                    m = _AX[name[2]]
+                    keep = [a for a in range(3) if a != m]
+                    pl = sum(sp["lam"][:, j, ll] for j in keep for ll in keep)
+                    pm = sum(sp["mu"][:, j, ll] for j in keep for ll in keep)
+                else:
+                    a = _AX[name[0]]
+                    pl, pm = sp["lam"][:, a, a], sp["mu"][:, a, a]
+                parts[name] = (pl, pm)
+            nodes, inv = np.unique(quads_all[qsel], return_inverse=True)
+            # one group per contiguous run of slabs (x_min end, x_max end, or the middle)
+            for run in _runs(slabs_all):
+                planes = np.arange(run[0], run[-1] + 2)
+                groups.append(PMLGroup(
+                    active=act,
+                    quads=qsel.astype(np.int32),
+                    slabs=run.astype(np.int32),
+                    prof_x=el_px[run] if in_x else np.zeros(run.size),
+                    prof_y=el_py[qsel],
+                    prof_z=el_pz[qsel],
+                    blocks=blocks,
+                    parts=parts,
+                    shape_id=remap[shape_id_all[qsel]].astype(np.int32),
+                    nodes=nodes.astype(np.int32),
+                    local=inv.reshape(-1, 4).astype(np.int32),
+                    planes=planes.astype(np.int32),
+                    lo=(run - run[0]).astype(np.int32),
+                    hi=(run - run[0] + 1).astype(np.int32),
+                ))
+    # nodal order: how many d's are non-zero together at a node
+    cnt = (
+        (node_px[None, :] > 0).astype(int)
+        + (node_py[:, None] > 0).astype(int)
+        + (node_pz[:, None] > 0).astype(int)
+    )
+    order = max(order, int(cnt.max()) if cnt.size else 0)
+
+    adj: list[list[int]] = [[] for _ in range(mesh.n_section_nodes)]
+    for q, quad in enumerate(quads_all):
+        for a in quad:
+            adj[int(a)].append(q)
+    kmax = max(len(a) for a in adj)
+    node_quads = -np.ones((mesh.n_section_nodes, kmax), dtype=np.int32)
+    for j, a in enumerate(adj):
+        node_quads[j, : len(a)] = a
+    return PMLGeometry(
+        faces=tuple(faces),
+        groups=tuple(groups),
+        node_px=node_px,
+        node_py=node_py,
+        node_pz=node_pz,
+        node_quads=node_quads,
+        el_px=el_px,
+        el_py=el_py,
+        el_pz=el_pz,
+        order=order,
+        n_pml_elements=int(sum(g.n_elements for g in groups)),
+    )
+
+
+def _node_average(node_quads: np.ndarray, per_quad: jax.Array) -> jax.Array:
+    valid = node_quads >= 0
+    vals = jnp.where(valid, per_quad[np.maximum(node_quads, 0)], 0.0)
+    return vals.sum(axis=1) / valid.sum(axis=1)
+
+
+def pml_arrays(
+    mesh: ExtrudedMesh,
+    spec: PMLSpec,
+    geom: PMLGeometry,
+    lam_q: jax.Array,
+    mu_q: jax.Array,
+    cp_q: jax.Array,
+    rho_q: jax.Array,
+    dtype,
+) -> dict:
+    """Material-dependent PML arrays (a pytree; differentiable in lam_q, mu_q, cp_q).
+
+    ``lam_q, mu_q`` [Pa], ``cp_q`` [m/s], ``rho_q`` [kg/m^3] per section quad. Returns
+    ``groups``: per group the quad matrices [N/m] and the stretching d of its elements [1/s];
+    ``e1`` [1/s], ``k1`` [1/s^2], ``k2`` [1/s^3], ``k3`` [1/s^4], ``k4`` [1/s^5]: the nodal
+    (n2, nxn) mass-side coefficients
+    (multiplied by the nodal mass in the step).
+    """
+    a = spec.alpha
+    d0_q = (spec.d0_factor() * cp_q).astype(dtype)  # (nq,) [1/s]
+    groups = []
+    for g in geom.groups:
+        lam = lam_q[g.quads].astype(dtype)[:, None, None]
+        mu = mu_q[g.quads].astype(dtype)[:, None, None]
+        mats = {}
+        for name in g.blocks:
+            pl, pm = g.parts[name]
+            pl = jnp.asarray(pl, dtype)[g.shape_id]
+            pm = jnp.asarray(pm, dtype)[g.shape_id]
+            mats[name] = lam * pl + mu * pm
+        d0 = d0_q[g.quads]
+        d = {
+            "x": d0[:, None] * jnp.asarray(g.prof_x, dtype)[None, :],  # (nq_g, ns_g)
+            "y": (d0 * jnp.asarray(g.prof_y, dtype))[:, None],  # (nq_g, 1)
+            "z": (d0 * jnp.asarray(g.prof_z, dtype))[:, None],
+        }
+        groups.append({"mats": mats, "d": {m: d[m] for m in g.active}})
+    # mass side with nodal d (d_0 averaged over the adjacent quads, the profile at the node):
+    # measured more accurate than the mass-weighted element values (docs/soil_pml.md)
+    del rho_q
+    d0_n = _node_average(geom.node_quads, d0_q)  # (n2,)
+    dx_ = d0_n[:, None] * jnp.asarray(geom.node_px, dtype)[None, :]
+    dy_ = (d0_n * jnp.asarray(geom.node_py, dtype))[:, None]
+    dz_ = (d0_n * jnp.asarray(geom.node_pz, dtype))[:, None]
+    shape = (mesh.n_section_nodes, mesh.n_x_nodes)
+    e1 = jnp.broadcast_to(dx_ + dy_ + dz_, shape)
+    e2 = jnp.broadcast_to(dx_ * dy_ + dx_ * dz_ + dy_ * dz_, shape)
+    e3 = jnp.broadcast_to(dx_ * dy_ * dz_, shape)
+    return {
+        "groups": tuple(groups),
+        "e1": e1,
+        "k1": e2 - a * e1,
+        "k2": a * a * e1 - 2 * a * e2 + e3,
+        "k3": a * a * e2 - 2 * a * e3,
+        "k4": a * a * e3,
+    }
+
+
+def _gather(g: PMLGroup, f: jax.Array) -> jax.Array:
+    """Element columns (nq_g, 24, ns_g) of field f (3, n2, nxn) for group g (dof 3*(4f+k)+c)."""
+    p0, p1 = int(g.planes[0]), int(g.planes[-1]) + 1
+    sub = f[:, g.nodes, p0:p1]  # (3, nn_g, np_g)
+    ug = sub[:, g.local, :]  # (3, nq, 4, np_g)
+    ue = jnp.stack([ug[..., :-1], ug[..., 1:]], axis=0)  # (2, 3, nq, 4, ns)
+    nq = g.quads.size
+    return jnp.transpose(ue, (2, 0, 3, 1, 4)).reshape(nq, 24, -1)
+
+
+def _scatter(g: PMLGroup, fe: jax.Array, out: jax.Array) -> jax.Array:
+    """Add element vectors fe (nq_g, 24, ns_g) into the field ``out`` (3, n2, nxn)."""
+    nq = g.quads.size
+    fe = fe.reshape(nq, 2, 4, 3, -1)
+    fn = jnp.pad(fe[:, 0], ((0, 0), (0, 0), (0, 0), (0, 1))) + jnp.pad(
+        fe[:, 1], ((0, 0), (0, 0), (0, 0), (1, 0))
+    )  # (nq, 4, 3, np_g)
+    acc = jax.ops.segment_sum(
+        fn.reshape(nq * 4, 3, -1), jnp.asarray(g.local.ravel()), num_segments=g.nodes.size
+    )  # (nn_g, 3, np_g)
+    p0, p1 = int(g.planes[0]), int(g.planes[-1]) + 1
+    return out.at[:, g.nodes, p0:p1].add(jnp.transpose(acc, (1, 0, 2)))
+
+
+def _mv(m: jax.Array, x: jax.Array) -> jax.Array:
+    return jnp.einsum("qab,qbi->qai", m, x)
+
+
+class PML:
+    """The PML terms of the explicit step for one mesh (static layout; arrays passed in)."""
+
+    def __init__(self, mesh: ExtrudedMesh, spec: PMLSpec, geom: PMLGeometry):
+        self.mesh, self.spec, self.geom = mesh, spec, geom
+        self.order = max(geom.order, 1)
+
+    def zero_memory(self, dtype) -> dict:
+        """Memory variables at rest: nodal U1..U_order (3, n2, nxn), per group psi_j."""
+        z = jnp.zeros(self.mesh.field_shape, dtype)
+        nodal = tuple(z for _ in range(self.order))
+        psi = tuple(
+            tuple(jnp.zeros((g.quads.size, 24, g.slabs.size), dtype) for _ in g.active)
+            for g in self.geom.groups
+        )
+        return {"U": nodal, "psi": psi}
+
+    def force(self, arrays: dict, mem: dict) -> jax.Array:
+        """Element part of the PML force, sum of f_e (3, n2, nxn) [N] at the current step."""
+        U = mem["U"]
+        out = jnp.zeros(self.mesh.field_shape, U[0].dtype)
+        for g, ga, psi in zip(self.geom.groups, arrays["groups"], mem["psi"], strict=True):
+            mats, d = ga["mats"], ga["d"]
+            u1 = _gather(g, U[0])
+            fe = None
+            for m in g.active:
+                t = _mv(mats[f"T_{m}"], d[m][:, None, :] * u1)
+                fe = t if fe is None else fe + t
+            if len(g.active) > 1:
+                u2 = _gather(g, U[1])
+                for i, m in enumerate(g.active):
+                    for nn in g.active[i + 1:]:
+                        o = _third(m, nn)
+                        fe = fe + _mv(mats[f"{o}{o}"], (d[m] * d[nn])[:, None, :] * u2)
+            for j, p in zip(g.active, psi, strict=True):
+                fe = fe - _mv(mats[f"{j}{j}"], d[j][:, None, :] * p)
+            out = _scatter(g, fe, out)
+        return out
+
+    def nodal_force(self, arrays: dict, mem: dict, mass: jax.Array) -> jax.Array:
+        """Mass-side memory terms ``m (k2 U1 + k3 U2 + k4 U3)`` (3, n2, nxn) [N]."""
+        U = mem["U"]
+        f = arrays["k2"][None] * U[0]
+        if self.order >= 2:
+            f = f + arrays["k3"][None] * U[1]
+        if self.order >= 3:
+            f = f + arrays["k4"][None] * U[2]
+        return mass[None] * f
+
+    def update(self, arrays: dict, mem: dict, u0: jax.Array, u1: jax.Array, dt: float) -> dict:
+        """Memory at t_{n+1} from memory at t_n and u_n, u_{n+1} (trapezoidal rule).
+
+        ``y' + c y = z``: ``y_{n+1} = ((1 - c dt/2) y_n + dt (z_n + z_{n+1})/2) / (1 + c dt/2)``,
+        second order, unconditionally stable for c >= 0, and zero gain at the Nyquist frequency.
+        """
+        dtype = u0.dtype
+        h = jnp.asarray(dt, dtype)
+        a = jnp.asarray(self.spec.alpha, dtype)
+        ca, cb = 1.0 - a * h / 2, 1.0 / (1.0 + a * h / 2)
+        U_old = mem["U"]
+        U_new = []
+        src_old, src_new = u0, u1
+        for k in range(self.order):
+            y = (ca * U_old[k] + h * 0.5 * (src_old + src_new)) * cb
+            U_new.append(y)
+            src_old, src_new = U_old[k], y
+        U_new = tuple(U_new)
+        # mid-step averages of u, U1, U2 drive the element memory
+        ubar = 0.5 * (u0 + u1)
+        Ubar = [0.5 * (U_old[k] + U_new[k]) for k in range(self.order)]
+        psi_new = []
+        for g, ga, psi in zip(self.geom.groups, arrays["groups"], mem["psi"], strict=True):
+            d = ga["d"]
+            zu = _gather(g, ubar)
+            z1 = _gather(g, Ubar[0]) if len(g.active) > 1 else None
+            z2 = _gather(g, Ubar[1]) if len(g.active) > 2 else None
+            new = []
+            for j, p in zip(g.active, psi, strict=True):
+                others = [m for m in g.active if m != j]
+                z = zu
+                if others:
+                    z = z + sum(d[m] for m in others)[:, None, :] * z1
+                if len(others) == 2:
+                    z = z + (d[others[0]] * d[others[1]])[:, None, :] * z2
+                c = (a + d[j])[:, None, :] * h
+                new.append(((1.0 - c / 2) * p + h * z) / (1.0 + c / 2))
+            psi_new.append(tuple(new))
+        return {"U": U_new, "psi": tuple(psi_new)}
