@@ -103,16 +103,27 @@ def lumped_mass(mesh: ExtrudedMesh, rho_q) -> jax.Array:
 # internal force K u
 
 
-def _internal_force_subset(mesh: ExtrudedMesh, quad_ids: np.ndarray | None, dtype) -> Callable:
+def _element_forces(mesh: ExtrudedMesh, quad_ids: np.ndarray | None, dtype):
     """Dense per-element product on the quads ``quad_ids`` (all if None): gather the (nq, 24, nx)
-    element columns, one batched 24x24 product, pad-add along x, segment-sum over section nodes.
+    element columns, one batched 24x24 product, pad-add along x, segment-sum over the nodes.
+
+    Returns (f, nodes): ``f(u, ke, v=None, beta_q=None)`` gives the forces (3, len(nodes), nx+1)
+    [N] on the section nodes ``nodes`` that those quads touch (all nodes if None), so a small
+    subset costs only its own size.
     """
     all_quads = np.asarray(mesh.section_quads)
     ids = None if quad_ids is None else jnp.asarray(np.asarray(quad_ids), jnp.int32)
     sub = all_quads if quad_ids is None else all_quads[np.asarray(quad_ids)]
+    if quad_ids is None:
+        nodes, local = None, sub
+        n_out = mesh.n_section_nodes
+    else:
+        nodes, inverse = np.unique(sub, return_inverse=True)
+        local = inverse.reshape(sub.shape)
+        n_out = len(nodes)
     quads = jnp.asarray(sub, jnp.int32)
-    seg = jnp.asarray(sub.ravel(), jnp.int32)
-    n2, nq = mesh.n_section_nodes, len(sub)
+    seg = jnp.asarray(local.ravel(), jnp.int32)
+    nq = len(sub)
 
     def columns(u):
         ug = u.astype(dtype)[:, quads, :]  # (3, nq, 4, nxn)
@@ -133,20 +144,22 @@ def _internal_force_subset(mesh: ExtrudedMesh, quad_ids: np.ndarray | None, dtyp
         fn = jnp.pad(fe[:, 0], ((0, 0), (0, 0), (0, 0), (0, 1))) + jnp.pad(
             fe[:, 1], ((0, 0), (0, 0), (0, 0), (1, 0))
         )  # (nq, 4, 3, nxn)
-        out = jax.ops.segment_sum(fn.reshape(nq * 4, 3, -1), seg, num_segments=n2)
+        out = jax.ops.segment_sum(fn.reshape(nq * 4, 3, -1), seg, num_segments=n_out)
         return jnp.transpose(out, (1, 0, 2))
 
-    return f
+    return f, nodes
 
 
 def _internal_force_grid(mesh: ExtrudedMesh, grid: operator_grid.BoxGrid, dtype) -> Callable:
     """Box cells by the parity-block stencil (``operator_grid``), the other quads densely."""
     boxes = operator_grid.make_grid_force(mesh, grid, dtype)
-    rest = _internal_force_subset(mesh, grid.general, dtype) if len(grid.general) else None
+    if not len(grid.general):
+        return boxes
+    rest, nodes = _element_forces(mesh, grid.general, dtype)
+    nodes = jnp.asarray(nodes, jnp.int32)
 
     def f(u, ke, v=None, beta_q=None):
-        out = boxes(u, ke, v, beta_q)
-        return out if rest is None else out + rest(u, ke, v, beta_q)
+        return boxes(u, ke, v, beta_q).at[:, nodes, :].add(rest(u, ke, v, beta_q))
 
     return f
 
@@ -188,7 +201,7 @@ def make_internal_force(
         grid = operator_grid.find_box_grid(mesh)
         if grid is not None:
             return _internal_force_grid(mesh, grid, dtype)
-    return _internal_force_subset(mesh, None, dtype)
+    return _element_forces(mesh, None, dtype)[0]
 
 
 # --------------------------------------------------------------------------------------------

@@ -58,6 +58,9 @@ class BoxGrid:
         general: (ng,) quad ids of all other quads.
         dofperm: (nb, 24) local dof of the mesh's node order for each canonical local dof
             ``3 * (4 f + k) + c`` (k in ``CORNER_SIGNS`` order).
+        perm_groups: ((positions in ``box``, dofperm (24,)), ...): the box cells grouped by
+            their corner order (a mesher numbers most quads alike), so Ke is reordered by
+            static row and column selections instead of a per-element gather.
         cell_src: (NY-1) * (NZ-1) index into ``box`` of the quad filling each cell, nb if empty.
         node_grid: (NY * NZ,) section node at each grid node, n2 where there is none.
         grid_of_node: (n2,) grid node of each section node, NY * NZ where it is not one.
@@ -67,6 +70,7 @@ class BoxGrid:
     box: np.ndarray
     general: np.ndarray
     dofperm: np.ndarray
+    perm_groups: tuple
     cell_src: np.ndarray
     node_grid: np.ndarray
     grid_of_node: np.ndarray
@@ -137,7 +141,9 @@ def find_box_grid(mesh: ExtrudedMesh, rtol: float = 1e-9, min_fill: float = 0.5)
     node_perm = np.concatenate([perm_b, perm_b + 4], axis=1)  # (nb, 8) lower then upper face
     dofperm = (3 * node_perm[:, :, None] + np.arange(3)).reshape(nb, 24)
     general = np.setdiff1d(np.arange(nq), box)
-    return BoxGrid(box, general, dofperm, cell.ravel(), flat, grid_of_node, (ny, nz))
+    uniq, which = np.unique(dofperm, axis=0, return_inverse=True)
+    groups = tuple((np.flatnonzero(which.ravel() == g), uniq[g]) for g in range(len(uniq)))
+    return BoxGrid(box, general, dofperm, groups, cell.ravel(), flat, grid_of_node, (ny, nz))
 
 
 def box_blocks(ke: jax.Array, grid: BoxGrid) -> jax.Array:
@@ -150,23 +156,34 @@ def box_blocks(ke: jax.Array, grid: BoxGrid) -> jax.Array:
     """
     nb = len(grid.box)
     ny, nz = grid.shape
-    perm = jnp.asarray(grid.dofperm, jnp.int32)
-    kb = ke[jnp.asarray(grid.box, jnp.int32)]
-    kb = jnp.take_along_axis(kb, perm[:, :, None], axis=1)
-    kb = jnp.take_along_axis(kb, perm[:, None, :], axis=2).reshape(nb, 2, 4, 3, 2, 4, 3)
-    h4 = jnp.asarray(H4, kb.dtype)
-    t = jnp.einsum("mk,qfkcgld,nl->qfmcgnd", h4, kb, h4) / 16.0  # (nb, f, ms, c, g, ns, c')
-    fp = np.array([f for f, _ in FACE_PAIRS])[:, None, None, None]
-    gp = np.array([g for _, g in FACE_PAIRS])[:, None, None, None]
-    p = np.arange(4)[None, :, None, None]
-    c = np.arange(3)[None, None, :, None]
-    c2 = np.arange(3)[None, None, None, :]
-    ms = p ^ np.array(EYZ)[c]
-    ns = p ^ np.array(EYZ)[c2]
-    blocks = t[:, fp, ms, c, gp, ns, c2]  # (nb, 4, 4, 3, 3)
-    blocks = jnp.concatenate([blocks, jnp.zeros((1,) + blocks.shape[1:], blocks.dtype)])
-    blocks = blocks[jnp.asarray(grid.cell_src, jnp.int32)]  # (cells, 4, 4, 3, 3)
-    return jnp.moveaxis(blocks, 0, -1).reshape(4, 4, 3, 3, ny - 1, nz - 1)
+    parts, order = [], []
+    for pos, dofs in grid.perm_groups:
+        dofs = np.asarray(dofs)
+        parts.append(ke[jnp.asarray(grid.box[pos], jnp.int32)][:, dofs][:, :, dofs])
+        order.append(pos)
+    kb = parts[0] if len(parts) == 1 else jnp.concatenate(parts)
+    if len(parts) > 1:
+        kb = kb[jnp.asarray(np.argsort(np.concatenate(order)), jnp.int32)]
+    kb = kb.reshape(nb, 2, 4, 3, 2, 4, 3)  # (q, f, k, c, g, l, c')
+    t = _hadamard4(_hadamard4(kb, axis=2), axis=5) / 16.0  # (q, f, ms, c, g, ns, c')
+    entries = []
+    for fp, gp in FACE_PAIRS:
+        for p in range(4):
+            for c in range(3):
+                for c2 in range(3):
+                    entries.append(t[:, fp, p ^ EYZ[c], c, gp, p ^ EYZ[c2], c2])
+    blocks = jnp.stack(entries, axis=-1)  # (nb, 4 * 4 * 3 * 3)
+    blocks = jnp.concatenate([blocks, jnp.zeros((1, blocks.shape[1]), blocks.dtype)])
+    blocks = blocks[jnp.asarray(grid.cell_src, jnp.int32)]  # (cells, 144): empty cells zero
+    return blocks.T.reshape(4, 4, 3, 3, ny - 1, nz - 1)
+
+
+def _hadamard4(a: jax.Array, axis: int) -> jax.Array:
+    """``sum_k H4[ms, k] a[..., k, ...]`` along ``axis`` (length 4), by sums and differences."""
+    w0, w1, w2, w3 = (jnp.take(a, k, axis=axis) for k in range(4))
+    return jnp.stack(
+        [w0 + w1 + w2 + w3, -w0 - w1 + w2 + w3, -w0 + w1 + w2 - w3, w0 - w1 + w2 - w3], axis=axis
+    )
 
 
 def _section_modes(g: jax.Array) -> jax.Array:
@@ -192,20 +209,21 @@ def make_grid_force(mesh: ExtrudedMesh, grid: BoxGrid, dtype) -> Callable:
     upper = np.arange(nxn) > 0
 
     def to_grid(a):
-        a = jnp.pad(a, ((0, 0), (0, 1), (0, 0)))  # row n2: zeros for grid nodes of no quad
-        return a[:, node_grid, :].reshape(3, ny, nz, nxn)
+        # row n2 of the padded field: zeros for grid nodes of no quad; one zero plane at each x
+        # end, so the x-stencil below reads plain slices
+        a = jnp.pad(a, ((0, 0), (0, 1), (1, 1)))
+        return a[:, node_grid, :].reshape(3, ny, nz, nxn + 2)
 
     def f(u, ke, v=None, beta_q=None):
         blocks = box_blocks(ke.astype(dtype), grid)
-        h = _section_modes(to_grid(u.astype(dtype)))
+        h = _section_modes(to_grid(u.astype(dtype)))  # (4, 3, NY-1, NZ-1, nxn + 2)
         if v is not None:
             beta_b = jnp.concatenate([beta_q.astype(dtype)[box], jnp.zeros((1,), dtype)])
             beta_cell = beta_b[cell_src].reshape(ny - 1, nz - 1)
             h = h + beta_cell[None, None, :, :, None] * _section_modes(to_grid(v.astype(dtype)))
         # materialise the modes once: otherwise XLA recomputes them inside every consumer
         h = jax.lax.optimization_barrier(h)
-        hp = jnp.pad(h, ((0, 0),) * 4 + ((1, 1),))
-        h_prev, h_here, h_next = hp[..., :-2], hp[..., 1:-1], hp[..., 2:]
+        h_prev, h_here, h_next = h[..., :-2], h[..., 1:-1], h[..., 2:]
         lo = jnp.asarray(lower, dtype)
         up = jnp.asarray(upper, dtype)
         modes = [[None] * 3 for _ in range(4)]
