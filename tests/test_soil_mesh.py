@@ -235,7 +235,8 @@ def test_paper_model_counts_and_size_rule():
     assert m["soil_12_16m"]["size_limit"] == pytest.approx(280.254 / 240, rel=1e-4)
     assert not m["soil_0_8m"]["rule_ok"] and not m["soil_8_12m"]["rule_ok"]
     assert any("soil_0_8m" in w for w in report.warnings)
-    assert m["lining"]["min_size"] == pytest.approx(0.15)
+    # one lining element by default (docs/verification_lining.md): the lining is 0.3 m thick
+    assert m["lining"]["min_size"] == pytest.approx(0.3)
     assert report.quality["min_scaled_jacobian"] > 0.5
     assert "soil_12_16m" in report.summary()
 

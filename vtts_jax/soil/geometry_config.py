@@ -65,7 +65,9 @@ DOMAIN_DEFAULTS: dict[str, Any] = {
 MESH_DEFAULTS: dict[str, Any] = {
     "element_size": 1.0,  # [m] background element size in y, z and the x spacing (paper: 1 m)
     "fmax_hz": 40.0,  # [Hz] highest frequency of interest for the size rule (paper: 40 Hz)
-    "lining_elements": 2,  # elements through the lining thickness
+    # elements through the lining thickness: one incompatible-mode element bends like three (ring
+    # check within 0.2 %; paper case a_z within 0.2 %; docs/verification_lining.md) at 1.9x the step
+    "lining_elements": 1,
     "section_file": "",  # a meshio-readable 2D quad section replacing the built-in one
     "section_material_data": "",  # cell-data name holding material ids ("" = auto)
     "section_materials": {},  # {"<id>": "<material name>"} for the section file
