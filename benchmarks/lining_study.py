@@ -2,8 +2,8 @@
 
 Two parts (docs/verification_lining.md):
 
-* ``--stable-dt``: what sets the explicit step of configs/paper/h13.toml (the full 711,000
-  element model) for lining_elements = 1 and 2: the damped step as ``SoilSolver`` computes it,
+* ``--stable-dt``: what sets the explicit step of configs/paper/h13.toml (the full 100 x 100 x 70 m
+  model) for lining_elements = 1 and 2: the damped step as ``SoilSolver`` computes it,
   the undamped element bound, the governing quads (material, edges, angles, aspect ratio) and how
   many quads lie within 1.5x / 2x of the limit, per material.
 * default: the paper's case reduced as in tests/test_soil_explicit_convergence.py (Table 3
