@@ -40,6 +40,10 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--chunk", type=int, default=20, help="steps per compiled chunk")
     ap.add_argument("--chunks", type=int, default=5, help="timed chunks after the first")
     ap.add_argument("--layout", default=None, help="operator layout (make_internal_force)")
+    ap.add_argument("--no-operator", action="store_true",
+                    help="ablation: replace K u by zeros, to time the rest of the step")
+    ap.add_argument("--const-system", action="store_true",
+                    help="experiment: close the chunk over the system arrays (XLA constants)")
     ap.add_argument("--out", default="benchmarks/results/bench_soil.json")
     args = ap.parse_args(argv)
 
@@ -69,6 +73,8 @@ def main(argv: list[str] | None = None) -> dict:
     kw = {}
     if args.layout:
         kw["internal_force"] = make_internal_force(mesh, dtype=jnp.float32, layout=args.layout)
+    if args.no_operator:
+        kw["internal_force"] = lambda u, ke, v=None, beta_q=None: jnp.zeros_like(u)
     t1 = time.perf_counter()
     solver = SoilSolver(
         mesh, materials, loads=load, receivers=rec, absorbing=absorbing_spec(run),
@@ -83,7 +89,15 @@ def main(argv: list[str] | None = None) -> dict:
     sys = solver._sys0
     state = zero_state(mesh, jnp.float32)
     t2 = time.perf_counter()
-    compiled = chunk.lower(sys, state, jnp.asarray(0, jnp.int32)).compile()
+    if args.const_system:
+        plain = make_chunk(solver._step, solver.chunk_steps)
+        chunk_c = jax.jit(lambda state, n0: plain(sys, state, n0))
+        compiled_c = chunk_c.lower(state, jnp.asarray(0, jnp.int32)).compile()
+
+        def compiled(_sys, state, n0):
+            return compiled_c(state, n0)
+    else:
+        compiled = chunk.lower(sys, state, jnp.asarray(0, jnp.int32)).compile()
     t_compile = time.perf_counter() - t2
     times = []
     for c in range(args.chunks + 1):

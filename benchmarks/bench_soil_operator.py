@@ -260,9 +260,11 @@ def _densities(args):
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--mesh", nargs="+", default=["paper", "box"], choices=["paper", "box"])
-    p.add_argument("--layouts", nargs="+", default=["naive"])
+    p.add_argument("--layouts", nargs="+", default=["naive", "grid"])
     p.add_argument("--repeats", type=int, default=10)
-    p.add_argument("--inner", type=int, default=5, help="steps per timed call (fori_loop)")
+    p.add_argument("--inner", type=int, default=25,
+                   help="steps per timed call (fori_loop); the grid layout's blocks are "
+                   "computed once per call, as once per chunk in the solver")
     p.add_argument("--small", action="store_true", help="small meshes (smoke test)")
     p.add_argument("--ablation", action="store_true",
                    help="time the naive step with parts replaced (where the time goes)")
