@@ -665,10 +665,10 @@ def test_base_cells_do_not_set_the_step_with_one_lining_element(depth, h, ratio)
     # (it was 24 % before: 5.9e-5 against 7.7e-5 s)
     from vtts_jax.soil.mesh import step_length
 
-    spec = parse_geometry({"tunnel": {"centre_depth": depth}, "domain": {"length_x": 12.0},
-                           "mesh": {"element_size": h, "lining_elements": 1}})
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
+        spec = parse_geometry({"tunnel": {"centre_depth": depth}, "domain": {"length_x": 12.0},
+                               "mesh": {"element_size": h, "lining_elements": 1}})
         mesh, table, report = build_mesh(spec)
     lengths = step_length(mesh.section_nodes[mesh.section_quads], mesh.dx)
     cp, _ = (np.asarray(v) for v in table.wave_speeds())
