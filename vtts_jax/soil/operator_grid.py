@@ -178,6 +178,16 @@ def box_blocks(ke: jax.Array, grid: BoxGrid) -> jax.Array:
     return blocks.T.reshape(4, 4, 3, 3, ny - 1, nz - 1)
 
 
+def _x_sign(c: int, c2: int) -> int:
+    """+1 if the x-reflection leaves the (c, c2) coupling even, -1 if exactly one is u_x.
+
+    A box element is also symmetric under x -> -x, which swaps its faces and flips u_x, so
+    ``B10 = s B01`` and ``B00 = s B11`` with s this sign: for s = -1 the interior-plane
+    coefficient B00 + B11 vanishes and the stencil is ``B01 (h(i+1) - h(i-1))``.
+    """
+    return -1 if (c == 0) != (c2 == 0) else 1
+
+
 def _hadamard4(a: jax.Array, axis: int) -> jax.Array:
     """``sum_k H4[ms, k] a[..., k, ...]`` along ``axis`` (length 4), by sums and differences."""
     w0, w1, w2, w3 = (jnp.take(a, k, axis=axis) for k in range(4))
@@ -186,10 +196,16 @@ def _hadamard4(a: jax.Array, axis: int) -> jax.Array:
     )
 
 
-def _section_modes(g: jax.Array) -> jax.Array:
-    """(4, 3, NY-1, NZ-1, nxn) section Hadamard modes of each cell from the grid field g."""
-    w0, w1, w2, w3 = g[:, :-1, :-1], g[:, 1:, :-1], g[:, 1:, 1:], g[:, :-1, 1:]
-    return jnp.stack([w0 + w1 + w2 + w3, -w0 - w1 + w2 + w3, -w0 + w1 + w2 - w3, w0 - w1 + w2 - w3])
+def _section_modes(g: jax.Array, o_ms: np.ndarray, o_c: jax.Array, dtype) -> jax.Array:
+    """(12, NY-1, NZ-1, nxn') section Hadamard modes of each cell, entry 3 ms + c, from the grid
+    field g (3, NY, NZ, nxn')."""
+    corners = (g[:, :-1, :-1], g[:, 1:, :-1], g[:, 1:, 1:], g[:, :-1, 1:])
+    out = None
+    for k, ck in enumerate(corners):
+        w = jnp.asarray(H4[o_ms, k], dtype)[:, None, None, None]
+        t = w * ck[o_c]
+        out = t if out is None else out + t
+    return out
 
 
 def make_grid_force(mesh: ExtrudedMesh, grid: BoxGrid, dtype) -> Callable:
@@ -204,9 +220,6 @@ def make_grid_force(mesh: ExtrudedMesh, grid: BoxGrid, dtype) -> Callable:
     grid_of_node = jnp.asarray(grid.grid_of_node, jnp.int32)
     box = jnp.asarray(grid.box, jnp.int32)
     cell_src = jnp.asarray(grid.cell_src, jnp.int32)
-    # a plane is the lower face of a slab except the last one, the upper face except the first
-    lower = np.arange(nxn) < nxn - 1
-    upper = np.arange(nxn) > 0
 
     def to_grid(a):
         # row n2 of the padded field: zeros for grid nodes of no quad; one zero plane at each x
@@ -216,31 +229,38 @@ def make_grid_force(mesh: ExtrudedMesh, grid: BoxGrid, dtype) -> Callable:
 
     def f(u, ke, v=None, beta_q=None):
         blocks = box_blocks(ke.astype(dtype), grid)
-        h = _section_modes(to_grid(u.astype(dtype)))  # (4, 3, NY-1, NZ-1, nxn + 2)
+        # section modes hs[3 ms + c] (12, NY-1, NZ-1, nxn + 2) in one fusion: each mode is a
+        # signed sum of the four corner slices of the grid field, gathered by component with
+        # static indices (a stack of 12 separately computed modes costs XLA 12 passes and a copy)
+        o_ms = np.repeat(np.arange(4), 3)
+        o_c = jnp.asarray(np.tile(np.arange(3), 4), jnp.int32)
+        hs = _section_modes(to_grid(u.astype(dtype)), o_ms, o_c, dtype)
         if v is not None:
             beta_b = jnp.concatenate([beta_q.astype(dtype)[box], jnp.zeros((1,), dtype)])
-            beta_cell = beta_b[cell_src].reshape(ny - 1, nz - 1)
-            h = h + beta_cell[None, None, :, :, None] * _section_modes(to_grid(v.astype(dtype)))
-        # materialise the modes once: otherwise XLA recomputes them inside every consumer
-        h = jax.lax.optimization_barrier(h)
-        h_prev, h_here, h_next = h[..., :-2], h[..., 1:-1], h[..., 2:]
-        lo = jnp.asarray(lower, dtype)
-        up = jnp.asarray(upper, dtype)
-        modes = [[None] * 3 for _ in range(4)]
-        for p in range(4):
-            for c in range(3):
-                acc = None
-                for c2 in range(3):
-                    ns = p ^ EYZ[c2]
-                    b = blocks[:, p, c, c2, :, :, None]  # (4 face pairs, NY-1, NZ-1, 1)
-                    t = (
-                        (b[0] * lo + b[3] * up) * h_here[ns, c2]
-                        + b[1] * h_next[ns, c2]
-                        + b[2] * h_prev[ns, c2]
-                    )
-                    acc = t if acc is None else acc + t
-                modes[p ^ EYZ[c]][c] = acc
-        g = jax.lax.optimization_barrier(jnp.stack([jnp.stack(m) for m in modes]))
+            beta_cell = beta_b[cell_src].reshape(ny - 1, nz - 1)[None, :, :, None]
+            hs = hs + beta_cell * _section_modes(to_grid(v.astype(dtype)), o_ms, o_c, dtype)
+            # With u and v, recomputing the modes inside G (XLA's choice) reads 16 corner values
+            # per mode; materialise them once instead. XLA expands optimisation barriers before
+            # it fuses, but keeps a conditional on a runtime value as a fusion boundary (on the
+            # paper model 17 instead of 19 ms per step; without v, recomputing is faster).
+            hs = jax.lax.cond(jnp.isfinite(hs[0, 0, 0, 0]), lambda a: a, jnp.zeros_like, hs)
+        # output o = 3 ms + c of G takes, for each trial component c2, mode ns of hs and the block
+        # of class p = ms ^ e(c): gathers along the leading axis with static indices, so the
+        # whole G is one fusion whose root is not a concatenation (that one XLA does not vectorise)
+        o_cn = np.tile(np.arange(3), 4)
+        o_p = o_ms ^ np.array(EYZ)[o_cn]
+        bsel = blocks[:, o_p, o_cn]  # (4 face pairs, 12, 3 c2, NY-1, NZ-1)
+        lo = jnp.asarray(np.arange(nxn) < nxn - 1, dtype)  # plane i is the lower face of slab i
+        up = jnp.asarray(np.arange(nxn) > 0, dtype)  # ... and the upper face of slab i - 1
+        acc = None
+        for c2 in range(3):
+            hsel = hs[jnp.asarray(3 * (o_p ^ EYZ[c2]) + c2, jnp.int32)]  # (12, ..., nxn + 2)
+            b = bsel[:, :, c2, :, :, None]  # (4, 12, NY-1, NZ-1, 1)
+            t = (b[0] * lo + b[3] * up) * hsel[..., 1:-1] + b[1] * hsel[..., 2:] + b[2] * hsel[
+                ..., :-2
+            ]
+            acc = t if acc is None else acc + t
+        g = acc.reshape(4, 3, ny - 1, nz - 1, nxn)
         g00, g01, g10, g11 = g[0], g[1], g[2], g[3]
         corners = (
             g00 - g10 - g01 + g11,
