@@ -256,10 +256,11 @@ def test_paper_model_vtu(tmp_path):
         mesh, table, report = mesh_from_config(str(cfg))
     path = write_mesh(mesh, tmp_path / "h13.vtu")
     m = meshio.read(path)
-    assert m.points.shape == (736_896, 3)
+    # one lining element through the 0.3 m (the default since session 2), 32 cells around
+    assert m.points.shape == (mesh.n_nodes, 3) == (733_260, 3)
     hexes = m.get_cells_type("hexahedron")
-    assert hexes.shape == (711_000, 8)
+    assert hexes.shape == (mesh.n_elements, 8) == (707_400, 8)
     ids = m.get_cell_data("material_id", "hexahedron")
     counts = {n: int((ids == i).sum()) for i, n in enumerate(table.names)}
     assert counts == {n: v["n_elements"] for n, v in report.materials.items()}
-    assert counts["lining"] == 6_400 and counts["base"] == 1_400
+    assert counts["lining"] == 3_200 and counts["base"] == 1_000
