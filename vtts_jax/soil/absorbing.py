@@ -1,6 +1,6 @@
-"""The absorbing boundary: graded mass-proportional damping (``kind = "damping"``, default) or a
-PML (``kind = "pml"``, :mod:`vtts_jax.soil.pml`; not the default: its semi-discrete system has a
-slowly growing mode, docs/soil_pml.md), plus Lysmer--Kuhlemeyer dashpots.
+"""The absorbing boundary: a stabilised CFS PML (``kind = "pml"``, default,
+:mod:`vtts_jax.soil.pml`, docs/soil_pml.md) or graded mass-proportional damping
+(``kind = "damping"``), plus Lysmer--Kuhlemeyer dashpots.
 
 This module holds the settings, the dashpots and the graded damping; with ``kind = "pml"`` the
 graded damping is off and the PML's stretching terms come from :mod:`vtts_jax.soil.pml`.
@@ -69,6 +69,12 @@ class AbsorbingSpec:
             ``d_0 = (n + 1) Cp ln(1/R) / (2 L)``.
         pml_power: grading power n of ``d(s) = d_0 (s/L)^n``.
         pml_alpha_hz: CFS frequency f_a [Hz], ``alpha = 2 pi f_a`` (0: classical PML).
+        pml_stiffness_xi: stabilising Rayleigh ``beta K`` in the PML elements, as the damping
+            ratio at each element's grid frequency ``2 Cp / h``: ``beta_e = xi h / Cp`` [s].
+        pml_stiffness_power: grading power of that beta over the depth (0: constant).
+
+    The PML defaults (alpha 10 Hz with xi 0.25) are the weakest measured combination without a
+    growing discrete mode (docs/soil_pml.md, "Stability").
     """
 
     enabled: bool = True
@@ -77,16 +83,21 @@ class AbsorbingSpec:
     reflection: float = 0.5
     reference_speed: str = "cs"
     dashpots: bool = True
-    kind: str = "damping"
+    kind: str = "pml"
     pml_reflection: float = 1e-3
     pml_power: float = 2.0
-    pml_alpha_hz: float = 0.0
+    pml_alpha_hz: float = 10.0
+    pml_stiffness_xi: float = 0.25
+    pml_stiffness_power: float = 0.0
 
     def pml_spec(self):
         """The :class:`vtts_jax.soil.pml.PMLSpec` of these settings."""
         from vtts_jax.soil.pml import PMLSpec
 
-        return PMLSpec(self.thickness, self.pml_reflection, self.pml_power, self.pml_alpha_hz)
+        return PMLSpec(
+            self.thickness, self.pml_reflection, self.pml_power, self.pml_alpha_hz,
+            self.pml_stiffness_xi, self.pml_stiffness_power,
+        )
 
     def d_max_factor(self) -> float:
         """``(p + 1) ln(1/R) / L`` [1/m]: d_max = this times the reference speed [1/s]."""

@@ -194,7 +194,7 @@ def make_step(
             mem_new = state.pml
         else:
             pa = sys.pml
-            r = r - pml.force(pa, state.pml) - pml.nodal_force(pa, state.pml, sys.mass)
+            r = r - pml.force(pa, state.pml, v) - pml.nodal_force(pa, state.pml, sys.mass)
             r = r - (sys.mass * pa["k1"])[None] * u
             g = (0.5 * h * pa["e1"])[None]
             kk = (0.25 * h * h * pa["k1"])[None]

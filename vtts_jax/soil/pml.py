@@ -88,12 +88,18 @@ class PMLSpec:
             back): ``d_0 = (n + 1) Cp ln(1/R) / (2 L)`` [1/s].
         power: grading power n of ``d(s) = d_0 (s/L)^n``.
         alpha_hz: CFS frequency f_a [Hz]; ``alpha = 2 pi f_a`` [1/s] (0: classical PML).
+        stiffness_xi: damping ratio xi_h of the stabilising Rayleigh ``beta K`` in the PML
+            elements at each element's grid frequency ``omega_h = 2 Cp / h`` (h its smallest
+            edge): ``beta_e = 2 xi_h (s/L)^q / omega_h`` [s] (0: none). docs/soil_pml.md.
+        stiffness_power: grading power q of beta over the depth s (0: constant in the layer).
     """
 
     thickness: float = 5.0
     reflection: float = 1e-3
     power: float = 2.0
     alpha_hz: float = 0.0
+    stiffness_xi: float = 0.0
+    stiffness_power: float = 0.0
 
     @property
     def alpha(self) -> float:
@@ -122,6 +128,8 @@ class PMLGroup:
     planes: np.ndarray  # (np_g,) x-planes touched
     lo: np.ndarray  # (ns_g,) index into planes of each slab's lower plane
     hi: np.ndarray  # (ns_g,) ... upper plane
+    beta_prof: np.ndarray  # (nq_g, ns_g) (s/L)^q, s the largest depth of the element centre
+    h: np.ndarray  # (nq_g,) smallest edge of each element (quad edges and dx) [m]
 
     @property
     def n_elements(self) -> int:
@@ -181,6 +189,12 @@ def pml_geometry(mesh: ExtrudedMesh, spec: PMLSpec, faces: tuple[str, ...]) -> P
     el_px = _depth(xc, xlo, xhi, L) ** n
     el_py = _depth(cen[:, 0], ylo, yhi, L) ** n
     el_pz = _depth(cen[:, 1], zlo, None, L) ** n
+    # depth of the element centre into the layer (largest over the faces) for the beta K grading
+    sx_el = _depth(xc, xlo, xhi, L)
+    sq_el = np.maximum(_depth(cen[:, 0], ylo, yhi, L), _depth(cen[:, 1], zlo, None, L))
+    corners = mesh.section_nodes[mesh.section_quads]
+    edge = np.linalg.norm(corners - np.roll(corners, 1, axis=1), axis=2).min(axis=1)
+    h_q = np.minimum(edge, mesh.dx)
 
     coords = hex8.quad_coordinates(mesh)
     rep, shape_id_all = hex8.unique_shapes(mesh)
@@ -205,6 +219,8 @@ def pml_geometry(mesh: ExtrudedMesh, spec: PMLSpec, faces: tuple[str, ...]) -> P
                 continue
             order = max(order, len(act))
             blocks = {f"T_{m}" for m in act} | {f"{m}{m}" for m in act}
+            if spec.stiffness_xi > 0:
+                blocks.add("K")
             for i, m in enumerate(act):
                 for nn in act[i + 1:]:
                     o = _third(m, nn)
@@ -221,6 +237,8 @@ def pml_geometry(mesh: ExtrudedMesh, spec: PMLSpec, faces: tuple[str, ...]) -> P
                     keep = [a for a in range(3) if a != m]
                     pl = sum(sp["lam"][:, j, ll] for j in keep for ll in keep)
                     pm = sum(sp["mu"][:, j, ll] for j in keep for ll in keep)
+                elif name == "K":
+                    pl, pm = sp["lam"].sum(axis=(1, 2)), sp["mu"].sum(axis=(1, 2))
                 else:
                     a = _AX[name[0]]
                     pl, pm = sp["lam"][:, a, a], sp["mu"][:, a, a]
@@ -244,6 +262,9 @@ def pml_geometry(mesh: ExtrudedMesh, spec: PMLSpec, faces: tuple[str, ...]) -> P
                     planes=planes.astype(np.int32),
                     lo=(run - run[0]).astype(np.int32),
                     hi=(run - run[0] + 1).astype(np.int32),
+                    beta_prof=np.maximum(sq_el[qsel][:, None], sx_el[run][None, :])
+                    ** spec.stiffness_power,
+                    h=h_q[qsel],
                 ))
     # nodal order: how many d's are non-zero together at a node
     cnt = (
@@ -318,7 +339,12 @@ def pml_arrays(
             "y": (d0 * jnp.asarray(g.prof_y, dtype))[:, None],  # (nq_g, 1)
             "z": (d0 * jnp.asarray(g.prof_z, dtype))[:, None],
         }
-        groups.append({"mats": mats, "d": {m: d[m] for m in g.active}})
+        ga = {"mats": mats, "d": {m: d[m] for m in g.active}}
+        if spec.stiffness_xi > 0:
+            # beta_e = 2 xi_h / omega_h, omega_h = 2 Cp / h: xi_h at the element's grid frequency
+            bq = spec.stiffness_xi * jnp.asarray(g.h, dtype) / cp_q[g.quads].astype(dtype)
+            ga["beta"] = bq[:, None] * jnp.asarray(g.beta_prof, dtype)  # (nq_g, ns_g) [s]
+        groups.append(ga)
     # mass side with nodal d (d_0 averaged over the adjacent quads, the profile at the node):
     # measured more accurate than the mass-weighted element values (docs/soil_pml.md)
     del rho_q
@@ -375,6 +401,16 @@ class PML:
         self.mesh, self.spec, self.geom = mesh, spec, geom
         self.order = max(geom.order, 1)
 
+    def beta_per_quad(self, arrays: dict, n_quads: int) -> np.ndarray:
+        """(nq,) largest stabilising beta [s] of each section quad over its PML slabs (numpy,
+        not traced; zeros without it): what :func:`explicit.damped_stable_time_step` needs."""
+        out = np.zeros(n_quads)
+        for g, ga in zip(self.geom.groups, arrays["groups"], strict=True):
+            if "beta" in ga:
+                b = np.asarray(ga["beta"], dtype=np.float64).max(axis=1)
+                out[g.quads] = np.maximum(out[g.quads], b)
+        return out
+
     def zero_memory(self, dtype) -> dict:
         """Memory variables at rest: nodal U1..U_order (3, n2, nxn), per group psi_j."""
         z = jnp.zeros(self.mesh.field_shape, dtype)
@@ -385,14 +421,22 @@ class PML:
         )
         return {"U": nodal, "psi": psi}
 
-    def force(self, arrays: dict, mem: dict) -> jax.Array:
-        """Element part of the PML force, sum of f_e (3, n2, nxn) [N] at the current step."""
+    def force(self, arrays: dict, mem: dict, v: jax.Array | None = None) -> jax.Array:
+        """Element part of the PML force, sum of f_e (3, n2, nxn) [N] at the current step.
+
+        With ``stiffness_xi > 0`` it includes the stabilising ``beta_e K_e v_e`` of the PML
+        elements (``v`` the lagged velocity v_{n-1/2}, like the interior Rayleigh term).
+        """
         U = mem["U"]
         out = jnp.zeros(self.mesh.field_shape, U[0].dtype)
         for g, ga, psi in zip(self.geom.groups, arrays["groups"], mem["psi"], strict=True):
             mats, d = ga["mats"], ga["d"]
             u1 = _gather(g, U[0])
             fe = None
+            if "beta" in ga:
+                if v is None:
+                    raise ValueError("PML with stiffness_xi > 0: force() needs the velocity v")
+                fe = _mv(mats["K"], ga["beta"][:, None, :] * _gather(g, v))
             for m in g.active:
                 t = _mv(mats[f"T_{m}"], d[m][:, None, :] * u1)
                 fe = t if fe is None else fe + t

@@ -4,7 +4,8 @@ The geometry tables (``[domain]``, ``[mesh]``, ``[tunnel]``, ``[[layers]]``, ``[
 belong to :mod:`vtts_jax.soil.geometry_config`; this module owns
 
 * ``[absorbing]``: enabled, thickness [m], power, reflection, reference_speed ("cs" | "cp"),
-  dashpots, kind ("damping" | "pml"), pml_reflection, pml_power, pml_alpha_hz [Hz] -- see
+  dashpots, kind ("pml" | "damping"), pml_reflection, pml_power, pml_alpha_hz [Hz],
+  pml_stiffness_xi, pml_stiffness_power -- see
   :mod:`vtts_jax.soil.absorbing` and :mod:`vtts_jax.soil.pml`;
 * ``[time]``: duration [s], dt [s] or "auto", cfl (fraction of the stable step used by "auto"),
   chunk_steps, dtype ("float32" | "float64");
@@ -60,11 +61,15 @@ ABSORBING_DEFAULTS: dict[str, Any] = {
     "reflection": 0.5,  # target round-trip reflection of the damping alone (dashpots do more)
     "reference_speed": "cs",
     "dashpots": True,
-    # "pml" is available but not the default: docs/soil_pml.md (a slowly growing discrete mode)
-    "kind": "damping",
+    # the stabilised PML (docs/soil_pml.md); "damping" is the graded mass-proportional layer
+    "kind": "pml",
     "pml_reflection": 1e-3,  # theoretical R of the continuous PML (d0 from Cp)
     "pml_power": 2.0,
-    "pml_alpha_hz": 0.0,  # CFS frequency, alpha = 2 pi f (0: classical PML)
+    # CFS frequency, alpha = 2 pi f: with pml_stiffness_xi it removes the discrete PML's growing
+    # modes (alpha: the low-frequency one at edges, beta K: the grid-scale one)
+    "pml_alpha_hz": 10.0,
+    "pml_stiffness_xi": 0.25,  # beta K in the layer: damping ratio at omega_h = 2 Cp / h
+    "pml_stiffness_power": 0.0,  # grading of beta over the depth (0: constant; graded is unstable)
 }
 TIME_DEFAULTS: dict[str, Any] = {
     "duration": 0.5,  # [s]
@@ -190,6 +195,12 @@ def parse_run(cfg: Mapping[str, Any]) -> dict[str, Any]:
     absorbing["pml_power"] = require_range("absorbing.pml_power", absorbing["pml_power"], 0.0, 8.0)
     absorbing["pml_alpha_hz"] = require_range(
         "absorbing.pml_alpha_hz", absorbing["pml_alpha_hz"], 0.0, 1000.0
+    )
+    absorbing["pml_stiffness_xi"] = require_range(
+        "absorbing.pml_stiffness_xi", absorbing["pml_stiffness_xi"], 0.0, 2.0
+    )
+    absorbing["pml_stiffness_power"] = require_range(
+        "absorbing.pml_stiffness_power", absorbing["pml_stiffness_power"], 0.0, 8.0
     )
 
     time_ = merge_defaults(cfg.get("time", {}), TIME_DEFAULTS, "time")
@@ -333,7 +344,8 @@ def absorbing_spec(run: Mapping[str, Any]) -> AbsorbingSpec:
         enabled=a["enabled"], thickness=a["thickness"], power=a["power"],
         reflection=a["reflection"], reference_speed=a["reference_speed"], dashpots=a["dashpots"],
         kind=a["kind"], pml_reflection=a["pml_reflection"], pml_power=a["pml_power"],
-        pml_alpha_hz=a["pml_alpha_hz"],
+        pml_alpha_hz=a["pml_alpha_hz"], pml_stiffness_xi=a["pml_stiffness_xi"],
+        pml_stiffness_power=a["pml_stiffness_power"],
     )
 
 

@@ -242,8 +242,13 @@ class SoilSolver:
             sys0 = eqx.tree_at(lambda s: s.beta_q, raw, keep_q * raw.beta_q)
 
         # stable step from concrete values (float64 numpy)
+        # the PML's stabilising beta K acts on the lagged velocity like the Rayleigh term, so it
+        # enters the same bound; per quad its largest value over the slabs (conservative)
+        beta_dt = beta_q
+        if self.pml is not None:
+            beta_dt = beta_q + self.pml.beta_per_quad(sys0.pml, mesh.n_section_quads)
         self.dt_stable, self.dt_undamped = damped_stable_time_step(
-            mesh, ke, mass, np.asarray(sys0.damping), beta_q, rho_q=rho_q
+            mesh, ke, mass, np.asarray(sys0.damping), beta_dt, rho_q=rho_q
         )
         if isinstance(dt, str):
             if dt != "auto":
