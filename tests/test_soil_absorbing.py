@@ -149,20 +149,31 @@ def test_reflection_measured_against_a_model_three_times_as_large():
     receivers 2 m inside the layer's inner edge. Results in docs/soil_solver.md."""
     rec = np.array([[13.0, 0, 0], [13.0, 13.0, 0], [3.0, 3.0, -13.0]])
     t_end, dt = 0.3, 6e-4  # before the reference model's own first reflection returns
-    ref, e_ref = _quarter_run(60.0, AbsorbingSpec(), t_end, rec, dt)
+    damping = AbsorbingSpec(kind="damping")
+    ref, e_ref = _quarter_run(60.0, damping, t_end, rec, dt)
     err, left = {}, {}
-    for name, L, spec in (("5 m", 20.0, AbsorbingSpec()),
-                          ("5 m PML", 20.0, AbsorbingSpec(kind="pml")),
-                          ("10 m", 25.0, AbsorbingSpec(thickness=10.0)),
+    for name, L, spec in (("5 m damping", 20.0, damping),
+                          ("5 m PML (default)", 20.0, AbsorbingSpec()),
+                          ("5 m bare PML", 20.0, AbsorbingSpec(pml_alpha_hz=0.0,
+                                                               pml_stiffness_xi=0.0)),
+                          ("10 m damping", 25.0, AbsorbingSpec(thickness=10.0, kind="damping")),
                           ("none", 20.0, AbsorbingSpec(enabled=False))):
         u, e_end = _quarter_run(L, spec, t_end, rec, dt)
         left[name] = e_end / e_ref  # the reference still holds all the energy put in
         err[name] = [float(np.abs(u[i] - ref[i]).max() / np.abs(ref[i]).max())
                      for i in range(len(rec))]
+    # a lower-frequency source (9 Hz Ricker), same boxes
+    ref9, _ = _quarter_run(60.0, damping, t_end, rec, dt, f0=9.0)
+    for name, spec in (("9 Hz: 5 m PML (default)", AbsorbingSpec()),
+                       ("9 Hz: 5 m damping", damping)):
+        u, _ = _quarter_run(20.0, spec, t_end, rec, dt, f0=9.0)
+        err[name] = [float(np.abs(u[i] - ref9[i]).max() / np.abs(ref9[i]).max())
+                     for i in range(len(rec))]
     print("max |u - u_ref| / max |u_ref| per receiver (axis, diagonal corner, deep):", err)
     print("energy left in the standard box at t_end / energy put in:", left)
-    assert max(err["10 m"][0], err["10 m"][2]) <= 0.05  # the issue's 5 % with a 10 m layer
-    assert err["5 m"][0] <= 0.08  # the paper's 5 m layer: ~7 % (not 5 %), see the docs
-    # the PML (not the default, see docs/soil_pml.md) meets 5 % at all three over this record
-    assert max(err["5 m PML"]) <= 0.03  # measured 1.2 / 0.8 / 1.0 %
-    assert all(a < 0.5 * b for a, b in zip(err["5 m"], err["none"], strict=True))
+    assert max(err["10 m damping"][0], err["10 m damping"][2]) <= 0.05
+    assert err["5 m damping"][0] <= 0.08  # the graded damping layer: ~7 % (not 5 %)
+    # the default (stabilised) 5 m PML: the issue's 5 % at all three receivers, both sources
+    assert max(err["5 m PML (default)"]) <= 0.05  # measured 2.5 / 3.4 / 4.4 %
+    assert max(err["9 Hz: 5 m PML (default)"]) <= 0.05  # measured 2.2 / 4.2 / 2.0 %
+    assert all(a < 0.5 * b for a, b in zip(err["5 m damping"], err["none"], strict=True))

@@ -1,0 +1,108 @@
+"""Stability of the discrete PML with its stabilisation (CFS alpha + beta K in the layer,
+docs/soil_pml.md "Stability"): spectral radius of the one-step map on tiny boxes with the PML on
+one face, two faces (an edge) and three faces (a corner); slow: bounded energy over 20,000 steps.
+"""
+
+import importlib
+
+import jax
+import jax.flatten_util
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from vtts_jax.soil.absorbing import AbsorbingSpec
+from vtts_jax.soil.explicit import State
+from vtts_jax.soil.materials import MaterialTable
+from vtts_jax.soil.mesh_types import ExtrudedMesh, box_mesh
+
+# the module (vtts_jax.soil exports a function of the same name)
+simulate = importlib.import_module("vtts_jax.soil.simulate")
+RHO, CP, CS = 1900.0, 500.0, 250.0
+
+
+def _quarter_box(n: float, size: float = 1.0) -> ExtrudedMesh:
+    b = box_mesh(n, n, n, size, y_min=0.0)
+    return ExtrudedMesh(b.section_nodes, b.section_quads, b.section_material, b.x_nodes,
+                        b.material_names, symmetric_y0=True, node_sets=b.node_sets)
+
+
+def _solver(mesh, spec, faces, monkeypatch, dt, dtype):
+    # only the PML's faces are restricted; the dashpots stay on x_max, y_max, z_min
+    real = simulate.pml_geometry
+    monkeypatch.setattr(simulate, "pml_geometry", lambda m, sp, f: real(m, sp, faces))
+    mat = MaterialTable.from_velocities(("soil",), [CP], [CS], [RHO], [0.0])
+    return simulate.SoilSolver(mesh, mat, absorbing=spec, dt=dt, symmetry_x0=True, dtype=dtype)
+
+
+def _spectral_radius(s) -> tuple[float, float]:
+    """(max |eig|, max |eig| over the oscillating eigenvalues) of the one-step map."""
+    flat, unravel = jax.flatten_util.ravel_pytree(s.zero_state())
+
+    def f(x):
+        return jax.flatten_util.ravel_pytree(s._step(s.arrays, unravel(x), jnp.asarray(0))[0])[0]
+
+    ev = np.linalg.eigvals(np.asarray(jax.jacfwd(f)(flat)))
+    osc = np.abs(np.angle(ev)) > 1e-6
+    return float(np.abs(ev).max()), float(np.abs(ev[osc]).max())
+
+
+# a 2 m layer of 1 m elements with R = 0.063: the same d_0 h / Cp (2.1) as the default 5 m
+# layer with R = 1e-3 (d_0 = 3 Cp ln(1/R) / (2 L))
+SPEC = AbsorbingSpec(kind="pml", thickness=2.0, pml_reflection=0.063)
+
+
+FACES = [("x_max",), ("x_max", "y_max"), ("x_max", "y_max", "z_min")]
+
+
+@pytest.mark.parametrize("faces", FACES)
+def test_one_step_map_of_the_stabilised_pml_has_no_growing_mode(faces, monkeypatch):
+    """3 m quarter box, 2 m layer: every eigenvalue of the step map within 1 + 1e-9."""
+    with jax.enable_x64(True):
+        s = _solver(_quarter_box(3.0), SPEC, faces, monkeypatch, 3e-4, jnp.float64)
+        assert s.pml is not None and s.absorbing.pml_stiffness_xi > 0
+        rho, rho_osc = _spectral_radius(s)
+        assert rho <= 1.0 + 1e-9
+        assert rho_osc < 1.0 - 1e-5  # every oscillating mode decays
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("faces", FACES)
+def test_the_bare_pml_grows_where_the_stabilised_one_does_not(faces, monkeypatch):
+    """4 m quarter box, 2 m layer: measured bare growth ~38-41 /s at ~85 Hz (docs/soil_pml.md)."""
+    with jax.enable_x64(True):
+        mesh = _quarter_box(4.0)
+        assert _spectral_radius(_solver(mesh, SPEC, faces, monkeypatch, 3e-4, jnp.float64))[0] \
+            <= 1.0 + 1e-9
+        bare = AbsorbingSpec(kind="pml", thickness=2.0, pml_reflection=0.063,
+                             pml_alpha_hz=0.0, pml_stiffness_xi=0.0)
+        s0 = _solver(mesh, bare, faces, monkeypatch, 3e-4, jnp.float64)
+        assert _spectral_radius(s0)[0] > 1.0 + 1e-3
+
+
+@pytest.mark.slow
+def test_energy_stays_bounded_over_20000_steps_with_the_default_pml(monkeypatch):
+    """Quarter box 14 x 14 x 14 m, default 5 m PML on x_max, y_max and z_min (a corner),
+    Gaussian initial displacement, 20,000 steps of 6e-4 s (12 s)."""
+    mesh = _quarter_box(14.0)
+    spec = AbsorbingSpec()
+    assert spec.kind == "pml"
+    s = _solver(mesh, spec, ("x_max", "y_max", "z_min"), monkeypatch, 6e-4, jnp.float32)
+    xyz = mesh.nodes()
+    u0 = np.zeros((mesh.n_nodes, 3))
+    u0[:, 2] = 1e-4 * np.exp(-((xyz - np.array([3.0, 3.0, -4.0])) ** 2).sum(axis=1) / 2.0)
+    st = State(jnp.asarray(mesh.flat_to_field(u0), jnp.float32) * s.mask,
+               jnp.zeros(mesh.field_shape, jnp.float32), s.zero_state().pml)
+    e0 = s.energy(st)
+    run = jax.jit(lambda sys, st: jax.lax.scan(
+        lambda c, n: (s._step(sys, c, n)[0], None), st, jnp.arange(1000))[0])
+    energies = []
+    for _ in range(20):
+        st = run(s.arrays, st)
+        energies.append(s.energy(st) / e0)
+    print("energy / initial every 1000 steps:", [f"{e:.2e}" for e in energies])
+    assert all(np.isfinite(energies))
+    assert max(energies) <= 1.0
+    # the pulse leaves through the layer and nothing grows back (an unstable layer grows 1e6x
+    # in 0.3 s)
+    assert energies[-1] <= 1e-4 and energies[-1] <= energies[9] * 10
