@@ -153,8 +153,8 @@ def test_reflection_measured_against_a_model_three_times_as_large():
     ref, e_ref = _quarter_run(60.0, damping, t_end, rec, dt)
     err, left = {}, {}
     for name, L, spec in (("5 m damping", 20.0, damping),
-                          ("5 m PML (default)", 20.0, AbsorbingSpec()),
-                          ("5 m bare PML", 20.0, AbsorbingSpec(pml_alpha_hz=0.0,
+                          ("5 m PML", 20.0, AbsorbingSpec(kind="pml")),
+                          ("5 m bare PML", 20.0, AbsorbingSpec(kind="pml", pml_alpha_hz=0.0,
                                                                pml_stiffness_xi=0.0)),
                           ("10 m damping", 25.0, AbsorbingSpec(thickness=10.0, kind="damping")),
                           ("none", 20.0, AbsorbingSpec(enabled=False))):
@@ -164,7 +164,7 @@ def test_reflection_measured_against_a_model_three_times_as_large():
                      for i in range(len(rec))]
     # a lower-frequency source (9 Hz Ricker), same boxes
     ref9, _ = _quarter_run(60.0, damping, t_end, rec, dt, f0=9.0)
-    for name, spec in (("9 Hz: 5 m PML (default)", AbsorbingSpec()),
+    for name, spec in (("9 Hz: 5 m PML", AbsorbingSpec(kind="pml")),
                        ("9 Hz: 5 m damping", damping)):
         u, _ = _quarter_run(20.0, spec, t_end, rec, dt, f0=9.0)
         err[name] = [float(np.abs(u[i] - ref9[i]).max() / np.abs(ref9[i]).max())
@@ -173,7 +173,7 @@ def test_reflection_measured_against_a_model_three_times_as_large():
     print("energy left in the standard box at t_end / energy put in:", left)
     assert max(err["10 m damping"][0], err["10 m damping"][2]) <= 0.05
     assert err["5 m damping"][0] <= 0.08  # the graded damping layer: ~7 % (not 5 %)
-    # the default (stabilised) 5 m PML: the 5 % at all three receivers, both sources
-    assert max(err["5 m PML (default)"]) <= 0.05  # measured 2.5 / 3.4 / 4.4 %
-    assert max(err["9 Hz: 5 m PML (default)"]) <= 0.05  # measured 2.2 / 4.2 / 2.0 %
+    # the stabilised 5 m PML (not the default, docs/soil_pml.md): 5 % at all three, both sources
+    assert max(err["5 m PML"]) <= 0.05  # measured 2.5 / 3.4 / 4.4 %
+    assert max(err["9 Hz: 5 m PML"]) <= 0.05  # measured 2.2 / 4.2 / 2.0 %
     assert all(a < 0.5 * b for a, b in zip(err["5 m damping"], err["none"], strict=True))

@@ -81,12 +81,13 @@ def test_the_bare_pml_grows_where_the_stabilised_one_does_not(faces, monkeypatch
 
 
 @pytest.mark.slow
-def test_energy_stays_bounded_over_20000_steps_with_the_default_pml(monkeypatch):
-    """Quarter box 14 x 14 x 14 m, default 5 m PML on x_max, y_max and z_min (a corner),
+@pytest.mark.xfail(strict=True, reason="measured: the 5 m stabilised PML grows from ~3 s "
+                   "(energy x17 per 0.6 s), docs/soil_pml.md; kind = damping stays the default")
+def test_energy_stays_bounded_over_20000_steps_with_the_5m_pml(monkeypatch):
+    """Quarter box 14 x 14 x 14 m, 5 m stabilised PML on x_max, y_max and z_min (a corner),
     Gaussian initial displacement, 20,000 steps of 6e-4 s (12 s)."""
     mesh = _quarter_box(14.0)
-    spec = AbsorbingSpec()
-    assert spec.kind == "pml"
+    spec = AbsorbingSpec(kind="pml")
     s = _solver(mesh, spec, ("x_max", "y_max", "z_min"), monkeypatch, 6e-4, jnp.float32)
     xyz = mesh.nodes()
     u0 = np.zeros((mesh.n_nodes, 3))

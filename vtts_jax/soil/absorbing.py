@@ -1,6 +1,6 @@
-"""The absorbing boundary: a stabilised CFS PML (``kind = "pml"``, default,
-:mod:`vtts_jax.soil.pml`, docs/soil_pml.md) or graded mass-proportional damping
-(``kind = "damping"``), plus Lysmer--Kuhlemeyer dashpots.
+"""The absorbing boundary: graded mass-proportional damping (``kind = "damping"``, default) or a
+stabilised CFS PML (``kind = "pml"``, :mod:`vtts_jax.soil.pml`; not the default: with a 5 m layer
+it still grows after ~3 s, docs/soil_pml.md), plus Lysmer--Kuhlemeyer dashpots.
 
 This module holds the settings, the dashpots and the graded damping; with ``kind = "pml"`` the
 graded damping is off and the PML's stretching terms come from :mod:`vtts_jax.soil.pml`.
@@ -74,7 +74,7 @@ class AbsorbingSpec:
         pml_stiffness_power: grading power of that beta over the depth (0: constant).
 
     The PML defaults (alpha 10 Hz with xi 0.25) are the weakest measured combination without a
-    growing discrete mode (docs/soil_pml.md, "Stability").
+    growing mode on the 2 m test layers; a 5 m layer still grows slowly (docs/soil_pml.md).
     """
 
     enabled: bool = True
@@ -83,7 +83,7 @@ class AbsorbingSpec:
     reflection: float = 0.5
     reference_speed: str = "cs"
     dashpots: bool = True
-    kind: str = "pml"
+    kind: str = "damping"
     pml_reflection: float = 1e-3
     pml_power: float = 2.0
     pml_alpha_hz: float = 10.0

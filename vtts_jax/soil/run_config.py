@@ -4,7 +4,7 @@ The geometry tables (``[domain]``, ``[mesh]``, ``[tunnel]``, ``[[layers]]``, ``[
 belong to :mod:`vtts_jax.soil.geometry_config`; this module owns
 
 * ``[absorbing]``: enabled, thickness [m], power, reflection, reference_speed ("cs" | "cp"),
-  dashpots, kind ("pml" | "damping"), pml_reflection, pml_power, pml_alpha_hz [Hz],
+  dashpots, kind ("damping" | "pml"), pml_reflection, pml_power, pml_alpha_hz [Hz],
   pml_stiffness_xi, pml_stiffness_power -- see
   :mod:`vtts_jax.soil.absorbing` and :mod:`vtts_jax.soil.pml`;
 * ``[time]``: duration [s], dt [s] or "auto", cfl (fraction of the stable step used by "auto"),
@@ -61,8 +61,8 @@ ABSORBING_DEFAULTS: dict[str, Any] = {
     "reflection": 0.5,  # target round-trip reflection of the damping alone (dashpots do more)
     "reference_speed": "cs",
     "dashpots": True,
-    # the stabilised PML (docs/soil_pml.md); "damping" is the graded mass-proportional layer
-    "kind": "pml",
+    # "pml" (stabilised) is not the default: a 5 m layer still grows after ~3 s (docs/soil_pml.md)
+    "kind": "damping",
     "pml_reflection": 1e-3,  # theoretical R of the continuous PML (d0 from Cp)
     "pml_power": 2.0,
     # CFS frequency, alpha = 2 pi f: with pml_stiffness_xi it removes the discrete PML's growing
