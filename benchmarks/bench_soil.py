@@ -52,7 +52,6 @@ def main(argv: list[str] | None = None) -> dict:
 
     from vtts_jax.config import load_toml
     from vtts_jax.io import write_json
-    from vtts_jax.soil.explicit import zero_state
     from vtts_jax.soil.geometry_config import parse_geometry
     from vtts_jax.soil.loads import PointLoad, Ricker
     from vtts_jax.soil.mesh import build_mesh
@@ -87,7 +86,7 @@ def main(argv: list[str] | None = None) -> dict:
 
     chunk = jax.jit(make_chunk(solver._step, solver.chunk_steps))
     sys = solver._sys0
-    state = zero_state(mesh, jnp.float32)
+    state = solver.zero_state()
     t2 = time.perf_counter()
     if args.const_system:
         plain = make_chunk(solver._step, solver.chunk_steps)

@@ -117,7 +117,8 @@ def test_checkpointed_reverse_mode_memory_grows_like_sqrt_steps():
         )
     print("steps", steps, "checkpointed temp MB", [b / 1e6 for b in ck],
           "plain temp MB", [b / 1e6 for b in plain])
-    # 16x the steps: plain storage grows ~linearly, checkpointed (chunk = sqrt(n)) ~4x at most
-    assert plain[2] / plain[0] > 8.0
+    # plain storage grows linearly in the steps (1500 more steps store ~5x what 300 more do),
+    # checkpointed (chunk = sqrt(n)) grows far less; both have a fixed part (one step's buffers)
+    assert (plain[2] - plain[0]) > 4.0 * (plain[1] - plain[0]) > 0
     assert (ck[2] - ck[0]) < 0.25 * (plain[2] - plain[0])
     assert ck[2] / ck[0] < 4.0

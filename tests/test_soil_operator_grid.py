@@ -142,3 +142,28 @@ def test_grid_layout_gradients_match_naive():
 
         for a, b in zip(loss("grid"), loss("naive"), strict=True):
             np.testing.assert_allclose(a, b, rtol=1e-10, atol=1e-10 * np.abs(b).max())
+
+
+def test_grid_layout_gradients_with_the_beta_term_match_naive():
+    """d/d(lam, mu, u, v, beta) of a functional of K u + sum_e beta_e K_e v (reverse mode goes
+    through the recomputing checkpoint and the lax.cond of the grid kernel). Gradients with
+    respect to the raw Ke differ by design: the grid kernel reads only the entries a box
+    element can have, so they agree on every Ke an element can produce, as here."""
+    with jax.enable_x64(True):
+        mesh = mixed_mesh(seed=4)
+        lam, mu = lame_q(mesh)
+        rng = np.random.default_rng(6)
+        u, v, w = (jnp.asarray(rng.normal(size=mesh.field_shape)) for _ in range(3))
+        beta = jnp.asarray(rng.uniform(1e-4, 5e-3, mesh.n_section_quads))
+
+        def grads(layout):
+            f = op.make_internal_force(mesh, jnp.float64, layout=layout)
+
+            def g(lam, mu, u, v, beta):
+                y = f(u, op.section_stiffness(mesh, lam, mu), v, beta)
+                return jnp.sum(w * y) + jnp.sum(y**2) * 1e-22
+
+            return jax.grad(g, argnums=(0, 1, 2, 3, 4))(lam, mu, u, v, beta)
+
+        for a, b in zip(grads("grid"), grads("naive"), strict=True):
+            np.testing.assert_allclose(a, b, rtol=1e-10, atol=1e-10 * np.abs(b).max())

@@ -153,15 +153,19 @@ def _element_forces(mesh: ExtrudedMesh, quad_ids: np.ndarray | None, dtype):
 def _internal_force_grid(mesh: ExtrudedMesh, grid: operator_grid.BoxGrid, dtype) -> Callable:
     """Box cells by the parity-block stencil (``operator_grid``), the other quads densely."""
     boxes = operator_grid.make_grid_force(mesh, grid, dtype)
-    if not len(grid.general):
-        return boxes
-    rest, nodes = _element_forces(mesh, grid.general, dtype)
-    nodes = jnp.asarray(nodes, jnp.int32)
+    if len(grid.general):
+        rest, nodes = _element_forces(mesh, grid.general, dtype)
+        nodes = jnp.asarray(nodes, jnp.int32)
 
-    def f(u, ke, v=None, beta_q=None):
-        return boxes(u, ke, v, beta_q).at[:, nodes, :].add(rest(u, ke, v, beta_q))
-
-    return f
+        def forward(u, ke, v=None, beta_q=None):
+            return boxes(u, ke, v, beta_q).at[:, nodes, :].add(rest(u, ke, v, beta_q))
+    else:
+        forward = boxes
+    # Reverse mode saves only the inputs and recomputes the kernel: autodiff would keep its mode
+    # arrays (about 35 states per step inside the solver's scan; measured 107 kB per step on the
+    # gradient test's model against 7 kB this way). A custom VJP (K symmetric) was tried and
+    # dropped: its residuals include Ke, which the scan then stacks once per step.
+    return jax.checkpoint(forward, policy=jax.checkpoint_policies.nothing_saveable)
 
 
 LAYOUTS = ("auto", "grid", "naive")
