@@ -154,6 +154,7 @@ def test_plane_wave_reflection_at_normal_incidence_matches_theory(comp):
         assert out["strong"] / out["rigid"] < 5e-3
 
 
+@pytest.mark.slow  # ~50 s on 2 cores; the solver's own gradient tests stay in the default suite
 def test_gradient_through_the_pml_matches_central_differences():
     """jax.grad of a receiver misfit w.r.t. E and rho through SoilSolver.records with the PML
     (d0 from Cp, so the layer's coefficients depend on E, rho too): float64, 80 steps."""

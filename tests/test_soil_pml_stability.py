@@ -52,7 +52,12 @@ def _spectral_radius(s) -> tuple[float, float]:
 SPEC = AbsorbingSpec(kind="pml", thickness=2.0, pml_reflection=0.063)
 
 
-FACES = [("x_max",), ("x_max", "y_max"), ("x_max", "y_max", "z_min")]
+# the corner case takes ~25 s (3 faces of memory in the one-step map): slow suite
+FACES = [
+    ("x_max",),
+    ("x_max", "y_max"),
+    pytest.param(("x_max", "y_max", "z_min"), marks=pytest.mark.slow, id="corner"),
+]
 
 
 @pytest.mark.parametrize("faces", FACES)
