@@ -185,14 +185,21 @@ def make_step(
         else:
             ku = internal_force(u, sys.ke, v, sys.beta_q)
         r = -ku - sys.damping * v
+        h = jnp.asarray(dt, dtype)
         if loads is not None:
             idx, vals = loads.nodal(t)
-            r = r.reshape(-1).at[idx].add(vals.astype(dtype)).reshape(r.shape)
-        h = jnp.asarray(dt, dtype)
         if pml is None:
+            # the few loaded dofs are added to v_new in place: adding them to r first would make
+            # XLA write and read the whole residual once more per step
             v_new = v + h * sys.inv_mass * r
+            if loads is not None:
+                v_new = v_new.reshape(-1)
+                v_new = v_new.at[idx].add(h * sys.inv_mass.reshape(-1)[idx] * vals.astype(dtype))
+                v_new = v_new.reshape(v.shape)
             mem_new = state.pml
         else:
+            if loads is not None:
+                r = r.reshape(-1).at[idx].add(vals.astype(dtype)).reshape(r.shape)
             pa = sys.pml
             r = r - pml.force(pa, state.pml, v) - pml.nodal_force(pa, state.pml, sys.mass)
             r = r - (sys.mass * pa["k1"])[None] * u
