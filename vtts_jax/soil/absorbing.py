@@ -241,9 +241,10 @@ def absorbing_geometry(
     )
 
 
-def node_average(geom: AbsorbingGeometry, per_quad: jnp.ndarray) -> jnp.ndarray:
-    """(n2,) mean over the adjacent quads of a per-quad quantity (nq,)."""
-    idx = geom.node_quads
+def node_average(node_quads: np.ndarray, per_quad: jnp.ndarray) -> jnp.ndarray:
+    """(n2,) mean over the adjacent quads (``node_quads`` (n2, kmax), -1 padded) of a per-quad
+    quantity (nq,)."""
+    idx = node_quads
     valid = idx >= 0
     vals = jnp.where(valid, per_quad[np.maximum(idx, 0)], 0.0)
     return vals.sum(axis=1) / valid.sum(axis=1)
@@ -270,7 +271,7 @@ def absorbing_damping(
         return out
     if spec.kind == "damping":
         c_ref = cs_q if spec.reference_speed == "cs" else cp_q
-        d_max = spec.d_max_factor() * node_average(geom, c_ref)  # (n2,) [1/s]
+        d_max = spec.d_max_factor() * node_average(geom.node_quads, c_ref)  # (n2,) [1/s]
         d = d_max[:, None] * jnp.asarray(geom.profile, dtype)
         out = out + (d * mass)[None, :, :]
     if geom.dp_node.size == 0:

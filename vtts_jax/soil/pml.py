@@ -39,6 +39,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from vtts_jax.soil import hex8
+from vtts_jax.soil.absorbing import node_average
 from vtts_jax.soil.mesh_types import ExtrudedMesh
 
 DIRS = ("x", "y", "z")
@@ -297,12 +298,6 @@ def pml_geometry(mesh: ExtrudedMesh, spec: PMLSpec, faces: tuple[str, ...]) -> P
     )
 
 
-def _node_average(node_quads: np.ndarray, per_quad: jax.Array) -> jax.Array:
-    valid = node_quads >= 0
-    vals = jnp.where(valid, per_quad[np.maximum(node_quads, 0)], 0.0)
-    return vals.sum(axis=1) / valid.sum(axis=1)
-
-
 def pml_arrays(
     mesh: ExtrudedMesh,
     spec: PMLSpec,
@@ -348,7 +343,7 @@ def pml_arrays(
     # mass side with nodal d (d_0 averaged over the adjacent quads, the profile at the node):
     # measured more accurate than the mass-weighted element values (docs/soil_pml.md)
     del rho_q
-    d0_n = _node_average(geom.node_quads, d0_q)  # (n2,)
+    d0_n = node_average(geom.node_quads, d0_q)  # (n2,)
     dx_ = d0_n[:, None] * jnp.asarray(geom.node_px, dtype)[None, :]
     dy_ = (d0_n * jnp.asarray(geom.node_py, dtype))[:, None]
     dz_ = (d0_n * jnp.asarray(geom.node_pz, dtype))[:, None]
