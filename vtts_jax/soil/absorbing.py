@@ -188,14 +188,7 @@ def absorbing_geometry(
     profile = np.maximum(s_sec[:, None], s_x[None, :]) ** p
 
     # adjacency section node -> quads (for node values of per-quad wave speeds)
-    adj: list[list[int]] = [[] for _ in range(mesh.n_section_nodes)]
-    for q, quad in enumerate(mesh.section_quads):
-        for a in quad:
-            adj[int(a)].append(q)
-    kmax = max(len(a) for a in adj)
-    node_quads = -np.ones((mesh.n_section_nodes, kmax), dtype=np.int32)
-    for j, a in enumerate(adj):
-        node_quads[j, : len(a)] = a
+    node_quads = node_quad_table(mesh.section_quads, mesh.n_section_nodes)
 
     rows_node, rows_ix, rows_quad, rows_area, rows_normal = [], [], [], [], []
     if spec.dashpots:
@@ -239,6 +232,19 @@ def absorbing_geometry(
         dp_normal=np.asarray(rows_normal, dtype=np.int32),
         faces=faces,
     )
+
+
+def node_quad_table(quads: np.ndarray, n_nodes: int) -> np.ndarray:
+    """(n_nodes, kmax) int32: the quads touching each section node, padded with -1."""
+    adj: list[list[int]] = [[] for _ in range(n_nodes)]
+    for q, quad in enumerate(np.asarray(quads)):
+        for a in quad:
+            adj[int(a)].append(q)
+    kmax = max(len(a) for a in adj)
+    table = -np.ones((n_nodes, kmax), dtype=np.int32)
+    for j, a in enumerate(adj):
+        table[j, : len(a)] = a
+    return table
 
 
 def node_average(node_quads: np.ndarray, per_quad: jnp.ndarray) -> jnp.ndarray:

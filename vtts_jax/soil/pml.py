@@ -39,7 +39,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from vtts_jax.soil import hex8
-from vtts_jax.soil.absorbing import node_average
+from vtts_jax.soil.absorbing import node_average, node_quad_table
 from vtts_jax.soil.mesh_types import ExtrudedMesh
 
 DIRS = ("x", "y", "z")
@@ -275,14 +275,7 @@ def pml_geometry(mesh: ExtrudedMesh, spec: PMLSpec, faces: tuple[str, ...]) -> P
     )
     order = max(order, int(cnt.max()) if cnt.size else 0)
 
-    adj: list[list[int]] = [[] for _ in range(mesh.n_section_nodes)]
-    for q, quad in enumerate(quads_all):
-        for a in quad:
-            adj[int(a)].append(q)
-    kmax = max(len(a) for a in adj)
-    node_quads = -np.ones((mesh.n_section_nodes, kmax), dtype=np.int32)
-    for j, a in enumerate(adj):
-        node_quads[j, : len(a)] = a
+    node_quads = node_quad_table(quads_all, mesh.n_section_nodes)
     return PMLGeometry(
         faces=tuple(faces),
         groups=tuple(groups),
