@@ -178,22 +178,18 @@ def box_blocks(ke: jax.Array, grid: BoxGrid) -> jax.Array:
     return blocks.T.reshape(4, 4, 3, 3, ny - 1, nz - 1)
 
 
-def _x_sign(c: int, c2: int) -> int:
-    """+1 if the x-reflection leaves the (c, c2) coupling even, -1 if exactly one is u_x.
-
-    A box element is also symmetric under x -> -x, which swaps its faces and flips u_x, so
-    ``B10 = s B01`` and ``B00 = s B11`` with s this sign: for s = -1 the interior-plane
-    coefficient B00 + B11 vanishes and the stencil is ``B01 (h(i+1) - h(i-1))``.
-    """
-    return -1 if (c == 0) != (c2 == 0) else 1
+def _signed_sum(terms, signs):
+    """``sum_k signs[k] * terms[k]`` for signs of +-1, by additions and subtractions."""
+    out = terms[0] if signs[0] > 0 else -terms[0]
+    for t, sg in zip(terms[1:], signs[1:], strict=True):
+        out = out + t if sg > 0 else out - t
+    return out
 
 
 def _hadamard4(a: jax.Array, axis: int) -> jax.Array:
     """``sum_k H4[ms, k] a[..., k, ...]`` along ``axis`` (length 4), by sums and differences."""
-    w0, w1, w2, w3 = (jnp.take(a, k, axis=axis) for k in range(4))
-    return jnp.stack(
-        [w0 + w1 + w2 + w3, -w0 - w1 + w2 + w3, -w0 + w1 + w2 - w3, w0 - w1 + w2 - w3], axis=axis
-    )
+    w = [jnp.take(a, k, axis=axis) for k in range(4)]
+    return jnp.stack([_signed_sum(w, H4[ms]) for ms in range(4)], axis=axis)
 
 
 def _section_modes(g: jax.Array, o_ms: np.ndarray, o_c: jax.Array, dtype) -> jax.Array:
@@ -221,6 +217,16 @@ def make_grid_force(mesh: ExtrudedMesh, grid: BoxGrid, dtype) -> Callable:
     box = jnp.asarray(grid.box, jnp.int32)
     cell_src = jnp.asarray(grid.cell_src, jnp.int32)
 
+    # the 12 (mode, component) outputs o = 3 ms + c, their parity classes, and for each trial
+    # component c2 the mode of hs it reads
+    o_ms = np.repeat(np.arange(4), 3)
+    o_c_np = np.tile(np.arange(3), 4)
+    o_c = jnp.asarray(o_c_np, jnp.int32)
+    o_p = o_ms ^ np.array(EYZ)[o_c_np]
+    trial_mode = [jnp.asarray(3 * (o_p ^ EYZ[c2]) + c2, jnp.int32) for c2 in range(3)]
+    lower = np.arange(nxn) < nxn - 1  # plane i is the lower face of slab i
+    upper = np.arange(nxn) > 0  # ... and the upper face of slab i - 1
+
     def to_grid(a):
         # row n2 of the padded field: zeros for grid nodes of no quad; one zero plane at each x
         # end, so the x-stencil below reads plain slices
@@ -232,8 +238,6 @@ def make_grid_force(mesh: ExtrudedMesh, grid: BoxGrid, dtype) -> Callable:
         # section modes hs[3 ms + c] (12, NY-1, NZ-1, nxn + 2) in one fusion: each mode is a
         # signed sum of the four corner slices of the grid field, gathered by component with
         # static indices (a stack of 12 separately computed modes costs XLA 12 passes and a copy)
-        o_ms = np.repeat(np.arange(4), 3)
-        o_c = jnp.asarray(np.tile(np.arange(3), 4), jnp.int32)
         hs = _section_modes(to_grid(u.astype(dtype)), o_ms, o_c, dtype)
         if v is not None:
             beta_b = jnp.concatenate([beta_q.astype(dtype)[box], jnp.zeros((1,), dtype)])
@@ -247,27 +251,19 @@ def make_grid_force(mesh: ExtrudedMesh, grid: BoxGrid, dtype) -> Callable:
         # output o = 3 ms + c of G takes, for each trial component c2, mode ns of hs and the block
         # of class p = ms ^ e(c): gathers along the leading axis with static indices, so the
         # whole G is one fusion whose root is not a concatenation (that one XLA does not vectorise)
-        o_cn = np.tile(np.arange(3), 4)
-        o_p = o_ms ^ np.array(EYZ)[o_cn]
-        bsel = blocks[:, o_p, o_cn]  # (4 face pairs, 12, 3 c2, NY-1, NZ-1)
-        lo = jnp.asarray(np.arange(nxn) < nxn - 1, dtype)  # plane i is the lower face of slab i
-        up = jnp.asarray(np.arange(nxn) > 0, dtype)  # ... and the upper face of slab i - 1
+        bsel = blocks[:, o_p, o_c_np]  # (4 face pairs, 12, 3 c2, NY-1, NZ-1)
+        lo = jnp.asarray(lower, dtype)
+        up = jnp.asarray(upper, dtype)
         acc = None
         for c2 in range(3):
-            hsel = hs[jnp.asarray(3 * (o_p ^ EYZ[c2]) + c2, jnp.int32)]  # (12, ..., nxn + 2)
+            hsel = hs[trial_mode[c2]]  # (12, ..., nxn + 2)
             b = bsel[:, :, c2, :, :, None]  # (4, 12, NY-1, NZ-1, 1)
             t = (b[0] * lo + b[3] * up) * hsel[..., 1:-1] + b[1] * hsel[..., 2:] + b[2] * hsel[
                 ..., :-2
             ]
             acc = t if acc is None else acc + t
         g = acc.reshape(4, 3, ny - 1, nz - 1, nxn)
-        g00, g01, g10, g11 = g[0], g[1], g[2], g[3]
-        corners = (
-            g00 - g10 - g01 + g11,
-            g00 + g10 - g01 - g11,
-            g00 + g10 + g01 + g11,
-            g00 - g10 + g01 - g11,
-        )
+        corners = [_signed_sum([g[ms] for ms in range(4)], H4[:, k]) for k in range(4)]
         pads = (((0, 1), (0, 1)), ((1, 0), (0, 1)), ((1, 0), (1, 0)), ((0, 1), (1, 0)))
         out = None
         for ck, (py, pz) in zip(corners, pads, strict=True):
