@@ -171,7 +171,8 @@ def test_gradient_through_the_pml_matches_central_differences():
         s = SoilSolver(mesh, mat(*m0), loads=PointLoad(mesh, (3.0, 0.0, 0.0), "z",
                                                         Ricker(-1e3, 60.0)),
                        receivers=np.array([[1.0, 2.0, 0.0], [5.0, -1.0, -2.0]]),
-                       absorbing=AbsorbingSpec(kind="pml", thickness=2.0), dt=2e-4,
+                       absorbing=AbsorbingSpec(kind="pml", thickness=2.0, pml_reflection=0.063),
+                       dt=2e-4,
                        dtype=jnp.float64)
         data = s.records(mat(1.1 * m0[0], m0[1]), 80).displacement
 

@@ -85,30 +85,52 @@ def test_the_bare_pml_grows_where_the_stabilised_one_does_not(faces, monkeypatch
         assert _spectral_radius(s0)[0] > 1.0 + 1e-3
 
 
-@pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="measured: the 5 m stabilised PML grows from ~3 s "
-                   "(energy x17 per 0.6 s), docs/soil_pml.md; kind = damping stays the default")
-def test_energy_stays_bounded_over_20000_steps_with_the_5m_pml(monkeypatch):
-    """Quarter box 14 x 14 x 14 m, 5 m stabilised PML on x_max, y_max and z_min (a corner),
-    Gaussian initial displacement, 20,000 steps of 6e-4 s (12 s)."""
+def _noise_run(cp, cs, dt, steps, seed=1, spec=None):
+    """Quarter box 14 x 14 x 14 m (1 m elements), 5 m PML on x_max, y_max and z_min (a corner),
+    random initial displacement in every dof (seeds every mode, grid-scale ones included);
+    energy / initial after every 1000 steps."""
+    from vtts_jax.soil.simulate import SoilSolver
+
     mesh = _quarter_box(14.0)
-    spec = AbsorbingSpec(kind="pml")
-    s = _solver(mesh, spec, ("x_max", "y_max", "z_min"), monkeypatch, 6e-4, jnp.float32)
-    xyz = mesh.nodes()
-    u0 = np.zeros((mesh.n_nodes, 3))
-    u0[:, 2] = 1e-4 * np.exp(-((xyz - np.array([3.0, 3.0, -4.0])) ** 2).sum(axis=1) / 2.0)
-    st = State(jnp.asarray(mesh.flat_to_field(u0), jnp.float32) * s.mask,
-               jnp.zeros(mesh.field_shape, jnp.float32), s.zero_state().pml)
+    mat = MaterialTable.from_velocities(("soil",), [cp], [cs], [RHO], [0.0])
+    s = SoilSolver(mesh, mat, absorbing=spec or AbsorbingSpec(kind="pml"), dt=dt,
+                   symmetry_x0=True, dtype=jnp.float32)
+    u0 = 1e-6 * np.random.default_rng(seed).standard_normal(mesh.field_shape)
+    st = State(jnp.asarray(u0, jnp.float32) * s.mask, jnp.zeros(mesh.field_shape, jnp.float32),
+               s.zero_state().pml)
     e0 = s.energy(st)
     run = jax.jit(lambda sys, st: jax.lax.scan(
         lambda c, n: (s._step(sys, c, n)[0], None), st, jnp.arange(1000))[0])
     energies = []
-    for _ in range(20):
+    for _ in range(steps // 1000):
         st = run(s.arrays, st)
         energies.append(s.energy(st) / e0)
-    print("energy / initial every 1000 steps:", [f"{e:.2e}" for e in energies])
-    assert all(np.isfinite(energies))
-    assert max(energies) <= 1.0
-    # the pulse leaves through the layer and nothing grows back (an unstable layer grows 1e6x
-    # in 0.3 s)
-    assert energies[-1] <= 1e-4 and energies[-1] <= energies[9] * 10
+        if not np.isfinite(energies[-1]) or energies[-1] > 1e3:
+            break
+    print("energy / initial every 1000 steps:", [f"{e:.1e}" for e in energies])
+    return np.array(energies)
+
+
+def _decays(e: np.ndarray, n_expected: int) -> bool:
+    # the noise leaves through the layer and nothing grows back: an unstable layer grows
+    # 1e4-fold or more over the run (docs/soil_pml.md "Long run")
+    return (len(e) == n_expected and bool(np.all(np.isfinite(e))) and e.max() <= 1.0
+            and e[-1] <= e[len(e) // 2] and e[-1] <= 0.1 * e[0])
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("dt", [6e-4, 5.5e-5])
+def test_energy_of_noise_decays_over_20000_steps_with_the_5m_pml(dt):
+    """nu = 1/3 (Cp 500, Cs 250): the default PML (R = 1e-2) at the soil's own step and at the
+    lining-governed step of the paper's mesh. Measured 1.5e-2 -> 2e-5 (6e-4 s) and
+    0.15 -> 4e-3 (5.5e-5 s, 1.6 s simulated) over 30,000 steps; R = 1e-3 grew from ~3 s."""
+    steps = 20000 if dt > 1e-4 else 16000
+    assert _decays(_noise_run(CP, CS, dt, steps), steps // 1000)
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="measured: with nu ~ 0.37 (Cp/Cs 2.2, the paper's 16-36 m "
+                   "layer) the default PML grows ~4 /s at an outer edge (alpha 20 Hz keeps it "
+                   "bounded but fails the 5 % criterion), docs/soil_pml.md; damping stays default")
+def test_energy_of_noise_decays_with_the_5m_pml_at_poisson_ratio_037():
+    assert _decays(_noise_run(724.0, 329.0, 4e-4, 10000, seed=9), 10)

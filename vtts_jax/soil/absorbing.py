@@ -1,6 +1,6 @@
 """The absorbing boundary: graded mass-proportional damping (``kind = "damping"``, default) or a
-stabilised CFS PML (``kind = "pml"``, :mod:`vtts_jax.soil.pml`; not the default: with a 5 m layer
-it still grows after ~3 s, docs/soil_pml.md), plus Lysmer--Kuhlemeyer dashpots.
+stabilised CFS PML (``kind = "pml"``, :mod:`vtts_jax.soil.pml`; not the default: it still grows
+in soil with Poisson's ratio ~0.37, docs/soil_pml.md), plus Lysmer--Kuhlemeyer dashpots.
 
 This module holds the settings, the dashpots and the graded damping; with ``kind = "pml"`` the
 graded damping is off and the PML's stretching terms come from :mod:`vtts_jax.soil.pml`.
@@ -73,8 +73,10 @@ class AbsorbingSpec:
             ratio at each element's grid frequency ``2 Cp / h``: ``beta_e = xi h / Cp`` [s].
         pml_stiffness_power: grading power of that beta over the depth (0: constant).
 
-    The PML defaults (alpha 10 Hz with xi 0.25) are the weakest measured combination without a
-    growing mode on the 2 m test layers; a 5 m layer still grows slowly (docs/soil_pml.md).
+    The PML defaults (R = 1e-2, alpha 10 Hz with xi 0.25) are stable in every measured case
+    with Poisson's ratio 1/3 (2 m layers: spectral radius; 5 m layer: noise-seeded runs of
+    30,000 steps at two steps), but a layer in soil with nu ~ 0.37 still grows
+    (docs/soil_pml.md), so the PML is not the default.
     """
 
     enabled: bool = True
@@ -84,7 +86,7 @@ class AbsorbingSpec:
     reference_speed: str = "cs"
     dashpots: bool = True
     kind: str = "damping"
-    pml_reflection: float = 1e-3
+    pml_reflection: float = 1e-2
     pml_power: float = 2.0
     pml_alpha_hz: float = 10.0
     pml_stiffness_xi: float = 0.25

@@ -32,7 +32,7 @@ Geometry is numpy at setup; the coefficients are JAX functions of the material t
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import jax
 import jax.numpy as jnp
@@ -152,6 +152,8 @@ class PMLGeometry:
     el_pz: np.ndarray  # (nq,)
     order: int  # 1, 2 or 3: how many nodal memory fields (U1, U2, U3) are needed
     n_pml_elements: int
+    # section quads touching an outer side or bottom face (the host soil); empty without one
+    host_quads: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int32))
 
 
 def _depth(coord: np.ndarray, lo: float | None, hi: float | None, L: float) -> np.ndarray:
@@ -276,6 +278,14 @@ def pml_geometry(mesh: ExtrudedMesh, spec: PMLSpec, faces: tuple[str, ...]) -> P
     order = max(order, int(cnt.max()) if cnt.size else 0)
 
     node_quads = node_quad_table(quads_all, mesh.n_section_nodes)
+    tol = 1e-9 * max(float(np.ptp(mesh.section_nodes, axis=0).max()), 1.0)
+    on_face = np.zeros(mesh.n_section_nodes, bool)
+    for lim in (ylo, yhi):
+        if lim is not None:
+            on_face |= np.abs(y - lim) < tol
+    if zlo is not None:
+        on_face |= np.abs(z - zlo) < tol
+    host_quads = np.flatnonzero(on_face[quads_all].any(axis=1)).astype(np.int32)
     return PMLGeometry(
         faces=tuple(faces),
         groups=tuple(groups),
@@ -288,7 +298,52 @@ def pml_geometry(mesh: ExtrudedMesh, spec: PMLSpec, faces: tuple[str, ...]) -> P
         el_pz=el_pz,
         order=order,
         n_pml_elements=int(sum(g.n_elements for g in groups)),
+        host_quads=host_quads,
     )
+
+
+#: Largest per-element stretching strength ``d_e h_e / Cp_e`` measured stable with the default
+#: stabilisation (noise-seeded 30,000-step runs of a 14 m quarter box with a 5 m layer on a
+#: corner, docs/soil_pml.md "Long run"): 1.12 (R = 1e-2) and 1.29 (R = 5e-3) decay, 1.41
+#: (R = 3e-3) grows. Above it :class:`SoilSolver` refuses the layer.
+STABLE_STRENGTH = 1.3
+
+
+def pml_strength(mesh: ExtrudedMesh, spec: PMLSpec, geom: PMLGeometry) -> float:
+    """Largest ``d_e h_e / Cp_e`` over the PML elements (dimensionless; d_0 is proportional to
+    Cp, so this is geometric): d_e the largest stretching at the element centre [1/s], h_e the
+    element's largest edge [m]. ``(n + 1) ln(1/R) / (2 L) * max(h_e (s_e/L)^n)``."""
+    corners = mesh.section_nodes[mesh.section_quads]
+    edge = np.linalg.norm(corners - np.roll(corners, 1, axis=1), axis=2).max(axis=1)
+    h_q = np.maximum(edge, mesh.dx)
+    worst = 0.0
+    for g in geom.groups:
+        prof = np.zeros((g.quads.size, g.slabs.size))
+        if "x" in g.active:
+            prof = np.maximum(prof, g.prof_x[None, :])
+        if "y" in g.active:
+            prof = np.maximum(prof, g.prof_y[:, None])
+        if "z" in g.active:
+            prof = np.maximum(prof, g.prof_z[:, None])
+        worst = max(worst, float((h_q[g.quads][:, None] * prof).max()))
+    return spec.d0_factor() * worst
+
+
+def min_stable_reflection(mesh: ExtrudedMesh, spec: PMLSpec, geom: PMLGeometry) -> float:
+    """The smallest ``reflection`` R whose :func:`pml_strength` is within STABLE_STRENGTH."""
+    per_log = pml_strength(mesh, spec, geom) / math.log(1.0 / spec.reflection)
+    return math.exp(-STABLE_STRENGTH / per_log) if per_log > 0 else 0.0
+
+
+def cap_beta(groups: tuple, geom: PMLGeometry, cap_q) -> tuple:
+    """The groups' stabilising beta [s] limited to ``cap_q`` (nq,) [s] per section quad."""
+    out = []
+    for g, ga in zip(geom.groups, groups, strict=True):
+        if "beta" in ga:
+            cap = jnp.asarray(cap_q, ga["beta"].dtype)[g.quads][:, None]
+            ga = {**ga, "beta": jnp.minimum(ga["beta"], cap)}
+        out.append(ga)
+    return tuple(out)
 
 
 def pml_arrays(
@@ -300,6 +355,7 @@ def pml_arrays(
     cp_q: jax.Array,
     rho_q: jax.Array,
     dtype,
+    beta_cap_q: np.ndarray | None = None,
 ) -> dict:
     """Material-dependent PML arrays (a pytree; differentiable in lam_q, mu_q, cp_q).
 
@@ -307,10 +363,19 @@ def pml_arrays(
     ``groups``: per group the quad matrices [N/m] and the stretching d of its elements [1/s];
     ``e1`` [1/s], ``k1`` [1/s^2], ``k2`` [1/s^3], ``k3`` [1/s^4], ``k4`` [1/s^5]: the nodal
     (n2, nxn) mass-side coefficients
-    (multiplied by the nodal mass in the step).
+    (multiplied by the nodal mass in the step). ``beta_cap_q`` (nq,) [s]: an upper bound of the
+    stabilising beta per section quad (the solver's, so that the structural concrete inside the
+    layer does not shorten the stable step; None: no bound).
     """
     a = spec.alpha
-    d0_q = (spec.d0_factor() * cp_q).astype(dtype)  # (nq,) [1/s]
+    # d_0 from each element's Cp, but not above the host soil's largest (the quads on the outer
+    # side and bottom faces): the stiff lining and base cross the x-end layers, and a d_0 from
+    # their own Cp (~8x the soil's) made a layer that grew 1e15-fold in 0.05 s at the base
+    # (docs/soil_pml.md "Structural concrete in the layer")
+    cp_d = cp_q
+    if geom.host_quads.size:
+        cp_d = jnp.minimum(cp_q, jnp.max(cp_q[jnp.asarray(geom.host_quads)]))
+    d0_q = (spec.d0_factor() * cp_d).astype(dtype)  # (nq,) [1/s]
     groups = []
     for g in geom.groups:
         lam = lam_q[g.quads].astype(dtype)[:, None, None]
@@ -333,6 +398,9 @@ def pml_arrays(
             bq = spec.stiffness_xi * jnp.asarray(g.h, dtype) / cp_q[g.quads].astype(dtype)
             ga["beta"] = bq[:, None] * jnp.asarray(g.beta_prof, dtype)  # (nq_g, ns_g) [s]
         groups.append(ga)
+    groups = tuple(groups)
+    if beta_cap_q is not None:
+        groups = cap_beta(groups, geom, beta_cap_q)
     # mass side with nodal d (d_0 averaged over the adjacent quads, the profile at the node):
     # measured more accurate than the mass-weighted element values (docs/soil_pml.md)
     del rho_q
@@ -345,7 +413,7 @@ def pml_arrays(
     e2 = jnp.broadcast_to(dx_ * dy_ + dx_ * dz_ + dy_ * dz_, shape)
     e3 = jnp.broadcast_to(dx_ * dy_ * dz_, shape)
     return {
-        "groups": tuple(groups),
+        "groups": groups,
         "e1": e1,
         "k1": e2 - a * e1,
         "k2": a * a * e1 - 2 * a * e2 + e3,

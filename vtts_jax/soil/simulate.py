@@ -50,7 +50,15 @@ from vtts_jax.soil.loads import Load, LoadSet
 from vtts_jax.soil.materials import MaterialTable, rayleigh_coefficients
 from vtts_jax.soil.mesh_types import ExtrudedMesh
 from vtts_jax.soil.operator import lumped_mass, make_internal_force, section_stiffness
-from vtts_jax.soil.pml import PML, pml_arrays, pml_geometry
+from vtts_jax.soil.pml import (
+    PML,
+    STABLE_STRENGTH,
+    cap_beta,
+    min_stable_reflection,
+    pml_arrays,
+    pml_geometry,
+    pml_strength,
+)
 from vtts_jax.soil.receivers import PointWeights, ReceiverRecord, locate_points
 
 #: Default Rayleigh frequencies [Hz] (see docs/soil_solver.md for the choice).
@@ -180,6 +188,19 @@ class SoilSolver:
             self.pml = PML(
                 mesh, pspec, pml_geometry(mesh, pspec, absorbing_faces(mesh, symmetry_x0))
             )
+            strength = pml_strength(mesh, pspec, self.pml.geom)
+            if strength > STABLE_STRENGTH:
+                r_min = min_stable_reflection(mesh, pspec, self.pml.geom)
+                raise ConfigError(
+                    f"config key 'absorbing.pml_reflection' = {pspec.reflection:g} is too strong "
+                    f"for this mesh: with absorbing.thickness = {pspec.thickness:g} m and "
+                    f"absorbing.pml_power = {pspec.power:g} its largest element gets "
+                    f"d h / Cp = {strength:.3g}, above {STABLE_STRENGTH:g}, the largest measured "
+                    "stable (docs/soil_pml.md): allowed pml_reflection in "
+                    f"[{r_min:.3g}, 1), or a thicker layer or smaller elements in it"
+                )
+        # per section quad, an upper bound [s] of the PML's stabilising beta (set below)
+        self.pml_beta_cap: np.ndarray | None = None
         self.mask = constraint_mask(
             mesh, symmetry_x0=symmetry_x0, fixed_bottom=fixed_bottom, dtype=self.dtype
         )
@@ -241,6 +262,15 @@ class SoilSolver:
         else:
             sys0 = eqx.tree_at(lambda s: s.beta_q, raw, keep_q * raw.beta_q)
 
+        if self.pml is not None and self.pml.spec.stiffness_xi > 0:
+            self.pml_beta_cap = self._pml_beta_cap(
+                mesh, ke, mass, np.asarray(sys0.damping), beta_q, rho_q, omega_q
+            )
+            sys0 = eqx.tree_at(
+                lambda s: s.pml["groups"], sys0,
+                cap_beta(sys0.pml["groups"], self.pml.geom, self.pml_beta_cap),
+            )
+
         # stable step from concrete values (float64 numpy)
         # the PML's stabilising beta K acts on the lagged velocity like the Rayleigh term, so it
         # enters the same bound; per quad its largest value over the slabs (conservative)
@@ -275,6 +305,27 @@ class SoilSolver:
         )
         self._compiled: dict[Any, Any] = {}
 
+    def _pml_beta_cap(self, mesh, ke, mass, damping, beta_q, rho_q, omega_q) -> np.ndarray:
+        """(nq,) upper bound [s] of the PML's stabilising beta per section quad.
+
+        The structural concrete (lining, base) crosses the x-end layers, and its elements are
+        the stiffest of the mesh: there the full beta would shorten the stable step (by 26 % on
+        configs/paper/h13.toml). The PML's growing mode is a grid-scale mode of the soil
+        (docs/soil_pml.md), so in elements whose highest frequency is more than twice the
+        median of the PML's elements the beta is limited to what keeps their own stable step
+        (``dt <= 2 / (omega sqrt(1 + 2 beta / dt))``) at the step without the PML's beta;
+        elsewhere it is not limited (a homogeneous model keeps its full beta and pays for it
+        in dt).
+        """
+        dt_ref, _ = damped_stable_time_step(mesh, ke, mass, damping, beta_q, rho_q=rho_q)
+        in_pml = np.zeros(mesh.n_section_quads, bool)
+        for g in self.pml.geom.groups:
+            in_pml[g.quads] = True
+        stiff = omega_q > 2.0 * np.median(omega_q[in_pml])
+        r = 0.5 * omega_q * dt_ref
+        allowed = np.where(r < 1.0, (1.0 - r**2) / (r * omega_q) - beta_q, 0.0)
+        return np.where(stiff, np.maximum(allowed, 0.0), np.inf)
+
     # -- material-dependent arrays ---------------------------------------------------------
     def _system_jit(self) -> Callable:
         key = (
@@ -285,7 +336,9 @@ class SoilSolver:
         if hit is None or hit[0] is not self.mesh:
             if len(_SYSTEM_CACHE) >= _SYSTEM_CACHE_SIZE:
                 _SYSTEM_CACHE.pop(next(iter(_SYSTEM_CACHE)))
-            hit = (self.mesh, jax.jit(lambda m: self.system(m, per_element_beta=True, keep=1.0)))
+            hit = (self.mesh, jax.jit(
+                lambda m: self.system(m, per_element_beta=True, keep=1.0, uncapped=True)
+            ))
             _SYSTEM_CACHE[key] = hit
         return hit[1]
 
@@ -301,11 +354,13 @@ class SoilSolver:
         return jnp.asarray(alpha)[q], beta_q * jnp.asarray(keep, beta_q.dtype)
 
     def system(
-        self, materials: MaterialTable, per_element_beta: bool | None = None, keep=None
+        self, materials: MaterialTable, per_element_beta: bool | None = None, keep=None,
+        uncapped: bool = False,
     ) -> SystemArrays:
         """Stiffness, mass and damping arrays for ``materials`` (pure, differentiable).
 
-        ``keep`` (nq,) 0/1 overrides which section quads get beta K (default: the setup's).
+        ``keep`` (nq,) 0/1 overrides which section quads get beta K (default: the setup's);
+        ``uncapped``: the PML's stabilising beta without the setup's bound (the setup's pass).
         """
         dt_ = self.dtype
         q = self._quad_material()
@@ -340,7 +395,7 @@ class SoilSolver:
         if self.pml is not None:
             pml = pml_arrays(
                 self.mesh, self.pml.spec, self.pml.geom, lam_q, mu_q, jnp.asarray(cp, dt_)[q],
-                rho_q, dt_,
+                rho_q, dt_, None if uncapped else self.pml_beta_cap,
             )
         return SystemArrays(
             ke, beta_per_quad, beta, inv_mass, damping * self.mask, mass, self.mask, pml
