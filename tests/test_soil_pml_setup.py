@@ -41,10 +41,10 @@ def _materials():
 
 def test_strength_is_the_closed_form_for_a_box_of_cubes():
     mesh = box_mesh(12.0, 12.0, 12.0, 1.0)
-    spec = AbsorbingSpec(kind="pml").pml_spec()  # R = 1e-2, n = 2, L = 5 m
+    spec = AbsorbingSpec(kind="pml").pml_spec()  # n = 2, L = 5 m
     geom = pml_geometry(mesh, spec, absorbing_faces(mesh, False))
     # outermost element centre at s/L = 0.9: (n + 1) ln(1/R) / (2 L) * h * 0.9^2
-    want = 3.0 * np.log(100.0) / 10.0 * 1.0 * 0.81
+    want = 3.0 * np.log(1.0 / spec.reflection) / 10.0 * 1.0 * 0.81
     assert pml_strength(mesh, spec, geom) == pytest.approx(want, rel=1e-12)
     assert want < STABLE_STRENGTH
     # the smallest allowed R puts the strength exactly on the bound
@@ -60,13 +60,13 @@ def test_a_too_strong_pml_is_refused_before_compiling():
     mesh = box_mesh(12.0, 12.0, 12.0, 1.0)
     mat = MaterialTable.from_velocities(("soil",), [SOIL[0]], [SOIL[1]], [SOIL[2]], [0.0])
     with pytest.raises(ConfigError) as err:
-        SoilSolver(mesh, mat, absorbing=AbsorbingSpec(kind="pml", pml_reflection=1e-3), dt=6e-4)
+        SoilSolver(mesh, mat, absorbing=AbsorbingSpec(kind="pml", pml_reflection=1e-3), dt=5e-4)
     msg = str(err.value)
     assert "absorbing.pml_reflection" in msg and "0.001" in msg and "allowed" in msg
     # the quoted bound is accepted
     r_min = float(msg.split("allowed pml_reflection in [")[1].split(",")[0])
     SoilSolver(mesh, mat, absorbing=AbsorbingSpec(kind="pml", pml_reflection=r_min * 1.01),
-               dt=6e-4)
+               dt=5e-4)
 
 
 def test_d0_in_a_stiff_inclusion_is_the_host_soils():

@@ -1,6 +1,8 @@
 """Stability of the discrete PML with its stabilisation (CFS alpha + beta K in the layer,
 docs/soil_pml.md "Stability"): spectral radius of the one-step map on tiny boxes with the PML on
-one face, two faces (an edge) and three faces (a corner); slow: bounded energy over 20,000 steps.
+one face, two faces (an edge) and three faces (a corner); slow: noise-seeded long runs (a box with
+nu = 1/3 and 0.37 at two steps, a reduced tunnel model with the paper's layers) whose energy must
+decay, and a control that grows.
 """
 
 import importlib
@@ -47,9 +49,9 @@ def _spectral_radius(s) -> tuple[float, float]:
     return float(np.abs(ev).max()), float(np.abs(ev[osc]).max())
 
 
-# a 2 m layer of 1 m elements with R = 0.063: the same d_0 h / Cp (2.1) as the default 5 m
-# layer with R = 1e-3 (d_0 = 3 Cp ln(1/R) / (2 L))
-SPEC = AbsorbingSpec(kind="pml", thickness=2.0, pml_reflection=0.063)
+# a 2 m layer of 1 m elements with R = 0.246: the same d_0 h / Cp (1.05) as the default 5 m
+# layer with R = 3e-2 (d_0 = 3 Cp ln(1/R) / (2 L), R_2 = R_5^(2/5))
+SPEC = AbsorbingSpec(kind="pml", thickness=2.0, pml_reflection=0.246)
 
 
 # the corner case takes ~25 s (3 faces of memory in the one-step map): slow suite
@@ -118,19 +120,63 @@ def _decays(e: np.ndarray, n_expected: int) -> bool:
             and e[-1] <= e[len(e) // 2] and e[-1] <= 0.1 * e[0])
 
 
+# (Cp, Cs, dt): nu = 1/3 at the soil's own step, nu = 0.37 (Cp/Cs 2.2, the paper's 8-12 m and
+# 16-36 m layers) at its own step and at the lining-governed step of the paper's mesh
+NOISE_CASES = [(CP, CS, 6e-4), (724.0, 329.0, 4e-4), (724.0, 329.0, 5.5e-5)]
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("dt", [6e-4, 5.5e-5])
-def test_energy_of_noise_decays_over_20000_steps_with_the_5m_pml(dt):
-    """nu = 1/3 (Cp 500, Cs 250): the default PML (R = 1e-2) at the soil's own step and at the
-    lining-governed step of the paper's mesh. Measured 1.5e-2 -> 2e-5 (6e-4 s) and
-    0.15 -> 4e-3 (5.5e-5 s, 1.6 s simulated) over 30,000 steps; R = 1e-3 grew from ~3 s."""
+@pytest.mark.parametrize(("cp", "cs", "dt"), NOISE_CASES)
+def test_energy_of_noise_decays_over_the_run_with_the_5m_pml(cp, cs, dt):
+    """The default PML, 16,000-20,000 steps. Measured (30,000 / 20,000-step runs, other seeds):
+    nu 1/3, 6e-4 s: 1.9e-2 -> 9.8e-5; nu 0.37, 4e-4 s: 1.9e-2 -> 9.7e-5; 5.5e-5 s: 0.16 ->
+    4.6e-3 (docs/soil_pml.md, Session 3)."""
     steps = 20000 if dt > 1e-4 else 16000
-    assert _decays(_noise_run(CP, CS, dt, steps), steps // 1000)
+    assert _decays(_noise_run(cp, cs, dt, steps), steps // 1000)
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="measured: with nu ~ 0.37 (Cp/Cs 2.2, the paper's 16-36 m "
-                   "layer) the default PML grows ~4 /s at an outer edge (alpha 20 Hz keeps it "
-                   "bounded but fails the 5 % criterion), docs/soil_pml.md; damping stays default")
-def test_energy_of_noise_decays_with_the_5m_pml_at_poisson_ratio_037():
-    assert _decays(_noise_run(724.0, 329.0, 4e-4, 10000, seed=9), 10)
+def test_the_earlier_stabilisation_grows_at_poisson_ratio_037():
+    """Control: the same run with constant beta (xi_h 0.25) and R = 1e-2 grows ~4 /s at an outer
+    edge (what the default's graded beta and weaker R fixed)."""
+    old = AbsorbingSpec(kind="pml", pml_reflection=1e-2, pml_stiffness_xi=0.25,
+                        pml_stiffness_power=0.0)
+    assert not _decays(_noise_run(724.0, 329.0, 4e-4, 10000, seed=9, spec=old), 10)
+
+
+@pytest.mark.slow
+def test_noise_decays_in_a_reduced_tunnel_model_with_the_pml():
+    """The paper's layers (nu 0.30-0.37) to 26 m, the tunnel at H = 13 m with its lining and base
+    crossing both x-end layers, 14 m long, 28 m wide half model, 1 m elements, the PML on every
+    absorbing face, its own (lining-governed) step, 20,000 steps (~1.1 s). With d_0 from the
+    concrete's own Cp this grew 1e15-fold in 0.05 s; measured now 6.1e-4 -> 3.6e-5 per 2000
+    steps (docs/soil_pml.md, Session 3)."""
+    import warnings
+
+    from vtts_jax.soil.geometry_config import parse_geometry
+    from vtts_jax.soil.mesh import build_mesh
+
+    layers = [(0.0, 8.0, "soil_0_8m"), (8.0, 12.0, "soil_8_12m"), (12.0, 16.0, "soil_12_16m"),
+              (16.0, 26.0, "soil_16_36m")]
+    cfg = {"domain": {"kind": "tunnel", "length_x": 14.0, "width_y": 28.0, "depth": 26.0,
+                      "half_model": True},
+           "mesh": {"element_size": 1.0, "fmax_hz": 25.0, "lining_elements": 1},
+           "tunnel": {"centre_depth": 13.0},
+           "layers": [{"top": a, "bottom": b, "material": m} for a, b, m in layers]}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the reduced mesh breaks the 40 Hz size rule: warned
+        mesh, mat, _ = build_mesh(parse_geometry(cfg))
+    s = simulate.SoilSolver(mesh, mat, absorbing=AbsorbingSpec(kind="pml"), dtype=jnp.float32)
+    assert np.isfinite(s.pml_beta_cap).sum() > 0  # the concrete's beta is bounded
+    u0 = 1e-6 * np.random.default_rng(1).standard_normal(mesh.field_shape)
+    st = State(jnp.asarray(u0, jnp.float32) * s.mask, jnp.zeros(mesh.field_shape, jnp.float32),
+               s.zero_state().pml)
+    e0 = s.energy(st)
+    run = jax.jit(lambda sys, st: jax.lax.scan(
+        lambda c, n: (s._step(sys, c, n)[0], None), st, jnp.arange(2000))[0])
+    energies = []
+    for _ in range(10):
+        st = run(s.arrays, st)
+        energies.append(s.energy(st) / e0)
+    print("energy / initial every 2000 steps:", [f"{e:.1e}" for e in energies])
+    assert _decays(np.array(energies), 10)

@@ -73,10 +73,10 @@ class AbsorbingSpec:
             ratio at each element's grid frequency ``2 Cp / h``: ``beta_e = xi h / Cp`` [s].
         pml_stiffness_power: grading power of that beta over the depth (0: constant).
 
-    The PML defaults (R = 1e-2, alpha 10 Hz with xi 0.25) are stable in every measured case
-    with Poisson's ratio 1/3 (2 m layers: spectral radius; 5 m layer: noise-seeded runs of
-    30,000 steps at two steps), but a layer in soil with nu ~ 0.37 still grows
-    (docs/soil_pml.md), so the PML is not the default.
+    The PML defaults (R = 3e-2, alpha 10 Hz, xi 0.35 with beta graded linearly) are stable in
+    every measured case (nu = 1/3 and 0.37; 2 m layers: spectral radius; 5 m layer and a
+    reduced tunnel model with the paper's layers: noise-seeded 20,000-step runs at the soil's
+    own step and at the lining-governed one) and meet the 5 % criterion (docs/soil_pml.md).
     """
 
     enabled: bool = True
@@ -86,11 +86,11 @@ class AbsorbingSpec:
     reference_speed: str = "cs"
     dashpots: bool = True
     kind: str = "damping"
-    pml_reflection: float = 1e-2
+    pml_reflection: float = 3e-2
     pml_power: float = 2.0
     pml_alpha_hz: float = 10.0
-    pml_stiffness_xi: float = 0.25
-    pml_stiffness_power: float = 0.0
+    pml_stiffness_xi: float = 0.35
+    pml_stiffness_power: float = 1.0
 
     def pml_spec(self):
         """The :class:`vtts_jax.soil.pml.PMLSpec` of these settings."""

@@ -63,14 +63,14 @@ ABSORBING_DEFAULTS: dict[str, Any] = {
     "dashpots": True,
     # "pml" (stabilised) is not the default: it grows in soil with nu ~ 0.37 (docs/soil_pml.md)
     "kind": "damping",
-    # theoretical R of the continuous PML (d0 from Cp); 1e-3 grew in a 5 m layer of 1 m elements
-    "pml_reflection": 1e-2,
+    # theoretical R of the continuous PML (d0 from Cp); stronger layers grew with nu ~ 0.37
+    "pml_reflection": 3e-2,
     "pml_power": 2.0,
     # CFS frequency, alpha = 2 pi f: with pml_stiffness_xi it removes the discrete PML's growing
     # modes (alpha: the low-frequency one at edges, beta K: the grid-scale one)
     "pml_alpha_hz": 10.0,
-    "pml_stiffness_xi": 0.25,  # beta K in the layer: damping ratio at omega_h = 2 Cp / h
-    "pml_stiffness_power": 0.0,  # grading of beta over the depth (0: constant, the robust one)
+    "pml_stiffness_xi": 0.35,  # beta K in the layer: damping ratio at omega_h = 2 Cp / h
+    "pml_stiffness_power": 1.0,  # beta graded linearly through the layer (its jump reflects)
 }
 TIME_DEFAULTS: dict[str, Any] = {
     "duration": 0.5,  # [s]
