@@ -174,6 +174,6 @@ def test_reflection_measured_against_a_model_three_times_as_large():
     assert max(err["10 m damping"][0], err["10 m damping"][2]) <= 0.05
     assert err["5 m damping"][0] <= 0.08  # the graded damping layer: ~7 % (not 5 %)
     # the stabilised 5 m PML (not the default, docs/soil_pml.md): 5 % at all three, both sources
-    assert max(err["5 m PML"]) <= 0.05  # measured 2.7 / 3.5 / 4.9 % (R = 1e-2)
-    assert max(err["9 Hz: 5 m PML"]) <= 0.05  # measured 2.6 / 4.1 / 2.7 %
+    assert max(err["5 m PML"]) <= 0.05  # measured 0.7 / 1.0 / 1.6 % (bare: 0.5 / 0.5 / 0.5)
+    assert max(err["9 Hz: 5 m PML"]) <= 0.05  # measured 2.9 / 3.3 / 2.7 %
     assert all(a < 0.5 * b for a, b in zip(err["5 m damping"], err["none"], strict=True))

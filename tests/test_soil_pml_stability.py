@@ -87,30 +87,35 @@ def test_the_bare_pml_grows_where_the_stabilised_one_does_not(faces, monkeypatch
         assert _spectral_radius(s0)[0] > 1.0 + 1e-3
 
 
-def _noise_run(cp, cs, dt, steps, seed=1, spec=None):
-    """Quarter box 14 x 14 x 14 m (1 m elements), 5 m PML on x_max, y_max and z_min (a corner),
-    random initial displacement in every dof (seeds every mode, grid-scale ones included);
-    energy / initial after every 1000 steps."""
-    from vtts_jax.soil.simulate import SoilSolver
-
-    mesh = _quarter_box(14.0)
-    mat = MaterialTable.from_velocities(("soil",), [cp], [cs], [RHO], [0.0])
-    s = SoilSolver(mesh, mat, absorbing=spec or AbsorbingSpec(kind="pml"), dt=dt,
-                   symmetry_x0=True, dtype=jnp.float32)
+def _noise_energies(s, steps: int, chunk: int, seed: int) -> np.ndarray:
+    """Energy / initial of solver ``s`` after every ``chunk`` steps from a random initial
+    displacement of 1e-6 m in every dof (it seeds every mode, the grid-scale ones included);
+    stops early once the energy is 1e3x the initial."""
+    mesh = s.mesh
     u0 = 1e-6 * np.random.default_rng(seed).standard_normal(mesh.field_shape)
     st = State(jnp.asarray(u0, jnp.float32) * s.mask, jnp.zeros(mesh.field_shape, jnp.float32),
                s.zero_state().pml)
     e0 = s.energy(st)
     run = jax.jit(lambda sys, st: jax.lax.scan(
-        lambda c, n: (s._step(sys, c, n)[0], None), st, jnp.arange(1000))[0])
+        lambda c, n: (s._step(sys, c, n)[0], None), st, jnp.arange(chunk))[0])
     energies = []
-    for _ in range(steps // 1000):
+    for _ in range(steps // chunk):
         st = run(s.arrays, st)
         energies.append(s.energy(st) / e0)
         if not np.isfinite(energies[-1]) or energies[-1] > 1e3:
             break
-    print("energy / initial every 1000 steps:", [f"{e:.1e}" for e in energies])
+    print(f"energy / initial every {chunk} steps:", [f"{e:.1e}" for e in energies])
     return np.array(energies)
+
+
+def _noise_run(cp, cs, dt, steps, seed=1, spec=None):
+    """Quarter box 14 x 14 x 14 m (1 m elements), 5 m PML on x_max, y_max and z_min (a corner),
+    noise-seeded (:func:`_noise_energies`), energy every 1000 steps."""
+    mesh = _quarter_box(14.0)
+    mat = MaterialTable.from_velocities(("soil",), [cp], [cs], [RHO], [0.0])
+    s = simulate.SoilSolver(mesh, mat, absorbing=spec or AbsorbingSpec(kind="pml"), dt=dt,
+                            symmetry_x0=True, dtype=jnp.float32)
+    return _noise_energies(s, steps, 1000, seed)
 
 
 def _decays(e: np.ndarray, n_expected: int) -> bool:
@@ -168,15 +173,4 @@ def test_noise_decays_in_a_reduced_tunnel_model_with_the_pml():
         mesh, mat, _ = build_mesh(parse_geometry(cfg))
     s = simulate.SoilSolver(mesh, mat, absorbing=AbsorbingSpec(kind="pml"), dtype=jnp.float32)
     assert np.isfinite(s.pml_beta_cap).sum() > 0  # the concrete's beta is bounded
-    u0 = 1e-6 * np.random.default_rng(1).standard_normal(mesh.field_shape)
-    st = State(jnp.asarray(u0, jnp.float32) * s.mask, jnp.zeros(mesh.field_shape, jnp.float32),
-               s.zero_state().pml)
-    e0 = s.energy(st)
-    run = jax.jit(lambda sys, st: jax.lax.scan(
-        lambda c, n: (s._step(sys, c, n)[0], None), st, jnp.arange(2000))[0])
-    energies = []
-    for _ in range(10):
-        st = run(s.arrays, st)
-        energies.append(s.energy(st) / e0)
-    print("energy / initial every 2000 steps:", [f"{e:.1e}" for e in energies])
-    assert _decays(np.array(energies), 10)
+    assert _decays(_noise_energies(s, 20000, 2000, seed=1), 10)

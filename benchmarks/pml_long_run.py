@@ -1,0 +1,89 @@
+"""Long-run stability of the opt-in PML on a full model: noise-seeded energy history.
+
+A random initial displacement (1e-6 m in every free dof) seeds every mode, the grid-scale ones
+included; the energy (1/2 v^T M v + 1/2 u^T K u) relative to the initial one is printed after
+every chunk. A growing layer shows as a rising tail (docs/soil_pml.md, "Session 3"). The config's
+``[absorbing]`` table is used with ``kind = "pml"`` forced; other keys (pml_*) are honoured.
+
+    python benchmarks/pml_long_run.py                       # configs/paper/h13.toml, 12,000 steps
+    python benchmarks/pml_long_run.py --steps 4000 --config configs/paper/convergence.toml
+
+About 70 s per 1000 steps of configs/paper/h13.toml here (2 cores). Writes
+benchmarks/results/pml_long_run.json after every chunk (atomic), so an interrupted run keeps
+what it had measured.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+import warnings
+from pathlib import Path
+
+
+def main(argv: list[str] | None = None) -> dict:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--config", default="configs/paper/h13.toml")
+    ap.add_argument("--steps", type=int, default=12000)
+    ap.add_argument("--chunk", type=int, default=1000, help="steps between energy samples")
+    ap.add_argument("--seed", type=int, default=5)
+    ap.add_argument("--out", default="benchmarks/results/pml_long_run.json")
+    args = ap.parse_args(argv)
+
+    import jax
+    import jax.numpy as jnp
+    import numpy as np
+
+    from vtts_jax.config import load_toml
+    from vtts_jax.io import write_json
+    from vtts_jax.soil.explicit import State
+    from vtts_jax.soil.geometry_config import parse_geometry
+    from vtts_jax.soil.mesh import build_mesh
+    from vtts_jax.soil.run_config import absorbing_spec, parse_run
+    from vtts_jax.soil.simulate import SoilSolver
+
+    cfg = load_toml(args.config)
+    cfg["absorbing"] = {**cfg.get("absorbing", {}), "kind": "pml"}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # element-size rule warnings are the mesher's business
+        mesh, materials, _ = build_mesh(parse_geometry(cfg, base_dir=Path(args.config).parent))
+    spec = absorbing_spec(parse_run({"absorbing": cfg["absorbing"]}))
+    solver = SoilSolver(mesh, materials, absorbing=spec, dtype=jnp.float32)
+    u0 = 1e-6 * np.random.default_rng(args.seed).standard_normal(mesh.field_shape)
+    state = State(jnp.asarray(u0, jnp.float32) * solver.mask,
+                  jnp.zeros(mesh.field_shape, jnp.float32), solver.zero_state().pml)
+    e0 = solver.energy(state)
+    step = solver._step
+    run = jax.jit(lambda sys, st: jax.lax.scan(
+        lambda c, n: (step(sys, c, n)[0], None), st, jnp.arange(args.chunk))[0])
+    out = {
+        "config": args.config, "absorbing": spec.__dict__, "dt_s": solver.dt,
+        "dt_stable_s": solver.dt_stable, "elements": mesh.n_section_quads * (mesh.n_x_nodes - 1),
+        "pml_elements": solver.pml.geom.n_pml_elements, "seed": args.seed, "steps": [],
+        "time_s": [], "energy_over_initial": [],
+    }
+    print(f"{args.config}: dt {solver.dt:.4g} s, {out['elements']} elements "
+          f"({out['pml_elements']} in the PML)", flush=True)
+    t0 = time.perf_counter()
+    for i in range(args.steps // args.chunk):
+        state = run(solver.arrays, state)
+        e = float(solver.energy(state) / e0)
+        n = (i + 1) * args.chunk
+        out["steps"].append(n)
+        out["time_s"].append(n * solver.dt)
+        out["energy_over_initial"].append(e)
+        out["wall_s"] = time.perf_counter() - t0
+        write_json(args.out, out)
+        print(f"{n} steps ({n * solver.dt:.3f} s): E/E0 = {e:.3e}  [{out['wall_s']:.0f} s]",
+              flush=True)
+        if not np.isfinite(e) or e > 1e3:
+            break
+    e = np.asarray(out["energy_over_initial"])
+    out["decays"] = bool(len(e) and np.all(np.isfinite(e)) and e[-1] <= e[len(e) // 2])
+    write_json(args.out, out)
+    print("decays:", out["decays"], "->", args.out)
+    return out
+
+
+if __name__ == "__main__":
+    main()
