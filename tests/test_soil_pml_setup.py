@@ -90,7 +90,8 @@ def test_d0_in_a_stiff_inclusion_is_the_host_soils():
             want = spec.d0_factor() * SOIL[0] * g.prof_x
             np.testing.assert_allclose(d[k], want, rtol=1e-6)
             seen += 1
-    assert seen == 8  # 4 quads at both x ends
+    assert seen == 4  # the 4 quads, both x ends in one group
+    assert all(g.slabs.size == 10 for g in geom.groups if g.active == ("x",))
 
 
 def test_beta_of_the_stiff_inclusion_is_bounded_so_the_step_is_not_shortened():

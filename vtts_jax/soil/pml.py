@@ -117,7 +117,7 @@ class PMLGroup:
 
     active: tuple[str, ...]
     quads: np.ndarray  # (nq_g,) int32
-    slabs: np.ndarray  # (ns_g,) int32 x-slab indices (contiguous runs)
+    slabs: np.ndarray  # (ns_g,) int32 x-slab indices (both x ends in one group)
     prof_x: np.ndarray  # (ns_g,) (s/L)^n at slab centres
     prof_y: np.ndarray  # (nq_g,) at quad centroids
     prof_z: np.ndarray  # (nq_g,)
@@ -126,9 +126,6 @@ class PMLGroup:
     shape_id: np.ndarray  # (nq_g,) shape index per quad
     nodes: np.ndarray  # (nn_g,) section nodes touched (sorted)
     local: np.ndarray  # (nq_g, 4) local index into nodes
-    planes: np.ndarray  # (np_g,) x-planes touched
-    lo: np.ndarray  # (ns_g,) index into planes of each slab's lower plane
-    hi: np.ndarray  # (ns_g,) ... upper plane
     beta_prof: np.ndarray  # (nq_g, ns_g) (s/L)^q, s the largest depth of the element centre
     h: np.ndarray  # (nq_g,) smallest edge of each element (quad edges and dx) [m]
 
@@ -163,14 +160,6 @@ def _depth(coord: np.ndarray, lo: float | None, hi: float | None, L: float) -> n
     if hi is not None:
         s = np.maximum(s, np.clip((coord - (hi - L)) / L, 0.0, 1.0))
     return s
-
-
-def _runs(idx: np.ndarray) -> list[np.ndarray]:
-    """Split sorted indices into contiguous runs."""
-    if idx.size == 0:
-        return []
-    cut = np.flatnonzero(np.diff(idx) != 1) + 1
-    return np.split(idx, cut)
 
 
 def pml_geometry(mesh: ExtrudedMesh, spec: PMLSpec, faces: tuple[str, ...]) -> PMLGeometry:
@@ -247,28 +236,26 @@ def pml_geometry(mesh: ExtrudedMesh, spec: PMLSpec, faces: tuple[str, ...]) -> P
                     pl, pm = sp["lam"][:, a, a], sp["mu"][:, a, a]
                 parts[name] = (pl, pm)
             nodes, inv = np.unique(quads_all[qsel], return_inverse=True)
-            # one group per contiguous run of slabs (x_min end, x_max end, or the middle)
-            for run in _runs(slabs_all):
-                planes = np.arange(run[0], run[-1] + 2)
-                groups.append(PMLGroup(
-                    active=act,
-                    quads=qsel.astype(np.int32),
-                    slabs=run.astype(np.int32),
-                    prof_x=el_px[run] if in_x else np.zeros(run.size),
-                    prof_y=el_py[qsel],
-                    prof_z=el_pz[qsel],
-                    blocks=blocks,
-                    parts=parts,
-                    shape_id=remap[shape_id_all[qsel]].astype(np.int32),
-                    nodes=nodes.astype(np.int32),
-                    local=inv.reshape(-1, 4).astype(np.int32),
-                    planes=planes.astype(np.int32),
-                    lo=(run - run[0]).astype(np.int32),
-                    hi=(run - run[0] + 1).astype(np.int32),
-                    beta_prof=np.maximum(sq_el[qsel][:, None], sx_el[run][None, :])
-                    ** spec.stiffness_power,
-                    h=h_q[qsel],
-                ))
+            # one group for both x ends (their quads and matrices are the same): each matrix is
+            # read once per step for 10 slabs instead of twice for 5, which halved the x-end
+            # groups' cost on the paper model (the per-quad products are bandwidth-bound)
+            run = slabs_all
+            groups.append(PMLGroup(
+                active=act,
+                quads=qsel.astype(np.int32),
+                slabs=run.astype(np.int32),
+                prof_x=el_px[run] if in_x else np.zeros(run.size),
+                prof_y=el_py[qsel],
+                prof_z=el_pz[qsel],
+                blocks=blocks,
+                parts=parts,
+                shape_id=remap[shape_id_all[qsel]].astype(np.int32),
+                nodes=nodes.astype(np.int32),
+                local=inv.reshape(-1, 4).astype(np.int32),
+                beta_prof=np.maximum(sq_el[qsel][:, None], sx_el[run][None, :])
+                ** spec.stiffness_power,
+                h=h_q[qsel],
+            ))
     # nodal order: how many d's are non-zero together at a node
     cnt = (
         (node_px[None, :] > 0).astype(int)
@@ -422,12 +409,23 @@ def pml_arrays(
     }
 
 
+def _slab_runs(g: PMLGroup) -> list[tuple[int, int, int]]:
+    """Contiguous runs of the group's slabs: (first slab, end slab, offset into g.slabs)."""
+    cut = np.flatnonzero(np.diff(g.slabs) != 1) + 1
+    starts = np.concatenate([[0], cut])
+    ends = np.concatenate([cut, [g.slabs.size]])
+    return [(int(g.slabs[a]), int(g.slabs[b - 1]) + 1, int(a))
+            for a, b in zip(starts, ends, strict=True)]
+
+
 def _gather(g: PMLGroup, f: jax.Array) -> jax.Array:
     """Element columns (nq_g, 24, ns_g) of field f (3, n2, nxn) for group g (dof 3*(4f+k)+c)."""
-    p0, p1 = int(g.planes[0]), int(g.planes[-1]) + 1
-    sub = f[:, g.nodes, p0:p1]  # (3, nn_g, np_g)
-    ug = sub[:, g.local, :]  # (3, nq, 4, np_g)
-    ue = jnp.stack([ug[..., :-1], ug[..., 1:]], axis=0)  # (2, 3, nq, 4, ns)
+    sub = f[:, g.nodes, :]
+    parts = []
+    for s0, s1, _ in _slab_runs(g):  # static slices (index gathers along x were slower)
+        ug = sub[:, :, s0: s1 + 1][:, g.local, :]  # (3, nq, 4, planes of the run)
+        parts.append(jnp.stack([ug[..., :-1], ug[..., 1:]], axis=0))  # (2, 3, nq, 4, run)
+    ue = parts[0] if len(parts) == 1 else jnp.concatenate(parts, axis=-1)
     nq = g.quads.size
     return jnp.transpose(ue, (2, 0, 3, 1, 4)).reshape(nq, 24, -1)
 
@@ -436,14 +434,15 @@ def _scatter(g: PMLGroup, fe: jax.Array, out: jax.Array) -> jax.Array:
     """Add element vectors fe (nq_g, 24, ns_g) into the field ``out`` (3, n2, nxn)."""
     nq = g.quads.size
     fe = fe.reshape(nq, 2, 4, 3, -1)
-    fn = jnp.pad(fe[:, 0], ((0, 0), (0, 0), (0, 0), (0, 1))) + jnp.pad(
-        fe[:, 1], ((0, 0), (0, 0), (0, 0), (1, 0))
-    )  # (nq, 4, 3, np_g)
-    acc = jax.ops.segment_sum(
-        fn.reshape(nq * 4, 3, -1), jnp.asarray(g.local.ravel()), num_segments=g.nodes.size
-    )  # (nn_g, 3, np_g)
-    p0, p1 = int(g.planes[0]), int(g.planes[-1]) + 1
-    return out.at[:, g.nodes, p0:p1].add(jnp.transpose(acc, (1, 0, 2)))
+    seg = jnp.asarray(g.local.ravel())
+    for s0, s1, off in _slab_runs(g):
+        run = fe[..., off: off + s1 - s0]
+        fn = jnp.pad(run[:, 0], ((0, 0), (0, 0), (0, 0), (0, 1))) + jnp.pad(
+            run[:, 1], ((0, 0), (0, 0), (0, 0), (1, 0))
+        )  # (nq, 4, 3, planes of the run)
+        acc = jax.ops.segment_sum(fn.reshape(nq * 4, 3, -1), seg, num_segments=g.nodes.size)
+        out = out.at[:, g.nodes, s0: s1 + 1].add(jnp.transpose(acc, (1, 0, 2)))
+    return out
 
 
 def _mv(m: jax.Array, x: jax.Array) -> jax.Array:
