@@ -237,8 +237,8 @@ def pml_geometry(mesh: ExtrudedMesh, spec: PMLSpec, faces: tuple[str, ...]) -> P
                 parts[name] = (pl, pm)
             nodes, inv = np.unique(quads_all[qsel], return_inverse=True)
             # one group for both x ends (their quads and matrices are the same): each matrix is
-            # read once per step for 10 slabs instead of twice for 5, which halved the x-end
-            # groups' cost on the paper model (the per-quad products are bandwidth-bound)
+            # read once per step for 10 slabs instead of twice for 5 (the per-quad products are
+            # bandwidth-bound): the x-end force on the paper model went from 18.4 to 11.3 ms
             run = slabs_all
             groups.append(PMLGroup(
                 active=act,
@@ -289,10 +289,11 @@ def pml_geometry(mesh: ExtrudedMesh, spec: PMLSpec, faces: tuple[str, ...]) -> P
     )
 
 
-#: Largest per-element stretching strength ``d_e h_e / Cp_e`` measured stable with the default
-#: stabilisation (noise-seeded 30,000-step runs of a 14 m quarter box with a 5 m layer on a
-#: corner, docs/soil_pml.md "Long run"): 1.12 (R = 1e-2) and 1.29 (R = 5e-3) decay, 1.41
-#: (R = 3e-3) grows. Above it :class:`SoilSolver` refuses the layer.
+#: Largest per-element stretching strength ``d_e h_e / Cp_e`` measured stable (noise-seeded
+#: 30,000-step runs of a 14 m quarter box, nu = 1/3, with a 5 m layer on a corner and the
+#: stabilisations of docs/soil_pml.md Session 3 items 1-2): 1.12 and 1.29 decayed, 1.41 and
+#: 1.68 grew. Above it :class:`SoilSolver` refuses the layer; the default layer of 1 m elements
+#: is at 0.85.
 STABLE_STRENGTH = 1.3
 
 
@@ -358,7 +359,7 @@ def pml_arrays(
     # d_0 from each element's Cp, but not above the host soil's largest (the quads on the outer
     # side and bottom faces): the stiff lining and base cross the x-end layers, and a d_0 from
     # their own Cp (~8x the soil's) made a layer that grew 1e15-fold in 0.05 s at the base
-    # (docs/soil_pml.md "Structural concrete in the layer")
+    # (docs/soil_pml.md, Session 3 item 4)
     cp_d = cp_q
     if geom.host_quads.size:
         cp_d = jnp.minimum(cp_q, jnp.max(cp_q[jnp.asarray(geom.host_quads)]))

@@ -61,7 +61,7 @@ ABSORBING_DEFAULTS: dict[str, Any] = {
     "reflection": 0.5,  # target round-trip reflection of the damping alone (dashpots do more)
     "reference_speed": "cs",
     "dashpots": True,
-    # "pml" (stabilised) is not the default: it grows in soil with nu ~ 0.37 (docs/soil_pml.md)
+    # "pml" (stabilised, more accurate) is not the default: 2.7x per step (docs/soil_pml.md)
     "kind": "damping",
     # theoretical R of the continuous PML (d0 from Cp); stronger layers grew with nu ~ 0.37
     "pml_reflection": 3e-2,
