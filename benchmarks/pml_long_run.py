@@ -30,13 +30,11 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--out", default="benchmarks/results/pml_long_run.json")
     args = ap.parse_args(argv)
 
-    import jax
     import jax.numpy as jnp
     import numpy as np
 
     from vtts_jax.config import load_toml
     from vtts_jax.io import write_json
-    from vtts_jax.soil.explicit import State
     from vtts_jax.soil.geometry_config import parse_geometry
     from vtts_jax.soil.mesh import build_mesh
     from vtts_jax.soil.run_config import absorbing_spec, parse_run
@@ -49,13 +47,6 @@ def main(argv: list[str] | None = None) -> dict:
         mesh, materials, _ = build_mesh(parse_geometry(cfg, base_dir=Path(args.config).parent))
     spec = absorbing_spec(parse_run({"absorbing": cfg["absorbing"]}))
     solver = SoilSolver(mesh, materials, absorbing=spec, dtype=jnp.float32)
-    u0 = 1e-6 * np.random.default_rng(args.seed).standard_normal(mesh.field_shape)
-    state = State(jnp.asarray(u0, jnp.float32) * solver.mask,
-                  jnp.zeros(mesh.field_shape, jnp.float32), solver.zero_state().pml)
-    e0 = solver.energy(state)
-    step = solver._step
-    run = jax.jit(lambda sys, st: jax.lax.scan(
-        lambda c, n: (step(sys, c, n)[0], None), st, jnp.arange(args.chunk))[0])
     out = {
         "config": args.config, "absorbing": spec.__dict__, "dt_s": solver.dt,
         "dt_stable_s": solver.dt_stable, "elements": mesh.n_section_quads * (mesh.n_x_nodes - 1),
@@ -65,10 +56,8 @@ def main(argv: list[str] | None = None) -> dict:
     print(f"{args.config}: dt {solver.dt:.4g} s, {out['elements']} elements "
           f"({out['pml_elements']} in the PML)", flush=True)
     t0 = time.perf_counter()
-    for i in range(args.steps // args.chunk):
-        state = run(solver.arrays, state)
-        e = float(solver.energy(state) / e0)
-        n = (i + 1) * args.chunk
+
+    def record(n: int, e: float) -> None:
         out["steps"].append(n)
         out["time_s"].append(n * solver.dt)
         out["energy_over_initial"].append(e)
@@ -76,8 +65,8 @@ def main(argv: list[str] | None = None) -> dict:
         write_json(args.out, out)
         print(f"{n} steps ({n * solver.dt:.3f} s): E/E0 = {e:.3e}  [{out['wall_s']:.0f} s]",
               flush=True)
-        if not np.isfinite(e) or e > 1e3:
-            break
+
+    solver.noise_energy_history(args.steps, args.chunk, args.seed, on_chunk=record)
     e = np.asarray(out["energy_over_initial"])
     out["decays"] = bool(len(e) and np.all(np.isfinite(e)) and e[-1] <= e[len(e) // 2])
     write_json(args.out, out)

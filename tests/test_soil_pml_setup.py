@@ -94,7 +94,7 @@ def test_d0_in_a_stiff_inclusion_is_the_host_soils():
     assert all(g.slabs.size == 10 for g in geom.groups if g.active == ("x",))
 
 
-def test_beta_of_the_stiff_inclusion_is_bounded_so_the_step_is_not_shortened():
+def test_beta_of_the_stiff_inclusion_is_bounded_so_the_step_is_not_shortened(monkeypatch):
     mesh = _box_with_inclusion()
     mat = _materials()
     # no dashpots: then the concrete governs the step (with them the soil at the outer faces
@@ -112,9 +112,6 @@ def test_beta_of_the_stiff_inclusion_is_bounded_so_the_step_is_not_shortened():
     assert np.all(beta[stiff] <= cap[stiff] * (1 + 1e-6))
     assert beta[~stiff].max() > 0
     # without the bound the concrete's beta would shorten the step
-    SoilSolver._pml_beta_cap, real = (lambda self, *a: uncapped), SoilSolver._pml_beta_cap
-    try:
-        free = SoilSolver(mesh, mat, absorbing=AbsorbingSpec(kind="pml", dashpots=False))
-    finally:
-        SoilSolver._pml_beta_cap = real
+    monkeypatch.setattr(SoilSolver, "_pml_beta_cap", lambda self, *a: uncapped)
+    free = SoilSolver(mesh, mat, absorbing=AbsorbingSpec(kind="pml", dashpots=False))
     assert free.dt_stable < 0.9 * bare.dt_stable

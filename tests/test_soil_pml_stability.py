@@ -14,7 +14,6 @@ import numpy as np
 import pytest
 
 from vtts_jax.soil.absorbing import AbsorbingSpec
-from vtts_jax.soil.explicit import State
 from vtts_jax.soil.materials import MaterialTable
 from vtts_jax.soil.mesh_types import ExtrudedMesh, box_mesh
 
@@ -88,24 +87,9 @@ def test_the_bare_pml_grows_where_the_stabilised_one_does_not(faces, monkeypatch
 
 
 def _noise_energies(s, steps: int, chunk: int, seed: int) -> np.ndarray:
-    """Energy / initial of solver ``s`` after every ``chunk`` steps from a random initial
-    displacement of 1e-6 m in every dof (it seeds every mode, the grid-scale ones included);
-    stops early once the energy is 1e3x the initial."""
-    mesh = s.mesh
-    u0 = 1e-6 * np.random.default_rng(seed).standard_normal(mesh.field_shape)
-    st = State(jnp.asarray(u0, jnp.float32) * s.mask, jnp.zeros(mesh.field_shape, jnp.float32),
-               s.zero_state().pml)
-    e0 = s.energy(st)
-    run = jax.jit(lambda sys, st: jax.lax.scan(
-        lambda c, n: (s._step(sys, c, n)[0], None), st, jnp.arange(chunk))[0])
-    energies = []
-    for _ in range(steps // chunk):
-        st = run(s.arrays, st)
-        energies.append(s.energy(st) / e0)
-        if not np.isfinite(energies[-1]) or energies[-1] > 1e3:
-            break
-    print(f"energy / initial every {chunk} steps:", [f"{e:.1e}" for e in energies])
-    return np.array(energies)
+    e = s.noise_energy_history(steps, chunk, seed)
+    print(f"energy / initial every {chunk} steps:", [f"{x:.1e}" for x in e])
+    return e
 
 
 def _noise_run(cp, cs, dt, steps, seed=1, spec=None):

@@ -422,6 +422,36 @@ class SoilSolver:
             self._energy_fn = jax.jit(e)
         return float(self._energy_fn(self.arrays, state))
 
+    def noise_energy_history(
+        self, steps: int, chunk: int = 1000, seed: int = 0, amplitude: float = 1e-6,
+        on_chunk: Callable[[int, float], None] | None = None, stop_above: float = 1e3,
+    ) -> np.ndarray:
+        """Energy / initial energy after every ``chunk`` steps from a random initial displacement.
+
+        A random displacement of ``amplitude`` [m] in every free dof (no loads, zero velocity and
+        PML memory) seeds every mode, the grid-scale ones included, so a growing mode of the
+        absorbing layer shows as a rising tail (docs/soil_pml.md, Session 3). Stops early once
+        the ratio is above ``stop_above`` or not finite; ``on_chunk(steps_done, ratio)`` is
+        called after every chunk (progress, partial results).
+        """
+        mesh = self.mesh
+        u0 = amplitude * np.random.default_rng(seed).standard_normal(mesh.field_shape)
+        state = State(jnp.asarray(u0, self.dtype) * self.mask,
+                      jnp.zeros(mesh.field_shape, self.dtype), self.zero_state().pml)
+        e0 = self.energy(state)
+        step = self._step
+        run = jax.jit(lambda sys, st: jax.lax.scan(
+            lambda c, n: (step(sys, c, n)[0], None), st, jnp.arange(chunk))[0])
+        ratios = []
+        for i in range(steps // chunk):
+            state = run(self.arrays, state)
+            ratios.append(self.energy(state) / e0)
+            if on_chunk is not None:
+                on_chunk((i + 1) * chunk, ratios[-1])
+            if not np.isfinite(ratios[-1]) or ratios[-1] > stop_above:
+                break
+        return np.array(ratios)
+
     # -- differentiable run ----------------------------------------------------------------
     def records(
         self,
