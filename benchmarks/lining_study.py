@@ -132,10 +132,9 @@ def stable_dt_study(counts: list[int]) -> dict:
         # each quad's own damped limit at the solver's step: dt <= 2 / omega(K', M') there
         _, beta_m = rayleigh_coefficients(np.asarray(mat.damping_ratio), *s.rayleigh_hz)
         beta_q = np.asarray(beta_m)[mesh.section_material] * s.beta_keep
-        c_node = np.asarray(s.arrays.damping, np.float64).max(axis=0)
-        dt = s.dt_stable
+        dt = s.dt_stable  # the diagonal damping is centred in the step: only beta K enters
         dt_d = 2.0 / element_omega_max(mesh, ke * (1 + 2 * beta_q / dt)[:, None, None],
-                                       mass - 0.5 * dt * c_node, rho_q)
+                                       mass, rho_q)
         p = mesh.section_nodes[mesh.section_quads]
         edges = np.linalg.norm(np.roll(p, -1, 1) - p, axis=2)
         en, ep = np.roll(p, -1, 1) - p, np.roll(p, 1, 1) - p

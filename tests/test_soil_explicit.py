@@ -42,14 +42,15 @@ def test_dt_above_the_stable_limit_is_refused():
 
 
 def test_damped_stable_step_matches_the_modal_formula():
-    # Rayleigh only (no absorbing layer): C = alpha M + beta K is proportional damping, and the
-    # bisection must reproduce the root of w^2 dt^2 + 2 (alpha + beta w^2) dt = 4, w = 2/dt0.
+    # Rayleigh only (no absorbing layer): alpha M is centred (it does not enter) and beta K
+    # lagged, so the bisection must reproduce the root of w^2 dt^2 + 2 beta w^2 dt = 4,
+    # w = 2/dt0.
     mesh = small_mesh()
     for xi in (0.02, 0.2):
         s = SoilSolver(mesh, soil(xi), absorbing=NO_ABS, stiffness_damping="all")
-        alpha, beta = (float(v) for v in rayleigh_coefficients(xi, 5.0, 40.0))
+        _, beta = (float(v) for v in rayleigh_coefficients(xi, 5.0, 40.0))
         w = 2.0 / s.dt_undamped
-        a, b = w**2, 2.0 * (alpha + beta * w**2)
+        a, b = w**2, 2.0 * beta * w**2
         want = (-b + np.sqrt(b * b + 16.0 * a)) / (2.0 * a)
         assert s.dt_stable == pytest.approx(want, rel=1e-9)
         assert s.dt_stable < s.dt_undamped
@@ -83,8 +84,8 @@ def test_stability_limit_is_sharp_with_strong_stiffness_damping():
         sys = s.arrays
         # true highest frequency (power iteration) and the true damped limit for it
         w = power_iteration_omega_max(mesh, sys.ke, sys.mass, n_iter=2000)
-        alpha, beta = (float(v) for v in rayleigh_coefficients(0.3, 5.0, 40.0))
-        a, b = w**2, 2.0 * (alpha + beta * w**2)
+        _, beta = (float(v) for v in rayleigh_coefficients(0.3, 5.0, 40.0))
+        a, b = w**2, 2.0 * beta * w**2  # centred alpha M drops out of the limit
         dt_true = (-b + np.sqrt(b * b + 16.0 * a)) / (2.0 * a)
         assert s.dt_stable <= dt_true * (1 + 1e-6)  # the setup's step is on the safe side
         assert _blow_up_ratio(s, sys, s.dt_stable, 3000) < 10.0
@@ -174,3 +175,16 @@ def test_symmetry_x0_mask_and_snapshots():
     np.testing.assert_allclose(
         snap["u"][:, :, j, 2], res.displacement[1, ::10, :], rtol=1e-5, atol=1e-12
     )
+
+
+def test_centred_diagonal_damping_does_not_limit_the_step():
+    # a diagonal damping with g = dt c / (2 m) = 5 at every free dof: lagged (v_{n-1/2}) it
+    # would amplify the velocity by |1 - 2 g| = 9 per step; centred, the undamped step holds and
+    # the motion decays
+    mesh = small_mesh()
+    s = SoilSolver(mesh, soil(), absorbing=NO_ABS, stiffness_damping="none")
+    assert s.dt_stable == s.dt_undamped
+    sys = s.arrays
+    c = 10.0 * sys.mass[None] / s.dt * sys.mask
+    strong = type(sys)(sys.ke, sys.beta_q, sys.beta, sys.inv_mass, c, sys.mass, sys.mask, sys.pml)
+    assert _blow_up_ratio(s, strong, s.dt, 500) < 1.0

@@ -2,7 +2,8 @@
 
 Velocities live at half steps (leapfrog form of the central difference method):
 
-    v_{n+1/2} = v_{n-1/2} + dt M^-1 ( f(t_n) - K (u_n + beta v_{n-1/2}) - C_d v_{n-1/2} )
+    v_{n+1/2} = v_{n-1/2} + dt M^-1 ( f(t_n) - K (u_n + beta v_{n-1/2})
+                                      - C_d (v_{n-1/2} + v_{n+1/2}) / 2 )
     u_{n+1}   = u_n + dt v_{n+1/2}
 
 ``C = alpha M + beta K + C_d``: Rayleigh damping (alpha M is diagonal and goes into C_d with the
@@ -11,16 +12,20 @@ operator application because it rides on the internal force of ``u_n + beta v_{n
 beta differs between elements, ``K u + sum_e beta_e K_e v`` is evaluated element by element as
 ``K_e (u_e + beta_e v_e)`` (exact, still one product and one scatter per element).
 
-Damping terms use the lagged velocity v_{n-1/2}, so the scheme stays explicit. For one mode
-(omega, damping c = alpha + beta omega^2 per unit mass) the amplification matrix has
-``det = 1 - c dt`` and ``trace = 2 - c dt - omega^2 dt^2``; the Jury conditions give
+The beta K term uses the lagged velocity v_{n-1/2}, so the scheme stays explicit; the diagonal
+C_d is centred, which costs nothing (it is solved per dof:
+``v_{n+1/2} (1 + g) = v_{n-1/2} (1 - g) + dt M^-1 (...)``, ``g = dt C_d / (2 M)``), is second
+order, and does not shorten the stable step. For one mode (omega, diagonal damping c_d per
+unit mass, g = c_d dt / 2, b = beta omega^2 dt) the characteristic polynomial is
 
-    omega^2 dt^2 + 2 c dt <= 4,   i.e.   dt <= (2 / omega) (sqrt(1 + xi^2) - xi),  xi = c/(2 omega).
+    (1 + g) z^2 - (2 - b - omega^2 dt^2) z + (1 - g - b) = 0
 
-For a system this is ``4 M - 2 dt C - dt^2 K >= 0``; with ``C = C_d + sum_e beta_e K_e`` it is the
-undamped condition for the modified pair ``K' = sum_e (1 + 2 beta_e / dt) K_e`` and
-``M' = M - dt C_d / 2``, which :func:`damped_stable_time_step` solves by bisection using the
-operator's rigorous element bound (``operator.element_omega_max``).
+and the Jury conditions reduce to ``omega^2 dt^2 + 2 beta omega^2 dt <= 4`` (c_d drops out;
+with a lagged c_d it would be ``omega^2 dt^2 + 2 (c_d + beta omega^2) dt <= 4``, which cost the
+paper's model 12 % of its step to the dashpots on the concrete at the x ends and 24 % with the
+PML). For a system this is ``4 M - 2 dt sum_e beta_e K_e - dt^2 K >= 0``: the undamped condition
+for ``K' = sum_e (1 + 2 beta_e / dt) K_e``, which :func:`damped_stable_time_step` solves by
+bisection using the operator's rigorous element bound (``operator.element_omega_max``).
 
 Recording at step n: ``u_n``, ``v_n = (v_{n-1/2} + v_{n+1/2}) / 2`` and
 ``a_n = (v_{n+1/2} - v_{n-1/2}) / dt`` (the central-difference velocity and acceleration).
@@ -116,33 +121,28 @@ def damped_stable_time_step(
     mesh: ExtrudedMesh,
     ke: np.ndarray,
     mass: np.ndarray,
-    damping: np.ndarray,
     beta_q: np.ndarray,
     rho_q: np.ndarray | None = None,
     iters: int = 40,
 ) -> tuple[float, float]:
-    """(dt_damped, dt_undamped) [s]: the stable step with Rayleigh beta K and diagonal damping.
+    """(dt_damped, dt_undamped) [s]: the stable step with Rayleigh beta K (lagged velocity).
 
-    Solves ``dt = 2 / omega_max(K'(dt), M'(dt))`` (see the module docstring) by bisection, with
-    ``omega_max`` the operator's rigorous element bound; ``damping`` (3, n2, nxn) is C_d, of which
-    the largest component per node is used (conservative). Not traced.
+    Solves ``dt = 2 / omega_max(K'(dt), M)``, ``K' = sum_e (1 + 2 beta_e / dt) K_e`` (see the
+    module docstring) by bisection, with ``omega_max`` the operator's rigorous element bound.
+    The diagonal damping is centred in the step and does not enter. Not traced.
     """
     from vtts_jax.soil.operator import element_omega_max
 
     ke = np.asarray(ke, dtype=np.float64)
     mass = np.asarray(mass, dtype=np.float64)
-    c_node = np.asarray(damping, dtype=np.float64).max(axis=0)
     beta_q = np.broadcast_to(np.asarray(beta_q, dtype=np.float64), (ke.shape[0],))
 
     def dt_limit(dt: float) -> float:
-        m_mod = mass - 0.5 * dt * c_node
-        if np.any(m_mod <= 0):
-            return 0.0
         k_mod = ke * (1.0 + 2.0 * beta_q / dt)[:, None, None] if dt > 0 else ke
-        return float(2.0 / element_omega_max(mesh, k_mod, m_mod, rho_q).max())
+        return float(2.0 / element_omega_max(mesh, k_mod, mass, rho_q).max())
 
     dt0 = dt_limit(0.0)
-    if not np.any(beta_q > 0) and not np.any(c_node > 0):
+    if not np.any(beta_q > 0):
         return dt0, dt0
     lo, hi = 0.0, dt0
     for _ in range(iters):
@@ -184,17 +184,21 @@ def make_step(
             ku = internal_force(u + sys.beta.astype(dtype) * v, sys.ke)
         else:
             ku = internal_force(u, sys.ke, v, sys.beta_q)
-        r = -ku - sys.damping * v
+        r = -ku
         h = jnp.asarray(dt, dtype)
+        # centred diagonal damping (module docstring): g = dt C_d / (2 m) per dof
+        gd = (0.5 * h) * sys.damping * sys.inv_mass
         if loads is not None:
             idx, vals = loads.nodal(t)
         if pml is None:
             # the few loaded dofs are added to v_new in place: adding them to r first would make
             # XLA write and read the whole residual once more per step
-            v_new = v + h * sys.inv_mass * r
+            v_new = ((1.0 - gd) * v + h * sys.inv_mass * r) / (1.0 + gd)
             if loads is not None:
                 v_new = v_new.reshape(-1)
-                v_new = v_new.at[idx].add(h * sys.inv_mass.reshape(-1)[idx] * vals.astype(dtype))
+                gi = gd.reshape(-1)[idx]
+                v_new = v_new.at[idx].add(
+                    h * sys.inv_mass.reshape(-1)[idx] * vals.astype(dtype) / (1.0 + gi))
                 v_new = v_new.reshape(v.shape)
             mem_new = state.pml
         else:
@@ -203,7 +207,7 @@ def make_step(
             pa = sys.pml
             r = r - pml.force(pa, state.pml, v) - pml.nodal_force(pa, state.pml, sys.mass)
             r = r - (sys.mass * pa["k1"])[None] * u
-            g = (0.5 * h * pa["e1"])[None]
+            g = (0.5 * h * pa["e1"])[None] + gd
             kk = (0.25 * h * h * pa["k1"])[None]
             v_new = ((1.0 - g + kk) * v + h * sys.inv_mass * r) / (1.0 + g + kk)
         u_new = u + h * v_new

@@ -264,7 +264,7 @@ class SoilSolver:
 
         if self.pml is not None and self.pml.spec.stiffness_xi > 0:
             self.pml_beta_cap = self._pml_beta_cap(
-                mesh, ke, mass, np.asarray(sys0.damping), beta_q, rho_q, omega_q
+                mesh, ke, mass, beta_q, rho_q, omega_q
             )
             sys0 = eqx.tree_at(
                 lambda s: s.pml["groups"], sys0,
@@ -278,7 +278,7 @@ class SoilSolver:
         if self.pml is not None:
             beta_dt = beta_q + self.pml.beta_per_quad(sys0.pml, mesh.n_section_quads)
         self.dt_stable, self.dt_undamped = damped_stable_time_step(
-            mesh, ke, mass, np.asarray(sys0.damping), beta_dt, rho_q=rho_q
+            mesh, ke, mass, beta_dt, rho_q=rho_q
         )
         if isinstance(dt, str):
             if dt != "auto":
@@ -305,7 +305,7 @@ class SoilSolver:
         )
         self._compiled: dict[Any, Any] = {}
 
-    def _pml_beta_cap(self, mesh, ke, mass, damping, beta_q, rho_q, omega_q) -> np.ndarray:
+    def _pml_beta_cap(self, mesh, ke, mass, beta_q, rho_q, omega_q) -> np.ndarray:
         """(nq,) upper bound [s] of the PML's stabilising beta per section quad.
 
         The structural concrete (lining, base) crosses the x-end layers, and its elements are
@@ -317,7 +317,7 @@ class SoilSolver:
         elsewhere it is not limited (a homogeneous model keeps its full beta and pays for it
         in dt).
         """
-        dt_ref, _ = damped_stable_time_step(mesh, ke, mass, damping, beta_q, rho_q=rho_q)
+        dt_ref, _ = damped_stable_time_step(mesh, ke, mass, beta_q, rho_q=rho_q)
         in_pml = np.zeros(mesh.n_section_quads, bool)
         for g in self.pml.geom.groups:
             in_pml[g.quads] = True
