@@ -44,6 +44,8 @@ def main(argv: list[str] | None = None) -> dict:
                     help="ablation: replace K u by zeros, to time the rest of the step")
     ap.add_argument("--const-system", action="store_true",
                     help="experiment: close the chunk over the system arrays (XLA constants)")
+    ap.add_argument("--absorbing-kind", choices=("pml", "damping"), default=None,
+                    help="override the config's [absorbing] kind (the paper configs set pml)")
     ap.add_argument("--out", default="benchmarks/results/bench_soil.json")
     args = ap.parse_args(argv)
 
@@ -62,7 +64,10 @@ def main(argv: list[str] | None = None) -> dict:
     t0 = time.perf_counter()
     cfg = load_toml(args.config)
     spec = parse_geometry(cfg, base_dir=Path(args.config).parent)
-    run = parse_run({k: v for k, v in cfg.items() if k == "absorbing"})
+    absorbing = dict(cfg.get("absorbing", {}))
+    if args.absorbing_kind:
+        absorbing["kind"] = args.absorbing_kind
+    run = parse_run({"absorbing": absorbing} if absorbing else {})
     mesh, materials, report = build_mesh(spec)
     t_mesh = time.perf_counter() - t0
     track = mesh.section_nodes[mesh.node_sets["track"]]
@@ -111,6 +116,7 @@ def main(argv: list[str] | None = None) -> dict:
     steps_1s = int(np.ceil(1.0 / dt))
     result = {
         "config": args.config,
+        "absorbing_kind": solver.absorbing.kind if solver.absorbing.enabled else "none",
         "machine": {
             "platform": platform.platform(),
             "cpu_count": os.cpu_count(),

@@ -17,7 +17,7 @@ from vtts_jax.soil.pml import (
     pml_geometry,
     pml_strength,
 )
-from vtts_jax.soil.simulate import SoilSolver
+from vtts_jax.soil.simulate import PML_STIFF_STEP_FRACTION, SoilSolver
 
 SOIL = (500.0, 250.0, 1900.0)
 CONCRETE = (3600.0, 2200.0, 2500.0)
@@ -94,7 +94,7 @@ def test_d0_in_a_stiff_inclusion_is_the_host_soils():
     assert all(g.slabs.size == 10 for g in geom.groups if g.active == ("x",))
 
 
-def test_beta_of_the_stiff_inclusion_is_bounded_so_the_step_is_not_shortened(monkeypatch):
+def test_beta_of_the_stiff_inclusion_is_bounded_so_the_step_is_shortened_only_so_far(monkeypatch):
     mesh = _box_with_inclusion()
     mat = _materials()
     # no dashpots: then the concrete governs the step (with them the soil at the outer faces
@@ -106,12 +106,13 @@ def test_beta_of_the_stiff_inclusion_is_bounded_so_the_step_is_not_shortened(mon
     cap = s.pml_beta_cap
     stiff = mesh.section_material == 1
     assert np.all(np.isfinite(cap[stiff])) and np.all(np.isinf(cap[~stiff]))
-    # the concrete governs the step; the soil's beta does not reach it
-    assert s.dt_stable == pytest.approx(bare.dt_stable, rel=1e-3)
+    # the concrete governs the step, shortened only to the set fraction; the soil's beta does
+    # not reach it
+    assert s.dt_stable == pytest.approx(PML_STIFF_STEP_FRACTION * bare.dt_stable, rel=1e-3)
     beta = s.pml.beta_per_quad(s.arrays.pml, mesh.n_section_quads)
     assert np.all(beta[stiff] <= cap[stiff] * (1 + 1e-6))
     assert beta[~stiff].max() > 0
     # without the bound the concrete's beta would shorten the step
     monkeypatch.setattr(SoilSolver, "_pml_beta_cap", lambda self, *a: uncapped)
     free = SoilSolver(mesh, mat, absorbing=AbsorbingSpec(kind="pml", dashpots=False))
-    assert free.dt_stable < 0.9 * bare.dt_stable
+    assert free.dt_stable < 0.95 * s.dt_stable

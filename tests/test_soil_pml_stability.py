@@ -138,8 +138,9 @@ def test_noise_decays_in_a_reduced_tunnel_model_with_the_pml():
     """The paper's layers (nu 0.30-0.37) to 26 m, the tunnel at H = 13 m with its lining and base
     crossing both x-end layers, 14 m long, 28 m wide half model, 1 m elements, the PML on every
     absorbing face, its own (lining-governed) step, 20,000 steps (~1.1 s). With d_0 from the
-    concrete's own Cp this grew 1e15-fold in 0.05 s; measured now 6.1e-4 -> 3.6e-5 per 2000
-    steps (docs/soil_pml.md, Session 3)."""
+    concrete's own Cp this grew 1e15-fold in 0.05 s; with too little beta in the concrete
+    (PML_STIFF_STEP_FRACTION 0.95 or 1.0) it grows; measured at 0.85: 4.9e-4 -> 3.5e-5 per 2000
+    steps (docs/soil_pml.md, Sessions 3 and 4)."""
     import warnings
 
     from vtts_jax.soil.geometry_config import parse_geometry

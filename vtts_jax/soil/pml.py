@@ -488,22 +488,25 @@ class PML:
         for g, ga, psi in zip(self.geom.groups, arrays["groups"], mem["psi"], strict=True):
             mats, d = ga["mats"], ga["d"]
             u1 = _gather(g, U[0])
+            # the per-element coefficients scale the products' outputs, not their inputs: a dot's
+            # operand is materialised, so scaling it first cost one more pass over every gathered
+            # column array; scaled outputs fuse into the one sum below
             fe = None
             if "beta" in ga:
                 if v is None:
                     raise ValueError("PML with stiffness_xi > 0: force() needs the velocity v")
-                fe = _mv(mats["K"], ga["beta"][:, None, :] * _gather(g, v))
+                fe = ga["beta"][:, None, :] * _mv(mats["K"], _gather(g, v))
             for m in g.active:
-                t = _mv(mats[f"T_{m}"], d[m][:, None, :] * u1)
+                t = d[m][:, None, :] * _mv(mats[f"T_{m}"], u1)
                 fe = t if fe is None else fe + t
             if len(g.active) > 1:
                 u2 = _gather(g, U[1])
                 for i, m in enumerate(g.active):
                     for nn in g.active[i + 1:]:
                         o = _third(m, nn)
-                        fe = fe + _mv(mats[f"{o}{o}"], (d[m] * d[nn])[:, None, :] * u2)
+                        fe = fe + (d[m] * d[nn])[:, None, :] * _mv(mats[f"{o}{o}"], u2)
             for j, p in zip(g.active, psi, strict=True):
-                fe = fe - _mv(mats[f"{j}{j}"], d[j][:, None, :] * p)
+                fe = fe - d[j][:, None, :] * _mv(mats[f"{j}{j}"], p)
             out = _scatter(g, fe, out)
         return out
 

@@ -69,6 +69,14 @@ RAYLEIGH_HZ = (5.0, 40.0)
 # studies build many solvers on one mesh). Values keep the mesh alive so its id stays unique.
 _SYSTEM_CACHE: dict[tuple, tuple[ExtrudedMesh, Callable]] = {}
 _SYSTEM_CACHE_SIZE = 16
+#: The PML's beta in elements stiffer than the soil is bounded so that their own stable step is
+#: this fraction of the step without the PML's beta. Reduced tunnel model (the paper's layers,
+#: lining and base crossing the x-end layers), noise-seeded, 20,000 steps at 0.9 x the resulting
+#: step: 0.8 and 0.9 decayed, 0.95 grew (1e-3 -> 3.6e3) and 1.0 grew 1e6-fold within 4,000 steps
+#: (the concrete's grid-scale mode keeps too little beta); 0.85 leaves a margin
+#: (docs/soil_pml.md, Session 4). Until the diagonal damping was centred, the dashpots on the
+#: concrete at the x ends set this reference at 0.76 of the undamped step.
+PML_STIFF_STEP_FRACTION = 0.85
 
 
 @dataclass
@@ -313,11 +321,13 @@ class SoilSolver:
         configs/paper/h13.toml). The PML's growing mode is a grid-scale mode of the soil
         (docs/soil_pml.md), so in elements whose highest frequency is more than twice the
         median of the PML's elements the beta is limited to what keeps their own stable step
-        (``dt <= 2 / (omega sqrt(1 + 2 beta / dt))``) at the step without the PML's beta;
+        (``dt <= 2 / (omega sqrt(1 + 2 beta / dt))``) at PML_STIFF_STEP_FRACTION of the step
+        without the PML's beta (with less beta the concrete's own grid-scale mode grows);
         elsewhere it is not limited (a homogeneous model keeps its full beta and pays for it
         in dt).
         """
         dt_ref, _ = damped_stable_time_step(mesh, ke, mass, beta_q, rho_q=rho_q)
+        dt_ref *= PML_STIFF_STEP_FRACTION
         in_pml = np.zeros(mesh.n_section_quads, bool)
         for g in self.pml.geom.groups:
             in_pml[g.quads] = True
