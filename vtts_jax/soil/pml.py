@@ -31,6 +31,7 @@ Geometry is numpy at setup; the coefficients are JAX functions of the material t
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 
@@ -128,6 +129,8 @@ class PMLGroup:
     local: np.ndarray  # (nq_g, 4) local index into nodes
     beta_prof: np.ndarray  # (nq_g, ns_g) (s/L)^q, s the largest depth of the element centre
     h: np.ndarray  # (nq_g,) smallest edge of each element (quad edges and dx) [m]
+    # positions of ``nodes`` in the rows of U2 (groups with two or more active directions)
+    u2_local: np.ndarray | None = None
 
     @property
     def n_elements(self) -> int:
@@ -151,6 +154,8 @@ class PMLGeometry:
     n_pml_elements: int
     # section quads touching an outer side or bottom face (the host soil); empty without one
     host_quads: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int32))
+    # section-node rows (sorted) on which U2, U3 are kept (U1 is a full field)
+    memory_rows: tuple = ()
 
 
 def _depth(coord: np.ndarray, lo: float | None, hi: float | None, L: float) -> np.ndarray:
@@ -263,6 +268,21 @@ def pml_geometry(mesh: ExtrudedMesh, spec: PMLSpec, faces: tuple[str, ...]) -> P
         + (node_pz[:, None] > 0).astype(int)
     )
     order = max(order, int(cnt.max()) if cnt.size else 0)
+    # U2 (U3) are needed only where two (three) d's are non-zero together: the nodes of the
+    # groups with that many active directions and the section nodes where the nodal count
+    # reaches it in some plane. Kept on those section-node rows only (all planes): the full
+    # fields cost two full-field passes per step each (docs/soil_pml.md, Session 4 item 4)
+    memory_rows = []
+    for k in (2, 3):
+        rows = [np.flatnonzero((cnt >= k).any(axis=1))]
+        rows += [g.nodes for g in groups if len(g.active) >= k]
+        memory_rows.append(np.unique(np.concatenate(rows)).astype(np.int32))
+    memory_rows[0] = np.union1d(memory_rows[0], memory_rows[1]).astype(np.int32)
+    groups = [
+        dataclasses.replace(g, u2_local=np.searchsorted(memory_rows[0], g.nodes).astype(np.int32))
+        if len(g.active) >= 2 else g
+        for g in groups
+    ]
 
     node_quads = node_quad_table(quads_all, mesh.n_section_nodes)
     tol = 1e-9 * max(float(np.ptp(mesh.section_nodes, axis=0).max()), 1.0)
@@ -286,6 +306,7 @@ def pml_geometry(mesh: ExtrudedMesh, spec: PMLSpec, faces: tuple[str, ...]) -> P
         order=order,
         n_pml_elements=int(sum(g.n_elements for g in groups)),
         host_quads=host_quads,
+        memory_rows=tuple(memory_rows[: max(order - 1, 0)]),
     )
 
 
@@ -349,8 +370,8 @@ def pml_arrays(
 
     ``lam_q, mu_q`` [Pa], ``cp_q`` [m/s], ``rho_q`` [kg/m^3] per section quad. Returns
     ``groups``: per group the quad matrices [N/m] and the stretching d of its elements [1/s];
-    ``e1`` [1/s], ``k1`` [1/s^2], ``k2`` [1/s^3], ``k3`` [1/s^4], ``k4`` [1/s^5]: the nodal
-    (n2, nxn) mass-side coefficients
+    ``e1`` [1/s], ``k1`` [1/s^2], ``k2`` [1/s^3] (n2, nxn), ``k3`` [1/s^4], ``k4`` [1/s^5] (on
+    ``geom.memory_rows``, (n_rows, nxn)): the nodal mass-side coefficients
     (multiplied by the nodal mass in the step). ``beta_cap_q`` (nq,) [s]: an upper bound of the
     stabilising beta per section quad (the solver's, so that the structural concrete inside the
     layer does not shorten the stable step; None: no bound).
@@ -400,14 +421,18 @@ def pml_arrays(
     e1 = jnp.broadcast_to(dx_ + dy_ + dz_, shape)
     e2 = jnp.broadcast_to(dx_ * dy_ + dx_ * dz_ + dy_ * dz_, shape)
     e3 = jnp.broadcast_to(dx_ * dy_ * dz_, shape)
-    return {
+    out = {
         "groups": groups,
         "e1": e1,
         "k1": e2 - a * e1,
         "k2": a * a * e1 - 2 * a * e2 + e3,
-        "k3": a * a * e2 - 2 * a * e3,
-        "k4": a * a * e3,
     }
+    rows = geom.memory_rows
+    if len(rows) >= 1:
+        out["k3"] = (a * a * e2 - 2 * a * e3)[jnp.asarray(rows[0])]
+    if len(rows) >= 2:
+        out["k4"] = (a * a * e3)[jnp.asarray(rows[1])]
+    return out
 
 
 def _slab_runs(g: PMLGroup) -> list[tuple[int, int, int]]:
@@ -419,9 +444,10 @@ def _slab_runs(g: PMLGroup) -> list[tuple[int, int, int]]:
             for a, b in zip(starts, ends, strict=True)]
 
 
-def _gather(g: PMLGroup, f: jax.Array) -> jax.Array:
-    """Element columns (nq_g, 24, ns_g) of field f (3, n2, nxn) for group g (dof 3*(4f+k)+c)."""
-    sub = f[:, g.nodes, :]
+def _gather(g: PMLGroup, f: jax.Array, rows: np.ndarray | None = None) -> jax.Array:
+    """Element columns (nq_g, 24, ns_g) of field f (3, n2, nxn) for group g (dof 3*(4f+k)+c);
+    ``rows``: where g's nodes are in f when f holds only some section-node rows."""
+    sub = f[:, g.nodes if rows is None else rows, :]
     parts = []
     for s0, s1, _ in _slab_runs(g):  # static slices (index gathers along x were slower)
         ug = sub[:, :, s0: s1 + 1][:, g.local, :]  # (3, nq, 4, planes of the run)
@@ -468,9 +494,11 @@ class PML:
         return out
 
     def zero_memory(self, dtype) -> dict:
-        """Memory variables at rest: nodal U1..U_order (3, n2, nxn), per group psi_j."""
+        """Memory variables at rest: nodal U1 (3, n2, nxn), U2, U3 on ``geom.memory_rows``
+        (3, n_rows, nxn), per group psi_j."""
         z = jnp.zeros(self.mesh.field_shape, dtype)
-        nodal = tuple(z for _ in range(self.order))
+        nxn = self.mesh.n_x_nodes
+        nodal = (z,) + tuple(jnp.zeros((3, r.size, nxn), dtype) for r in self.geom.memory_rows)
         psi = tuple(
             tuple(jnp.zeros((g.quads.size, 24, g.slabs.size), dtype) for _ in g.active)
             for g in self.geom.groups
@@ -500,7 +528,7 @@ class PML:
                 t = d[m][:, None, :] * _mv(mats[f"T_{m}"], u1)
                 fe = t if fe is None else fe + t
             if len(g.active) > 1:
-                u2 = _gather(g, U[1])
+                u2 = _gather(g, U[1], g.u2_local)
                 for i, m in enumerate(g.active):
                     for nn in g.active[i + 1:]:
                         o = _third(m, nn)
@@ -514,10 +542,10 @@ class PML:
         """Mass-side memory terms ``m (k2 U1 + k3 U2 + k4 U3)`` (3, n2, nxn) [N]."""
         U = mem["U"]
         f = arrays["k2"][None] * U[0]
-        if self.order >= 2:
-            f = f + arrays["k3"][None] * U[1]
-        if self.order >= 3:
-            f = f + arrays["k4"][None] * U[2]
+        for k, key in ((1, "k3"), (2, "k4")):
+            if k < len(U):
+                rows = jnp.asarray(self.geom.memory_rows[k - 1])
+                f = f.at[:, rows, :].add(arrays[key][None] * U[k])
         return mass[None] * f
 
     def update(self, arrays: dict, mem: dict, u0: jax.Array, u1: jax.Array, dt: float) -> dict:
@@ -533,7 +561,13 @@ class PML:
         U_old = mem["U"]
         U_new = []
         src_old, src_new = u0, u1
+        rows_prev = None  # U1 is a full field; U2, U3 live on memory_rows (U3's within U2's)
         for k in range(self.order):
+            if k >= 1:
+                rows = self.geom.memory_rows[k - 1]
+                pick = jnp.asarray(rows if rows_prev is None else np.searchsorted(rows_prev, rows))
+                src_old, src_new = src_old[:, pick, :], src_new[:, pick, :]
+                rows_prev = rows
             y = (ca * U_old[k] + h * 0.5 * (src_old + src_new)) * cb
             U_new.append(y)
             src_old, src_new = U_old[k], y
@@ -546,7 +580,7 @@ class PML:
             d = ga["d"]
             zu = _gather(g, ubar)
             z1 = _gather(g, Ubar[0]) if len(g.active) > 1 else None
-            z2 = _gather(g, Ubar[1]) if len(g.active) > 2 else None
+            z2 = _gather(g, Ubar[1], g.u2_local) if len(g.active) > 2 else None
             new = []
             for j, p in zip(g.active, psi, strict=True):
                 others = [m for m in g.active if m != j]
