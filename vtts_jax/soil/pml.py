@@ -271,7 +271,7 @@ def pml_geometry(mesh: ExtrudedMesh, spec: PMLSpec, faces: tuple[str, ...]) -> P
     # U2 (U3) are needed only where two (three) d's are non-zero together: the nodes of the
     # groups with that many active directions and the section nodes where the nodal count
     # reaches it in some plane. Kept on those section-node rows only (all planes): the full
-    # fields cost two full-field passes per step each (docs/soil_pml.md, Session 4 item 4)
+    # fields cost two full-field passes per step each (docs/soil_pml.md, Session 4 item 6)
     memory_rows = []
     for k in (2, 3):
         rows = [np.flatnonzero((cnt >= k).any(axis=1))]

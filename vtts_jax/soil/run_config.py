@@ -62,7 +62,7 @@ ABSORBING_DEFAULTS: dict[str, Any] = {
     "reference_speed": "cs",
     "dashpots": True,
     # "pml" (stabilised, within 5 % of a twice-larger model; the paper configs set it) is not the
-    # library default: ~2.5x per step, and its stability is measured only for nu <= 0.37 and
+    # library default: ~2.2x per step, and its stability is measured only for nu <= 0.37 and
     # 1 m elements (docs/soil_pml.md); the damping layer is stable for any soil
     "kind": "damping",
     # theoretical R of the continuous PML (d0 from Cp); stronger layers grew with nu ~ 0.37
