@@ -1,0 +1,150 @@
+"""How fast the paper model's step could be with the PML: the floor set by what it must touch.
+
+The element-rate target (30 M element updates/s, issue 3) leaves ``n_elements / 30e6`` s per
+step: 23.6 ms on configs/paper/h13.toml. This script measures, in one process and alternating
+the variants so that the machine's noise falls on all of them alike (medians over ``--reps``):
+
+* ``damping``: the step with the damping layer and dashpots (the interior operator plus diagonal
+  terms: what the step costs without a PML);
+* ``pml``: the step with the PML (the paper configs' absorbing layer);
+* ``pml_without_element_force``: the same with the PML's element force replaced by zeros (an
+  ablation, physically wrong: what the rest of the PML costs, its memory update included);
+* ``memory_pass``: one read and one write of a buffer as large as the PML's memory state (U1,
+  U2, U3, psi), the least that updating that state each step can cost.
+
+``floor = damping + memory_pass`` is then a lower bound of a PML step of this formulation on
+this machine, whatever its element force costs. Prints the figures and writes JSON.
+
+Usage:  python benchmarks/pml_cost_floor.py [--config configs/paper/h13.toml] [--steps 30]
+        [--reps 5] [--out benchmarks/results/pml_cost_floor.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import statistics
+import time
+from pathlib import Path
+
+import numpy as np
+
+TARGET_MEU_PER_S = 30.0
+
+
+def main(argv: list[str] | None = None) -> dict:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--config", default="configs/paper/h13.toml")
+    ap.add_argument("--steps", type=int, default=30, help="steps per timed scan")
+    ap.add_argument("--reps", type=int, default=5, help="timed scans per variant")
+    ap.add_argument("--out", default="benchmarks/results/pml_cost_floor.json")
+    args = ap.parse_args(argv)
+
+    import jax
+    import jax.numpy as jnp
+
+    from vtts_jax.config import load_toml
+    from vtts_jax.io import write_json
+    from vtts_jax.soil.explicit import make_step
+    from vtts_jax.soil.geometry_config import parse_geometry
+    from vtts_jax.soil.mesh import build_mesh
+    from vtts_jax.soil.pml import PML
+    from vtts_jax.soil.run_config import absorbing_spec, parse_run
+    from vtts_jax.soil.simulate import SoilSolver
+
+    cfg = load_toml(args.config)
+    mesh, materials, _ = build_mesh(parse_geometry(cfg, base_dir=Path(args.config).parent))
+    absorbing = dict(cfg.get("absorbing", {}))
+
+    def solver(kind: str) -> SoilSolver:
+        spec = absorbing_spec(parse_run({"absorbing": {**absorbing, "kind": kind}}))
+        return SoilSolver(mesh, materials, absorbing=spec, dtype=jnp.float32)
+
+    class WithoutElementForce(PML):
+        """The PML with its element force left out (ablation only)."""
+
+        def force(self, arrays, mem, v=None):
+            return jnp.zeros(self.mesh.field_shape, mem["U"][0].dtype)
+
+    s_pml, s_damp = solver("pml"), solver("damping")
+    ablated = WithoutElementForce(mesh, s_pml.pml.spec, s_pml.pml.geom)
+    steps = {
+        "damping": (s_damp, s_damp._step),
+        "pml": (s_pml, s_pml._step),
+        "pml_without_element_force": (
+            s_pml, make_step(s_pml.internal_force, s_pml.dt, None, None, pml=ablated)
+        ),
+    }
+    n = args.steps
+    runs = {}
+    for name, (s, step) in steps.items():
+        st = s.zero_state()
+        # a non-zero state, so that nothing is trivially zero
+        st = type(st)(st.u + 1e-6 * s.mask, st.v, st.pml)
+
+        def scan(sy, st, step=step):
+            return jax.lax.scan(lambda c, k: (step(sy, c, k)[0], None), st, jnp.arange(n))[0]
+
+        fn = jax.jit(scan)
+        jax.block_until_ready(fn(s.arrays, st))
+        runs[name] = (fn, s.arrays, st)
+
+    mem_leaves = jax.tree_util.tree_leaves(s_pml.zero_state().pml)
+    mem_bytes = int(sum(x.size * x.dtype.itemsize for x in mem_leaves))
+    buf = jnp.ones(mem_bytes // 4, jnp.float32)
+    touch = jax.jit(lambda a: a * 1.0001 + 1e-7)
+    jax.block_until_ready(touch(buf))
+
+    times: dict[str, list[float]] = {k: [] for k in (*runs, "memory_pass")}
+    for _ in range(args.reps):
+        for name, (fn, sy, st) in runs.items():
+            t0 = time.perf_counter()
+            jax.block_until_ready(fn(sy, st))
+            times[name].append((time.perf_counter() - t0) / n)
+        for _ in range(5):
+            t0 = time.perf_counter()
+            jax.block_until_ready(touch(buf))
+            times["memory_pass"].append(time.perf_counter() - t0)
+    med = {k: statistics.median(v) for k, v in times.items()}
+    n_el = mesh.n_elements
+    floor = med["damping"] + med["memory_pass"]
+    result = {
+        "config": args.config,
+        "machine": {
+            "platform": platform.platform(),
+            "cpu_count": os.cpu_count(),
+            "jax": jax.__version__,
+            "load_average_1min_at_end": os.getloadavg()[0],
+        },
+        "n_elements": n_el,
+        "n_pml_elements": s_pml.pml.geom.n_pml_elements,
+        "pml_memory_state_mb": mem_bytes / 1e6,
+        "target_million_element_updates_per_s": TARGET_MEU_PER_S,
+        "target_time_per_step_s": n_el / (TARGET_MEU_PER_S * 1e6),
+        "time_per_step_s": {k: med[k] for k in runs},
+        "memory_pass_s": med["memory_pass"],
+        "million_element_updates_per_s": {k: n_el / med[k] / 1e6 for k in runs},
+        "floor_time_per_step_s": floor,
+        "floor_million_element_updates_per_s": n_el / floor / 1e6,
+        "all_times_s": times,
+    }
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    write_json(args.out, result)
+    print(f"elements {n_el}, PML elements {result['n_pml_elements']}, "
+          f"PML memory state {result['pml_memory_state_mb']:.1f} MB")
+    print(f"target {TARGET_MEU_PER_S:g} M element updates/s = "
+          f"{1e3 * result['target_time_per_step_s']:.1f} ms per step")
+    for k in runs:
+        print(f"{k:28s} {1e3 * med[k]:6.1f} ms per step  "
+              f"{result['million_element_updates_per_s'][k]:5.1f} M element updates/s")
+    print(f"{'memory_pass':28s} {1e3 * med['memory_pass']:6.1f} ms")
+    print(f"floor (damping + memory pass) {1e3 * floor:.1f} ms per step = "
+          f"{result['floor_million_element_updates_per_s']:.1f} M element updates/s")
+    print(f"wrote {args.out}")
+    return result
+
+
+if __name__ == "__main__":
+    np.seterr(all="ignore")
+    main()
