@@ -9,11 +9,15 @@ the variants so that the machine's noise falls on all of them alike (medians ove
 * ``pml``: the step with the PML (the paper configs' absorbing layer);
 * ``pml_without_element_force``: the same with the PML's element force replaced by zeros (an
   ablation, physically wrong: what the rest of the PML costs, its memory update included);
-* ``memory_pass``: one read and one write of a buffer as large as the PML's memory state (U1,
-  U2, U3, psi), the least that updating that state each step can cost.
+* ``memory_pass``: one read and one write, in place, of a buffer as large as the PML's memory
+  state (U1, U2, U3, psi): the least that updating that state each step can cost;
+* ``gemm``: one large (24, 24) x (24, 59,240) float32 product, the machine's best rate for the
+  PML's 24 x 24 element products (``gemm_gflop_per_s``, from the fastest of the runs).
 
-``floor = damping + memory_pass`` is then a lower bound of a PML step of this formulation on
-this machine, whatever its element force costs. Prints the figures and writes JSON.
+``floor = damping + memory_pass + pml_flops / gemm rate`` (pml_flops: the PML's dense 24 x 24
+element products per step, 2 x 576 flop each) is then an optimistic lower bound of a PML step
+of this formulation on this machine: its non-PML part as fast as the step without a PML, its
+memory touched once, its products at the large-GEMM rate. Prints the figures and writes JSON.
 
 Usage:  python benchmarks/pml_cost_floor.py [--config configs/paper/h13.toml] [--steps 30]
         [--reps 5] [--out benchmarks/results/pml_cost_floor.json]
@@ -65,7 +69,7 @@ def main(argv: list[str] | None = None) -> dict:
         """The PML with its element force left out (ablation only)."""
 
         def force(self, arrays, mem, v=None):
-            return jnp.zeros(self.mesh.field_shape, mem["U"][0].dtype)
+            return jnp.zeros(self.mesh.field_shape, jax.tree_util.tree_leaves(mem)[0].dtype)
 
     s_pml, s_damp = solver("pml"), solver("damping")
     ablated = WithoutElementForce(mesh, s_pml.pml.spec, s_pml.pml.geom)
@@ -92,11 +96,24 @@ def main(argv: list[str] | None = None) -> dict:
 
     mem_leaves = jax.tree_util.tree_leaves(s_pml.zero_state().pml)
     mem_bytes = int(sum(x.size * x.dtype.itemsize for x in mem_leaves))
-    buf = jnp.ones(mem_bytes // 4, jnp.float32)
-    touch = jax.jit(lambda a: a * 1.0001 + 1e-7)
-    jax.block_until_ready(touch(buf))
+    # in place (donated), as the scan reuses its buffers: a fresh 29 MB output each call was
+    # 1.3-2.4 ms or, when its pages were new, 13-22 ms
+    touch = jax.jit(lambda a: a * 1.0001 + 1e-7, donate_argnums=0)
+    buf = jax.block_until_ready(touch(jnp.ones(mem_bytes // 4, jnp.float32)))
+    n_cols = 59_240  # the paper model's x-end group: 5,924 quads x 10 slabs
+    rng = np.random.default_rng(0)
+    mat = jnp.asarray(rng.standard_normal((24, 24)), jnp.float32)
+    cols = jnp.asarray(rng.standard_normal((24, n_cols)), jnp.float32)
+    gemm = jax.jit(lambda m, c: m @ c)
+    jax.block_until_ready(gemm(mat, cols))
+    pml_flops = 2 * 576 * sum(
+        g.n_elements * (
+            int("K" in g.blocks) + 2 * len(g.active) + len(g.active) * (len(g.active) - 1) // 2
+        )
+        for g in s_pml.pml.geom.groups
+    )
 
-    times: dict[str, list[float]] = {k: [] for k in (*runs, "memory_pass")}
+    times: dict[str, list[float]] = {k: [] for k in (*runs, "memory_pass", "gemm")}
     for _ in range(args.reps):
         for name, (fn, sy, st) in runs.items():
             t0 = time.perf_counter()
@@ -104,11 +121,18 @@ def main(argv: list[str] | None = None) -> dict:
             times[name].append((time.perf_counter() - t0) / n)
         for _ in range(5):
             t0 = time.perf_counter()
-            jax.block_until_ready(touch(buf))
+            buf = jax.block_until_ready(touch(buf))
             times["memory_pass"].append(time.perf_counter() - t0)
+        for _ in range(5):  # back to back: its output buffer is then reused
+            t0 = time.perf_counter()
+            jax.block_until_ready(gemm(mat, cols))
+            times["gemm"].append(time.perf_counter() - t0)
     med = {k: statistics.median(v) for k, v in times.items()}
     n_el = mesh.n_elements
-    floor = med["damping"] + med["memory_pass"]
+    # optimistic: the fastest product seen
+    gemm_rate = 2 * 24 * 24 * n_cols / min(times["gemm"])  # flop/s
+    products = pml_flops / gemm_rate
+    floor = med["damping"] + med["memory_pass"] + products
     result = {
         "config": args.config,
         "machine": {
@@ -124,6 +148,9 @@ def main(argv: list[str] | None = None) -> dict:
         "target_time_per_step_s": n_el / (TARGET_MEU_PER_S * 1e6),
         "time_per_step_s": {k: med[k] for k in runs},
         "memory_pass_s": med["memory_pass"],
+        "pml_product_gflop_per_step": pml_flops / 1e9,
+        "gemm_gflop_per_s": gemm_rate / 1e9,
+        "pml_products_at_gemm_rate_s": products,
         "million_element_updates_per_s": {k: n_el / med[k] / 1e6 for k in runs},
         "floor_time_per_step_s": floor,
         "floor_million_element_updates_per_s": n_el / floor / 1e6,
@@ -139,7 +166,9 @@ def main(argv: list[str] | None = None) -> dict:
         print(f"{k:28s} {1e3 * med[k]:6.1f} ms per step  "
               f"{result['million_element_updates_per_s'][k]:5.1f} M element updates/s")
     print(f"{'memory_pass':28s} {1e3 * med['memory_pass']:6.1f} ms")
-    print(f"floor (damping + memory pass) {1e3 * floor:.1f} ms per step = "
+    print(f"PML products {pml_flops / 1e9:.2f} GFLOP per step at the large-GEMM rate "
+          f"{gemm_rate / 1e9:.0f} GFLOP/s: {1e3 * products:.1f} ms")
+    print(f"floor (damping + memory pass + products) {1e3 * floor:.1f} ms per step = "
           f"{result['floor_million_element_updates_per_s']:.1f} M element updates/s")
     print(f"wrote {args.out}")
     return result
