@@ -175,5 +175,4 @@ def main(argv: list[str] | None = None) -> dict:
 
 
 if __name__ == "__main__":
-    np.seterr(all="ignore")
     main()
