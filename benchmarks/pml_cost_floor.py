@@ -50,7 +50,7 @@ def main(argv: list[str] | None = None) -> dict:
 
     from vtts_jax.config import load_toml
     from vtts_jax.io import write_json
-    from vtts_jax.soil.explicit import make_step
+    from vtts_jax.soil.explicit import make_chunk, make_step
     from vtts_jax.soil.geometry_config import parse_geometry
     from vtts_jax.soil.mesh import build_mesh
     from vtts_jax.soil.pml import PML
@@ -87,10 +87,12 @@ def main(argv: list[str] | None = None) -> dict:
         # a non-zero state, so that nothing is trivially zero
         st = type(st)(st.u + 1e-6 * s.mask, st.v, st.pml)
 
-        def scan(sy, st, step=step):
-            return jax.lax.scan(lambda c, k: (step(sy, c, k)[0], None), st, jnp.arange(n))[0]
+        chunk = jax.jit(make_chunk(step, n))
+        zero = jnp.asarray(0, jnp.int32)
 
-        fn = jax.jit(scan)
+        def fn(sy, st, chunk=chunk, zero=zero):
+            return chunk(sy, st, zero)[0]
+
         jax.block_until_ready(fn(s.arrays, st))
         runs[name] = (fn, s.arrays, st)
 

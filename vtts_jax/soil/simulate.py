@@ -449,12 +449,10 @@ class SoilSolver:
         state = State(jnp.asarray(u0, self.dtype) * self.mask,
                       jnp.zeros(mesh.field_shape, self.dtype), self.zero_state().pml)
         e0 = self.energy(state)
-        step = self._step
-        run = jax.jit(lambda sys, st: jax.lax.scan(
-            lambda c, n: (step(sys, c, n)[0], None), st, jnp.arange(chunk))[0])
+        run = jax.jit(make_chunk(self._step, chunk))
         ratios = []
         for i in range(steps // chunk):
-            state = run(self.arrays, state)
+            state = run(self.arrays, state, jnp.asarray(i * chunk, jnp.int32))[0]
             ratios.append(self.energy(state) / e0)
             if on_chunk is not None:
                 on_chunk((i + 1) * chunk, ratios[-1])
