@@ -1,7 +1,8 @@
 """The absorbing boundary: graded mass-proportional damping (``kind = "damping"``, default) or a
 stabilised CFS PML (``kind = "pml"``, :mod:`vtts_jax.soil.pml`; more accurate and set by the paper
-configs, but not the library default: it costs ~2.2x per step on the paper model and its stability
-is measured for nu <= 0.37 only, docs/soil_pml.md), plus Lysmer--Kuhlemeyer dashpots.
+configs, but not the library default: it costs more than twice the damping layer's time per step
+on the paper model and its stability is measured for nu <= 0.37 only, docs/soil_pml.md, "Cost"
+and "Known limits"), plus Lysmer--Kuhlemeyer dashpots.
 
 This module holds the settings, the dashpots and the graded damping; with ``kind = "pml"`` the
 graded damping is off and the PML's stretching terms come from :mod:`vtts_jax.soil.pml`.

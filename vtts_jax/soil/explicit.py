@@ -170,7 +170,7 @@ def make_step(
     its element and memory forces are explicit at t_n; its diagonal damping ``m e1`` is centred
     (``(v_{n-1/2} + v_{n+1/2}) / 2``) and its diagonal stiffness ``m k1`` is averaged
     ``(u_{n+1} + 2 u_n + u_{n-1}) / 4`` (Newmark beta = 1/4), both solved per dof, so neither
-    shortens the stable step (docs/soil_pml.md):
+    shortens the stable step (docs/soil_pml.md, "Time stepping"):
 
         v_{n+1/2} (1 + g + h) = v_{n-1/2} (1 - g + h) + dt/m (r_n - m k1 u_n),
         g = e1 dt / 2,  h = k1 dt^2 / 4.

@@ -163,8 +163,8 @@ def _internal_force_grid(mesh: ExtrudedMesh, grid: operator_grid.BoxGrid, dtype)
         forward = boxes
     # Reverse mode saves only the inputs and recomputes the kernel: autodiff would keep its mode
     # arrays (about 35 states per step inside the solver's scan; measured 107 kB per step on the
-    # gradient test's model against 7 kB this way). A custom VJP (K symmetric) was tried and
-    # dropped: its residuals include Ke, which the scan then stacks once per step.
+    # gradient test's model against 7 kB this way). A custom VJP (K symmetric) is not used: its
+    # residuals include Ke, which the scan then stacks once per step.
     return jax.checkpoint(forward, policy=jax.checkpoint_policies.nothing_saveable)
 
 
@@ -188,8 +188,9 @@ def make_internal_force(
             be the element's own stiffness (symmetric under the element's reflections, as
             :func:`section_stiffness` gives), and falls back to "naive" if the section has no
             such grid. "auto" (default): "grid" where the section has one, else "naive".
-            Layouts tried earlier and removed (x-stencil of dense blocks, grouped GEMMs, banded
-            blocked GEMMs, even/odd split) were slower; docs/soil_operator.md has the numbers.
+            Other layouts (x-stencil of dense blocks, grouped GEMMs, banded blocked GEMMs,
+            even/odd split) measured slower and are not provided; docs/soil_operator.md has the
+            numbers.
 
     Returns:
         ``f(u, Ke)``: u (3, n2, nx+1) [m] in the canonical layout, Ke (nq, 24, 24) [N/m] from

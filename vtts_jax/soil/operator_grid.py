@@ -245,8 +245,9 @@ def make_grid_force(mesh: ExtrudedMesh, grid: BoxGrid, dtype) -> Callable:
             hs = hs + beta_cell * _section_modes(to_grid(v.astype(dtype)), o_ms, o_c, dtype)
             # With u and v, recomputing the modes inside G (XLA's choice) reads 16 corner values
             # per mode; materialise them once instead. XLA expands optimisation barriers before
-            # it fuses, but keeps a conditional on a runtime value as a fusion boundary (on the
-            # paper model 17 instead of 19 ms per step; without v, recomputing is faster).
+            # it fuses, but keeps a conditional on a runtime value as a fusion boundary (measured
+            # faster on the paper model, docs/soil_operator.md "Grid layout"; without v,
+            # recomputing is faster).
             hs = jax.lax.cond(jnp.isfinite(hs[0, 0, 0, 0]), lambda a: a, jnp.zeros_like, hs)
         # output o = 3 ms + c of G takes, for each trial component c2, mode ns of hs and the block
         # of class p = ms ^ e(c): gathers along the leading axis with static indices, so the

@@ -243,7 +243,7 @@ def pml_geometry(mesh: ExtrudedMesh, spec: PMLSpec, faces: tuple[str, ...]) -> P
             nodes, inv = np.unique(quads_all[qsel], return_inverse=True)
             # one group for both x ends (their quads and matrices are the same): each matrix is
             # read once per step for 10 slabs instead of twice for 5 (the per-quad products are
-            # bandwidth-bound): the x-end force on the paper model went from 18.4 to 11.3 ms
+            # bandwidth-bound; docs/soil_pml.md, "Layout of the PML step")
             run = slabs_all
             groups.append(PMLGroup(
                 active=act,
@@ -271,7 +271,7 @@ def pml_geometry(mesh: ExtrudedMesh, spec: PMLSpec, faces: tuple[str, ...]) -> P
     # U2 (U3) are needed only where two (three) d's are non-zero together: the nodes of the
     # groups with that many active directions and the section nodes where the nodal count
     # reaches it in some plane. Kept on those section-node rows only (all planes): the full
-    # fields cost two full-field passes per step each (docs/soil_pml.md, Session 4 item 6)
+    # fields cost two full-field passes per step each (docs/soil_pml.md, "Layout of the PML step")
     memory_rows = []
     for k in (2, 3):
         rows = [np.flatnonzero((cnt >= k).any(axis=1))]
@@ -311,10 +311,9 @@ def pml_geometry(mesh: ExtrudedMesh, spec: PMLSpec, faces: tuple[str, ...]) -> P
 
 
 #: Largest per-element stretching strength ``d_e h_e / Cp_e`` measured stable (noise-seeded
-#: 30,000-step runs of a 14 m quarter box, nu = 1/3, with a 5 m layer on a corner and the
-#: stabilisations of docs/soil_pml.md Session 3 items 1-2): 1.12 and 1.29 decayed, 1.41 and
-#: 1.68 grew. Above it :class:`SoilSolver` refuses the layer; the default layer of 1 m elements
-#: is at 0.85.
+#: 30,000-step runs of a 14 m quarter box, nu = 1/3, with a 5 m layer on a corner, CFS alpha and
+#: beta K; docs/soil_pml.md, "Stability constants"): 1.12 and 1.29 decayed, 1.41 and 1.68 grew.
+#: Above it :class:`SoilSolver` refuses the layer; the default layer of 1 m elements is at 0.85.
 STABLE_STRENGTH = 1.3
 
 
@@ -379,8 +378,8 @@ def pml_arrays(
     a = spec.alpha
     # d_0 from each element's Cp, but not above the host soil's largest (the quads on the outer
     # side and bottom faces): the stiff lining and base cross the x-end layers, and a d_0 from
-    # their own Cp (~8x the soil's) made a layer that grew 1e15-fold in 0.05 s at the base
-    # (docs/soil_pml.md, Session 3 item 4)
+    # their own Cp (~8x the soil's) makes a layer that grows 1e15-fold in 0.05 s at the base
+    # (docs/soil_pml.md, "Stiff inclusions")
     cp_d = cp_q
     if geom.host_quads.size:
         cp_d = jnp.minimum(cp_q, jnp.max(cp_q[jnp.asarray(geom.host_quads)]))
@@ -411,7 +410,8 @@ def pml_arrays(
     if beta_cap_q is not None:
         groups = cap_beta(groups, geom, beta_cap_q)
     # mass side with nodal d (d_0 averaged over the adjacent quads, the profile at the node):
-    # measured more accurate than the mass-weighted element values (docs/soil_pml.md)
+    # measured more accurate than the mass-weighted element values (docs/soil_pml.md,
+    # "Variants tried and not kept")
     del rho_q
     d0_n = node_average(geom.node_quads, d0_q)  # (n2,)
     dx_ = d0_n[:, None] * jnp.asarray(geom.node_px, dtype)[None, :]
@@ -449,7 +449,7 @@ def _gather(g: PMLGroup, f: jax.Array, rows: np.ndarray | None = None) -> jax.Ar
     ``rows``: where g's nodes are in f when f holds only some section-node rows."""
     sub = f[:, g.nodes if rows is None else rows, :]
     parts = []
-    for s0, s1, _ in _slab_runs(g):  # static slices (index gathers along x were slower)
+    for s0, s1, _ in _slab_runs(g):  # static slices (index gathers along x measure slower)
         ug = sub[:, :, s0: s1 + 1][:, g.local, :]  # (3, nq, 4, planes of the run)
         parts.append(jnp.stack([ug[..., :-1], ug[..., 1:]], axis=0))  # (2, 3, nq, 4, run)
     ue = parts[0] if len(parts) == 1 else jnp.concatenate(parts, axis=-1)

@@ -62,10 +62,12 @@ ABSORBING_DEFAULTS: dict[str, Any] = {
     "reference_speed": "cs",
     "dashpots": True,
     # "pml" (stabilised, within 5 % of a twice-larger model; the paper configs set it) is not the
-    # library default: ~2.2x per step, and its stability is measured only for nu <= 0.37 and
-    # 1 m elements (docs/soil_pml.md); the damping layer is stable for any soil
+    # library default: over twice the time per step, and its stability is measured only for
+    # nu <= 0.37 and 1 m elements (docs/soil_pml.md, "Known limits"); the damping layer is stable
+    # for any soil
     "kind": "damping",
-    # theoretical R of the continuous PML (d0 from Cp); stronger layers grew with nu ~ 0.37
+    # theoretical R of the continuous PML (d0 from Cp); stronger layers grow with nu ~ 0.37
+    # (docs/soil_pml.md, "Stability constants")
     "pml_reflection": 3e-2,
     "pml_power": 2.0,
     # CFS frequency, alpha = 2 pi f: with pml_stiffness_xi it removes the discrete PML's growing

@@ -74,8 +74,7 @@ _SYSTEM_CACHE_SIZE = 16
 #: lining and base crossing the x-end layers), noise-seeded, 20,000 steps at 0.9 x the resulting
 #: step: 0.8 and 0.9 decayed, 0.95 grew (1e-3 -> 3.6e3) and 1.0 grew 1e6-fold within 4,000 steps
 #: (the concrete's grid-scale mode keeps too little beta); 0.85 leaves a margin
-#: (docs/soil_pml.md, Session 4). Until the diagonal damping was centred, the dashpots on the
-#: concrete at the x ends set this reference at 0.76 of the undamped step.
+#: (docs/soil_pml.md, "Stiff inclusions").
 PML_STIFF_STEP_FRACTION = 0.85
 
 
@@ -346,8 +345,9 @@ class SoilSolver:
         The structural concrete (lining, base) crosses the x-end layers, and its elements are
         the stiffest of the mesh: there the full beta would shorten the stable step (by 26 % on
         configs/paper/h13.toml). The PML's growing mode is a grid-scale mode of the soil
-        (docs/soil_pml.md), so in elements whose highest frequency is more than twice the
-        median of the PML's elements the beta is limited to what keeps their own stable step
+        (docs/soil_pml.md, "Why the discrete PML needs stabilising"; "Stiff inclusions"), so
+        in elements whose highest frequency is more than twice the median of the PML's
+        elements the beta is limited to what keeps their own stable step
         (``dt <= 2 / (omega sqrt(1 + 2 beta / dt))``) at PML_STIFF_STEP_FRACTION of the step
         without the PML's beta (with less beta the concrete's own grid-scale mode grows);
         elsewhere it is not limited (a homogeneous model keeps its full beta and pays for it
@@ -467,7 +467,7 @@ class SoilSolver:
 
         A random displacement of ``amplitude`` [m] in every free dof (no loads, zero velocity and
         PML memory) seeds every mode, the grid-scale ones included, so a growing mode of the
-        absorbing layer shows as a rising tail (docs/soil_pml.md, Session 3). Stops early once
+        absorbing layer shows as a rising tail (docs/soil_pml.md, "Long runs"). Stops early once
         the ratio is above ``stop_above`` or not finite; ``on_chunk(steps_done, ratio)`` is
         called after every chunk (progress, partial results).
         """
