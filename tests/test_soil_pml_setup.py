@@ -1,6 +1,6 @@
-"""PML setup safeguards (docs/soil_pml.md "Session 3"): the stretching-strength guard, d_0 limited
-to the host soil's Cp in stiff inclusions, and the beta bound that keeps the concrete from
-shortening the stable step."""
+"""PML setup safeguards (docs/soil_pml.md "Stability constants", "Stiff inclusions"): the
+stretching-strength guard, d_0 limited to the host soil's Cp in stiff inclusions, and the beta
+bound that keeps the concrete from shortening the stable step."""
 
 import jax.numpy as jnp
 import numpy as np

@@ -1,8 +1,8 @@
 """Stability of the discrete PML with its stabilisation (CFS alpha + beta K in the layer,
-docs/soil_pml.md "Stability"): spectral radius of the one-step map on tiny boxes with the PML on
-one face, two faces (an edge) and three faces (a corner); slow: noise-seeded long runs (a box with
-nu = 1/3 and 0.37 at two steps, a reduced tunnel model with the paper's layers) whose energy must
-decay, and a control that grows.
+docs/soil_pml.md "Stability constants"): spectral radius of the one-step map on tiny boxes with
+the PML on one face, two faces (an edge) and three faces (a corner); slow: noise-seeded long runs
+(a box with nu = 1/3 and 0.37 at two steps, a reduced tunnel model with the paper's layers) whose
+energy must decay, and a control that grows.
 """
 
 import importlib
@@ -75,7 +75,8 @@ def test_one_step_map_of_the_stabilised_pml_has_no_growing_mode(faces, monkeypat
 @pytest.mark.slow
 @pytest.mark.parametrize("faces", FACES)
 def test_the_bare_pml_grows_where_the_stabilised_one_does_not(faces, monkeypatch):
-    """4 m quarter box, 2 m layer: measured bare growth ~38-41 /s at ~85 Hz (docs/soil_pml.md)."""
+    """4 m quarter box, 2 m layer: measured bare growth ~38-41 /s at ~85 Hz (docs/soil_pml.md,
+    "Spectral radius of the one-step map")."""
     with jax.enable_x64(True):
         mesh = _quarter_box(4.0)
         assert _spectral_radius(_solver(mesh, SPEC, faces, monkeypatch, 3e-4, jnp.float64))[0] \
@@ -104,7 +105,7 @@ def _noise_run(cp, cs, dt, steps, seed=1, spec=None):
 
 def _decays(e: np.ndarray, n_expected: int) -> bool:
     # the noise leaves through the layer and nothing grows back: an unstable layer grows
-    # 1e4-fold or more over the run (docs/soil_pml.md "Long run")
+    # 1e4-fold or more over the run (docs/soil_pml.md "Long runs")
     return (len(e) == n_expected and bool(np.all(np.isfinite(e))) and e.max() <= 1.0
             and e[-1] <= e[len(e) // 2] and e[-1] <= 0.1 * e[0])
 
@@ -119,7 +120,7 @@ NOISE_CASES = [(CP, CS, 6e-4), (724.0, 329.0, 4e-4), (724.0, 329.0, 5.5e-5)]
 def test_energy_of_noise_decays_over_the_run_with_the_5m_pml(cp, cs, dt):
     """The default PML, 16,000-20,000 steps. Measured (30,000 / 20,000-step runs, other seeds):
     nu 1/3, 6e-4 s: 1.9e-2 -> 9.8e-5; nu 0.37, 4e-4 s: 1.9e-2 -> 9.7e-5; 5.5e-5 s: 0.16 ->
-    4.6e-3 (docs/soil_pml.md, Session 3)."""
+    4.6e-3 (docs/soil_pml.md, "Stability of the defaults")."""
     steps = 20000 if dt > 1e-4 else 16000
     assert _decays(_noise_run(cp, cs, dt, steps), steps // 1000)
 
@@ -140,7 +141,7 @@ def test_noise_decays_in_a_reduced_tunnel_model_with_the_pml():
     absorbing face, its own (lining-governed) step, 20,000 steps (~1.1 s). With d_0 from the
     concrete's own Cp this grew 1e15-fold in 0.05 s; with too little beta in the concrete
     (PML_STIFF_STEP_FRACTION 0.95 or 1.0) it grows; measured at 0.85: 4.9e-4 -> 3.5e-5 per 2000
-    steps (docs/soil_pml.md, Sessions 3 and 4)."""
+    steps (docs/soil_pml.md, "Stiff inclusions")."""
     import warnings
 
     from vtts_jax.soil.geometry_config import parse_geometry
