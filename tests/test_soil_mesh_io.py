@@ -256,7 +256,7 @@ def test_paper_model_vtu(tmp_path):
         mesh, table, report = mesh_from_config(str(cfg))
     path = write_mesh(mesh, tmp_path / "h13.vtu")
     m = meshio.read(path)
-    # one lining element through the 0.3 m (the default since session 2), 32 cells around
+    # one lining element through the 0.3 m (the default), 32 cells around
     assert m.points.shape == (mesh.n_nodes, 3) == (733_260, 3)
     hexes = m.get_cells_type("hexahedron")
     assert hexes.shape == (mesh.n_elements, 8) == (707_400, 8)
