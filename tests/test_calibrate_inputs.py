@@ -135,3 +135,34 @@ def test_dft_matches_numpy_rfft_and_log_misfit_is_zero_on_the_data():
 def test_toml_writer_roundtrip():
     cfg = load_toml(CFG)
     assert tomllib.loads(dumps(cfg)) == cfg
+
+
+def test_lbfgs_step_compiles_once_and_minimises_a_quadratic(tmp_path):
+    """The optimiser's jitted step keeps one compiled program across iterations (its state's
+    leaf types do not change) and L-BFGS reaches the minimum of a quadratic; the state file
+    resumes where it stopped."""
+    import jax.numpy as jnp
+
+    from vtts_jax.calibrate.optimise import Optimiser, _make, _strong, minimise
+
+    scale = jnp.array([1.0, 10.0, 100.0])
+
+    def loss(z):
+        return jnp.sum(scale * (z - 1.0) ** 2)
+
+    opt = Optimiser(method="lbfgs", iterations=30, tol=0.0, gtol=1e-6)
+    tx, step = _make(opt, loss)
+    z = jnp.zeros(3, jnp.float32)
+    state = _strong(tx.init(z))
+    for _ in range(3):
+        z, state, _, _ = step(z, state)
+    assert step._cache_size() == 1
+    res = minimise(loss, np.zeros(3), opt, state_path=tmp_path / "state.npz")
+    np.testing.assert_allclose(res.z, 1.0, atol=1e-4)
+    # the state file holds the iterate after the last finished iteration: a resumed run keeps
+    # the history and evaluates from there (one more entry, at the optimum)
+    again = minimise(loss, np.zeros(3), opt, state_path=tmp_path / "state.npz", resume=True)
+    assert again.iterations == res.iterations + 1
+    assert [h["loss"] for h in again.history[:res.iterations]] == pytest.approx(
+        [h["loss"] for h in res.history])
+    np.testing.assert_allclose(again.z, 1.0, atol=1e-4)

@@ -82,6 +82,13 @@ def _make(opt: Optimiser, loss: Callable) -> tuple[Any, Callable]:
     return tx, jax.jit(step)
 
 
+def _strong(tree):
+    """``tree`` with every leaf strongly typed. optax's line-search state starts with weakly
+    typed scalars and comes back from its first update strongly typed: left as they are, the
+    jitted step compiles twice (on the twin model 40 s each)."""
+    return jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype=jnp.asarray(x).dtype), tree)
+
+
 def _save_state(path: Path, method: str, z, it: int, loss: float, state, history) -> None:
     leaves = jax.tree_util.tree_leaves(state)
     write_npz(
@@ -127,7 +134,7 @@ def minimise(
     gradient at the i-th iterate (entry 0: the start)."""
     tx, step = _make(opt, loss)
     z = jnp.asarray(z0, dtype)
-    state = tx.init(z)
+    state = _strong(tx.init(z))
     it0, history = 0, []
     if resume and state_path is not None:
         got = load_state(state_path, opt.method, np.asarray(z0), state)
