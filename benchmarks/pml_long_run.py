@@ -2,13 +2,13 @@
 
 A random initial displacement (1e-6 m in every free dof) seeds every mode, the grid-scale ones
 included; the energy (1/2 v^T M v + 1/2 u^T K u) relative to the initial one is printed after
-every chunk. A growing layer shows as a rising tail (docs/soil_pml.md, "Session 3"). The config's
+every chunk. A growing layer shows as a rising tail (docs/soil_pml.md, "Long runs"). The config's
 ``[absorbing]`` table is used with ``kind = "pml"`` forced; other keys (pml_*) are honoured.
 
     python benchmarks/pml_long_run.py                       # configs/paper/h13.toml, 12,000 steps
     python benchmarks/pml_long_run.py --steps 4000 --config configs/paper/convergence.toml
 
-About 70 s per 1000 steps of configs/paper/h13.toml here (2 cores). Writes
+Writes
 benchmarks/results/pml_long_run.json after every chunk (atomic), so an interrupted run keeps
 what it had measured.
 """
