@@ -8,9 +8,8 @@ every chunk. A growing layer shows as a rising tail (docs/soil_pml.md, "Long run
     python benchmarks/pml_long_run.py                       # configs/paper/h13.toml, 12,000 steps
     python benchmarks/pml_long_run.py --steps 4000 --config configs/paper/convergence.toml
 
-Writes
-benchmarks/results/pml_long_run.json after every chunk (atomic), so an interrupted run keeps
-what it had measured.
+Writes benchmarks/results/pml_long_run.json after every chunk (atomic), so an interrupted run
+keeps what it had measured.
 """
 
 from __future__ import annotations
