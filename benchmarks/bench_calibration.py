@@ -4,12 +4,12 @@
         [--repeats 3] [--fit-dir DIR ...]
 
 For the config's model: compile time and wall time (median of --repeats) of the forward run
-(loss only) and of loss + gradient in forward mode (the default of `vtts calibrate`, one
-tangent per parameter), the XLA temporary memory of both and of reverse mode (compiled, not
-run: jax.grad through the checkpointed scan), and the process's peak resident memory.
---reverse-run also runs reverse mode once (slow on CPU: docs/calibration.md). For each
---fit-dir (the output folder of a `vtts calibrate` run) the whole fit's wall time and number
-of iterations are read from its summary.json. Writes benchmarks/results/bench_calibration.json.
+(loss only), of loss + gradient in forward mode (one tangent per parameter) and in reverse mode
+(jax.grad through the checkpointed scan, the default of `vtts calibrate`), the XLA temporary
+memory of each, the ratio reverse / forward mode in the same run, and the process's peak
+resident memory. For each --fit-dir (the output folder of a `vtts calibrate` run) the whole
+fit's wall time and number of iterations are read from its summary.json.
+Writes benchmarks/results/bench_calibration.json.
 """
 
 from __future__ import annotations
@@ -54,7 +54,6 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--config", default=str(ROOT / "configs/calibration/twin_small.toml"))
     ap.add_argument("--repeats", type=int, default=3)
-    ap.add_argument("--reverse-run", action="store_true")
     ap.add_argument("--fit-dir", nargs="*", default=[])
     ap.add_argument("--out", default=str(ROOT / "benchmarks/results/bench_calibration.json"))
     args = ap.parse_args()
@@ -95,12 +94,14 @@ def main() -> None:
     rev = jax.jit(jax.value_and_grad(loss))
     t0 = time.perf_counter()
     c = rev.lower(z0).compile()
+    comp = time.perf_counter() - t0
     mem = c.memory_analysis()
-    res["loss_and_grad_reverse_mode"] = dict(compile_s=time.perf_counter() - t0,
+    times = _timed(c, z0, repeats=args.repeats)
+    res["loss_and_grad_reverse_mode"] = dict(compile_s=comp, wall_s=times,
+                                             median_s=statistics.median(times),
                                              xla_temp_mb=mem.temp_size_in_bytes / 1e6)
-    if args.reverse_run:
-        times = _timed(c, z0, repeats=1)
-        res["loss_and_grad_reverse_mode"]["wall_s"] = times
+    res["reverse_over_forward_mode"] = (res["loss_and_grad_reverse_mode"]["median_s"]
+                                        / res["loss_and_grad_forward_mode"]["median_s"])
     print("reverse", res["loss_and_grad_reverse_mode"], flush=True)
     state_mb = 2 * 3 * m.mesh.n_nodes * jnp.dtype(m.dtype).itemsize / 1e6
     res["one_state_mb"] = state_mb

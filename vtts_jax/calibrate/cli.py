@@ -7,8 +7,8 @@ pulse, and ``[[receivers]]`` named as the data's points) plus a ``[calibration]`
 * ``band = [f_lo, f_hi]`` [Hz] of the misfit (inside the model's band [2 / time.duration,
   mesh.fmax_hz]); ``points`` (data points used; default all), ``point_weights = {A = 1.0}``;
 * ``misfit = "log" | "complex"``, ``phase_weight`` (log misfit);
-* ``gradient = "forward" | "reverse"`` (forward mode: fast for a few parameters, see
-  :mod:`.fit`); ``optimiser = "lbfgs" | "adam"``, ``iterations``, ``tol``, ``gtol``,
+* ``gradient = "reverse" | "forward"`` (default reverse; see :mod:`.fit`);
+  ``optimiser = "lbfgs" | "adam"``, ``iterations``, ``tol``, ``gtol``,
   ``learning_rate`` (adam), ``memory_size``, ``max_linesearch_steps`` (lbfgs);
   ``uncertainty = true``.
 
@@ -68,7 +68,7 @@ CAL_DEFAULTS: dict[str, Any] = {
     "memory_size": 10,
     "max_linesearch_steps": 12,
     "uncertainty": True,
-    "gradient": "forward",
+    "gradient": "reverse",
 }
 
 

@@ -3,14 +3,15 @@
 The loss in the optimiser's unbounded variables is ``z -> theta = transform(z) -> model FRF ->
 misfit``. Its gradient (``gradient =``):
 
-* ``"forward"`` (default): forward mode, one tangent per parameter (``jax.jvp`` vmapped over
-  the basis; primal once), wrapped as a ``jax.custom_vjp`` so that optax's line search, which
-  asks for ``value_and_grad``, gets it too. Memory: (1 + n) states, nothing stored over time.
-  For a handful of parameters it is the fast way here: on the twin model (4,096 elements) the
-  3-parameter gradient of 550 steps took 3.3 s against 0.34 s for the forward run, while
-  reverse mode took 43 s for 25 steps (docs/calibration.md).
-* ``"reverse"``: ``jax.grad`` through the checkpointed scan of ``SoilSolver.records`` (memory:
-  the states at the chunk boundaries plus one chunk, ~2 sqrt(n_steps) states).
+* ``"reverse"`` (default): ``jax.grad`` through the checkpointed scan of
+  ``SoilSolver.records`` (memory: the states at the chunk boundaries plus one chunk,
+  ~2 sqrt(n_steps) states, and the operator's inputs per step of the chunk being recomputed).
+  The internal force carries its own transposes (``soil.operator``), so a gradient costs a
+  few forward runs whatever the number of parameters (``benchmarks/bench_calibration.py``).
+* ``"forward"``: forward mode, one tangent per parameter (``jax.jvp`` vmapped over the
+  basis; primal once), wrapped as a ``jax.custom_vjp`` so that optax's line search, which
+  asks for ``value_and_grad``, gets it too. Memory: (1 + n) states, nothing stored over time;
+  its cost grows with the number of parameters (for 3 it measured slower than reverse mode).
 """
 
 from __future__ import annotations
@@ -93,7 +94,7 @@ def calibrate(
     resume: bool = False,
     callback: Callable[[dict[str, Any]], None] | None = None,
     uncertainty: bool = True,
-    gradient: str = "forward",
+    gradient: str = "reverse",
 ) -> CalibrationResult:
     """Fit ``parameters`` (default: the model's) of ``model`` to ``data``; see the module doc.
 

@@ -103,6 +103,20 @@ def lumped_mass(mesh: ExtrudedMesh, rho_q) -> jax.Array:
 # internal force K u
 
 
+def _element_columns(quads: np.ndarray, dtype) -> Callable[[jax.Array], jax.Array]:
+    """``columns(u)``: the (nq, 24, nx) element dof values of the field u (3, n2, nx+1) for the
+    section quads ``quads`` (nq, 4), local dof ``3 * (4 face + corner) + component``."""
+    quads = jnp.asarray(np.asarray(quads), jnp.int32)
+    nq = quads.shape[0]
+
+    def columns(u):
+        ug = u.astype(dtype)[:, quads, :]  # (3, nq, 4, nxn)
+        ue = jnp.stack([ug[..., :-1], ug[..., 1:]], axis=0)  # (2 face, 3, nq, 4, nx)
+        return jnp.transpose(ue, (2, 0, 3, 1, 4)).reshape(nq, 24, -1)  # dof 3*(4f+k)+c
+
+    return columns
+
+
 def _element_forces(mesh: ExtrudedMesh, quad_ids: np.ndarray | None, dtype):
     """Dense per-element product on the quads ``quad_ids`` (all if None): gather the (nq, 24, nx)
     element columns, one batched 24x24 product, pad-add along x, segment-sum over the nodes.
@@ -121,14 +135,9 @@ def _element_forces(mesh: ExtrudedMesh, quad_ids: np.ndarray | None, dtype):
         nodes, inverse = np.unique(sub, return_inverse=True)
         local = inverse.reshape(sub.shape)
         n_out = len(nodes)
-    quads = jnp.asarray(sub, jnp.int32)
     seg = jnp.asarray(local.ravel(), jnp.int32)
     nq = len(sub)
-
-    def columns(u):
-        ug = u.astype(dtype)[:, quads, :]  # (3, nq, 4, nxn)
-        ue = jnp.stack([ug[..., :-1], ug[..., 1:]], axis=0)  # (2 face, 3, nq, 4, nx)
-        return jnp.transpose(ue, (2, 0, 3, 1, 4)).reshape(nq, 24, -1)  # dof 3*(4f+k)+c
+    columns = _element_columns(sub, dtype)
 
     def f(u, ke, v=None, beta_q=None):
         if ids is not None:
@@ -161,11 +170,127 @@ def _internal_force_grid(mesh: ExtrudedMesh, grid: operator_grid.BoxGrid, dtype)
             return boxes(u, ke, v, beta_q).at[:, nodes, :].add(rest(u, ke, v, beta_q))
     else:
         forward = boxes
-    # Reverse mode saves only the inputs and recomputes the kernel: autodiff would keep its mode
-    # arrays (about 35 states per step inside the solver's scan; measured 107 kB per step on the
-    # gradient test's model against 7 kB this way). A custom VJP (K symmetric) is not used: its
-    # residuals include Ke, which the scan then stacks once per step.
-    return jax.checkpoint(forward, policy=jax.checkpoint_policies.nothing_saveable)
+    return forward
+
+
+def _bilinear_derivatives(mesh: ExtrudedMesh, forward: Callable, dtype) -> Callable:
+    """``forward`` (any layout) with its derivatives written out instead of traced.
+
+    ``f(u, Ke) = K(Ke) u`` is bilinear, and ``f(u, Ke, v, beta) = sum_e K_e (u_e + beta_e v_e)``
+    linear in each of u, v, Ke and beta. The JVP is the sum of the linear maps in each tangent,
+    and each map is a ``linear_call`` with its transpose given:
+
+    * in u (and v): K is symmetric, so the transpose is K itself (``forward`` again; v's is
+      ``sum_e beta_e K_e ct_e``);
+    * in Ke: ``ct_Ke[q] = sum_x ct_e (u_e + beta_e v_e)^T`` over the slabs of quad q;
+    * in beta: ``ct_beta[q] = sum_x ct_e^T K_e v_e``.
+
+    Forward mode evaluates ``forward``; reverse mode evaluates these transposes, never the
+    autodiff transpose of the layout's kernel, which on XLA's CPU backend cost 180x the forward
+    product in u and 5,000x in Ke (docs/calibration.md, "Reverse mode"). The residuals are the
+    inputs (u, v per step; Ke, beta are loop constants of the solver's scan). For the grid layout
+    the Ke cotangent is the dense one: exact along every perturbation that keeps each element's
+    reflection symmetry, which every change of the materials does.
+    """
+    from jax.custom_derivatives import linear_call
+
+    _register_linear_call_batching()
+    columns = _element_columns(mesh.section_quads, dtype)
+
+    def ke_cotangent(ct, w):
+        return jnp.einsum("qai,qbi->qab", columns(ct), w)
+
+    # ---- f(u, Ke) ----
+    @jax.custom_jvp
+    def f2(u, ke):
+        return forward(u, ke)
+
+    @f2.defjvp
+    def f2_jvp(primals, tangents):
+        u, ke = primals
+        du, dke = tangents
+        out = forward(u, ke)
+        t = linear_call(lambda k, x: forward(x, k), lambda k, y: forward(y, k), ke,
+                        du)
+        t = t + linear_call(
+            lambda uu, dk: forward(uu, dk),
+            lambda uu, ct: ke_cotangent(ct, columns(uu)).astype(ke.dtype),
+            u, dke)
+        return out, t
+
+    # ---- f(u, Ke, v, beta) ----
+    @jax.custom_jvp
+    def f4(u, ke, v, beta_q):
+        return forward(u, ke, v, beta_q)
+
+    @f4.defjvp
+    def f4_jvp(primals, tangents):
+        u, ke, v, beta_q = primals
+        du, dke, dv, dbeta = tangents
+        out = forward(u, ke, v, beta_q)
+
+        def uv(res, x):
+            k, b = res
+            return forward(x[0], k, x[1], b)
+
+        def uv_t(res, y):
+            k, b = res
+            return forward(y, k), forward(jnp.zeros_like(y), k, y, b)
+
+        t = linear_call(uv, uv_t, (ke, beta_q), (du, dv))
+
+        def in_ke(res, dk):
+            uu, vv, b = res
+            return forward(uu, dk, vv, b)
+
+        def in_ke_t(res, ct):
+            uu, vv, b = res
+            w = columns(uu) + b.astype(dtype)[:, None, None] * columns(vv)
+            return ke_cotangent(ct, w).astype(ke.dtype)
+
+        t = t + linear_call(in_ke, in_ke_t, (u, v, beta_q), dke)
+
+        def in_beta(res, db):
+            k, vv = res
+            return forward(jnp.zeros_like(vv), k, vv, db)
+
+        def in_beta_t(res, ct):
+            k, vv = res
+            kv = jnp.einsum("qab,qbi->qai", k.astype(dtype), columns(vv))
+            return jnp.einsum("qai,qai->q", columns(ct), kv).astype(beta_q.dtype)
+
+        t = t + linear_call(in_beta, in_beta_t, (ke, v), dbeta)
+        return out, t
+
+    def f(u, ke, v=None, beta_q=None):
+        if v is None:
+            return f2(u, ke)
+        return f4(u, ke, v, beta_q)
+
+    return f
+
+
+def _register_linear_call_batching() -> None:
+    """Give ``linear_call`` a batching rule: evaluate its callee under ``vmap``.
+
+    JAX has none, so ``vmap`` of a derivative of the internal force (``jacfwd``, ``jacrev``, the
+    calibration's vmapped forward mode) would fail. Inlining the callee is exact; it only drops
+    the custom transpose for a transpose taken outside the ``vmap``, where autodiff's applies.
+    """
+    from jax._src import core
+    from jax._src.custom_derivatives import linear_call_p
+    from jax._src.interpreters import batching
+
+    if linear_call_p in batching.fancy_primitive_batchers:
+        return
+
+    def rule(args, dims, *, callee, transpose_thunk, num_callee_consts, num_res):
+        fun = core.jaxpr_as_fun(callee)
+        axes = tuple(dims)  # None: not mapped
+        out = jax.vmap(fun, in_axes=axes)(*args)
+        return out, [0] * len(out)
+
+    batching.primitive_batchers[linear_call_p] = rule
 
 
 LAYOUTS = ("auto", "grid", "naive")
@@ -205,8 +330,8 @@ def make_internal_force(
     if layout in ("auto", "grid"):
         grid = operator_grid.find_box_grid(mesh)
         if grid is not None:
-            return _internal_force_grid(mesh, grid, dtype)
-    return _element_forces(mesh, None, dtype)[0]
+            return _bilinear_derivatives(mesh, _internal_force_grid(mesh, grid, dtype), dtype)
+    return _bilinear_derivatives(mesh, _element_forces(mesh, None, dtype)[0], dtype)
 
 
 # --------------------------------------------------------------------------------------------
