@@ -331,7 +331,8 @@ def _write_markdown(results, claims, timings, fig11, wall):
         "- The paper has the peak above the tunnel, decaying after 0.4 H with local "
         "amplification zones within 0.4-1.4 H and less than 0.04 m/s² beyond 1.4 H. This model "
         "has its zones farther out and larger amplitudes there. That the minimum and the "
-        "second maximum fall at about the same y at both depths points to the model (the "
+        "second maximum fall at similar distances in metres at different depths (the items "
+        "above), not at similar y / H, points to the model (the "
         "cross-section mesh's O-grid transition, a reflection from the y-side absorbing layer "
         "at the low frequencies where the PML absorbs least, or the top layer, whose 1 m "
         "elements break the Cs / (6 fmax) rule at 40 Hz: 0.82 m allowed) rather than to the "
@@ -374,7 +375,14 @@ def _write_markdown(results, claims, timings, fig11, wall):
             f"| {h} | {t['n_elements']} | {t['greens_fe_s'] or 0:.0f} | "
             f"{t['greens_record_s']:.3f} | {t['track_s']:.0f} | {t['superposition_s']:.0f} | "
             f"{t['metrics_s']:.0f} |")
-    lines += ["", f"All depths' sweeps (after the Green's runs): {wall:.0f} s. The track forces "
-              "are computed once and reused for every depth (same train, layout and reach); "
-              "`paper_study/timings.json` has every figure.", ""]
+    total = sum(t.get("depth_total_s", 0.0) for t in timings.values())
+    greens = sum(t["greens_fe_s"] or 0.0 for t in timings.values())
+    n_sc = sum(r.speed_kmh.size for r in results.values())
+    lines += ["", f"All {n_sc} scenarios of the {len(timings)} depths (track model, "
+              f"superposition, metrics, figures; after the Green's runs): {total:.0f} s; the "
+              f"Green's runs: {greens:.0f} s. The track forces are computed once and reused for "
+              "every depth (same train, layout and reach). Each figure is from the run that "
+              "produced the cached result, on a 2-core machine that ran two or three such "
+              "processes at once: upper figures. `paper_study/timings.json` has every figure.",
+              ""]
     (ROOT / "docs" / "paper_study.md").write_text("\n".join(lines))
