@@ -186,9 +186,10 @@ def _bilinear_derivatives(mesh: ExtrudedMesh, forward: Callable, dtype) -> Calla
     * in beta: ``ct_beta[q] = sum_x ct_e^T K_e v_e``.
 
     Forward mode evaluates ``forward``; reverse mode evaluates these transposes, never the
-    autodiff transpose of the layout's kernel, which on XLA's CPU backend cost 180x the forward
-    product in u and 5,000x in Ke (docs/calibration.md, "Reverse mode"). The residuals are the
-    inputs (u, v per step; Ke, beta are loop constants of the solver's scan). For the grid layout
+    autodiff transpose of the layout's kernel, which on XLA's CPU backend costs two to four
+    orders of magnitude more than the product itself (docs/calibration.md, "Reverse mode").
+    The residuals are the inputs (u, v per step; Ke, beta are loop constants of the solver's
+    scan). For the grid layout
     the Ke cotangent is the dense one: exact along every perturbation that keeps each element's
     reflection symmetry, which every change of the materials does.
     """
