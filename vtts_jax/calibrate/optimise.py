@@ -85,7 +85,7 @@ def _make(opt: Optimiser, loss: Callable) -> tuple[Any, Callable]:
 def _strong(tree):
     """``tree`` with every leaf strongly typed. optax's line-search state starts with weakly
     typed scalars and comes back from its first update strongly typed: left as they are, the
-    jitted step compiles twice (on the twin model 40 s each)."""
+    jitted step compiles twice."""
     return jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype=jnp.asarray(x).dtype), tree)
 
 

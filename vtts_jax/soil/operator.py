@@ -189,9 +189,9 @@ def _bilinear_derivatives(mesh: ExtrudedMesh, forward: Callable, dtype) -> Calla
     autodiff transpose of the layout's kernel, which on XLA's CPU backend costs two to four
     orders of magnitude more than the product itself (docs/calibration.md, "Reverse mode").
     The residuals are the inputs (u, v per step; Ke, beta are loop constants of the solver's
-    scan). For the grid layout
-    the Ke cotangent is the dense one: exact along every perturbation that keeps each element's
-    reflection symmetry, which every change of the materials does.
+    scan). For the grid layout the Ke cotangent is the dense one: exact along every
+    perturbation that keeps each element's reflection symmetry, which every change of the
+    materials does.
     """
     from jax.custom_derivatives import linear_call
 
@@ -211,8 +211,8 @@ def _bilinear_derivatives(mesh: ExtrudedMesh, forward: Callable, dtype) -> Calla
         u, ke = primals
         du, dke = tangents
         out = forward(u, ke)
-        t = linear_call(lambda k, x: forward(x, k), lambda k, y: forward(y, k), ke,
-                        du)
+        symmetric = lambda k, x: forward(x, k)  # noqa: E731  (K is its own transpose)
+        t = linear_call(symmetric, symmetric, ke, du)
         t = t + linear_call(
             lambda uu, dk: forward(uu, dk),
             lambda uu, ct: ke_cotangent(ct, columns(uu)).astype(ke.dtype),
