@@ -11,8 +11,11 @@ load on the track, surface receivers) and measures
 * peak resident memory of the process (ru_maxrss),
 * the stable step and the projected wall time for 1 s of simulated time at 0.9 x that step.
 
+* with ``--time-stepping both``: the local-time-stepping and the single-rate solver in one
+  process, alternating chunk by chunk, their wall time per simulated second and the ratio.
+
 Usage:  python benchmarks/bench_soil.py [--config configs/paper/h13.toml] [--chunk 20]
-        [--chunks 5] [--layout LAYOUT]
+        [--chunks 5] [--layout LAYOUT] [--time-stepping lts|single|both]
 Prints a summary and writes benchmarks/results/bench_soil.json. The machine is shared: quote
 medians and say when other jobs were running.
 """
@@ -46,6 +49,8 @@ def main(argv: list[str] | None = None) -> dict:
                     help="experiment: close the chunk over the system arrays (XLA constants)")
     ap.add_argument("--absorbing-kind", choices=("pml", "damping"), default=None,
                     help="override the config's [absorbing] kind (the paper configs set pml)")
+    ap.add_argument("--time-stepping", choices=("lts", "single", "both"), default="single",
+                    help="solver.time_stepping; both: the two in one process, alternating")
     ap.add_argument("--out", default="benchmarks/results/bench_soil.json")
     args = ap.parse_args(argv)
 
@@ -79,41 +84,71 @@ def main(argv: list[str] | None = None) -> dict:
         kw["internal_force"] = make_internal_force(mesh, dtype=jnp.float32, layout=args.layout)
     if args.no_operator:
         kw["internal_force"] = lambda u, ke, v=None, beta_q=None: jnp.zeros_like(u)
-    t1 = time.perf_counter()
-    solver = SoilSolver(
-        mesh, materials, loads=load, receivers=rec, absorbing=absorbing_spec(run),
-        dtype=jnp.float32, chunk_steps=args.chunk, **kw,
-    )
-    t_setup = time.perf_counter() - t1
-    rss_setup = peak_rss_gb()
-
     from vtts_jax.soil.explicit import make_chunk
 
-    chunk = jax.jit(make_chunk(solver._step, solver.chunk_steps))
-    sys = solver._sys0
-    state = solver.zero_state()
-    t2 = time.perf_counter()
-    if args.const_system:
-        plain = make_chunk(solver._step, solver.chunk_steps)
-        chunk_c = jax.jit(lambda state, n0: plain(sys, state, n0))
-        compiled_c = chunk_c.lower(state, jnp.asarray(0, jnp.int32)).compile()
+    modes = ("single", "lts") if args.time_stepping == "both" else (args.time_stepping,)
+    runs = {}
+    for mode in modes:
+        t1 = time.perf_counter()
+        solver = SoilSolver(
+            mesh, materials, loads=load, receivers=rec, absorbing=absorbing_spec(run),
+            dtype=jnp.float32, chunk_steps=args.chunk, time_stepping=mode, **kw,
+        )
+        t_setup = time.perf_counter() - t1
+        rss_setup = peak_rss_gb()
+        chunk = jax.jit(make_chunk(solver._step, solver.chunk_steps))
+        sys = solver._sys0
+        state = solver.zero_state()
+        t2 = time.perf_counter()
+        if args.const_system:
+            plain = make_chunk(solver._step, solver.chunk_steps)
+            chunk_c = jax.jit(lambda state, n0, plain=plain, sys=sys: plain(sys, state, n0))
+            compiled_c = chunk_c.lower(state, jnp.asarray(0, jnp.int32)).compile()
 
-        def compiled(_sys, state, n0):
-            return compiled_c(state, n0)
-    else:
-        compiled = chunk.lower(sys, state, jnp.asarray(0, jnp.int32)).compile()
-    t_compile = time.perf_counter() - t2
-    times = []
+            def compiled(_sys, state, n0, compiled_c=compiled_c):
+                return compiled_c(state, n0)
+        else:
+            compiled = chunk.lower(sys, state, jnp.asarray(0, jnp.int32)).compile()
+        runs[mode] = {"solver": solver, "compiled": compiled, "sys": sys, "state": state,
+                      "times": [], "setup": t_setup, "compile": time.perf_counter() - t2,
+                      "rss_setup": rss_setup, "rss_after_compile": peak_rss_gb()}
+    # alternate the modes chunk by chunk, so both see the same machine load
     for c in range(args.chunks + 1):
-        ts = time.perf_counter()
-        state, recs, _ = compiled(sys, state, jnp.asarray(c * solver.chunk_steps, jnp.int32))
-        jax.block_until_ready(state.u)
-        times.append((time.perf_counter() - ts) / solver.chunk_steps)
-    per_step = statistics.median(times[1:])  # the first call includes one-off transfers
+        for mode in modes:
+            r = runs[mode]
+            ts = time.perf_counter()
+            r["state"], recs, _ = r["compiled"](
+                r["sys"], r["state"], jnp.asarray(c * r["solver"].chunk_steps, jnp.int32))
+            jax.block_until_ready(r["state"].u)
+            r["times"].append((time.perf_counter() - ts) / r["solver"].chunk_steps)
+            r["recs"] = recs
     n_el = mesh.n_elements
     operator_calls = 1  # the per-element beta K v rides on the same product (fused operator)
-    dt = 0.9 * solver.dt_stable
-    steps_1s = int(np.ceil(1.0 / dt))
+    per_mode = {}
+    for mode in modes:
+        r = runs[mode]
+        solver = r["solver"]
+        per_step = statistics.median(r["times"][1:])  # the first call includes transfers
+        dt = solver.dt
+        steps_1s = int(np.ceil(1.0 / dt))
+        per_mode[mode] = {
+            "setup_time_s": r["setup"],
+            "compile_time_s": r["compile"],
+            "wall_time_per_step_s": per_step,
+            "wall_time_per_step_all_s": r["times"],
+            "million_element_updates_per_s": n_el / per_step / 1e6,
+            "dt_used_s": dt,
+            "steps_per_simulated_second": steps_1s,
+            "wall_time_per_simulated_second_s": steps_1s * per_step,
+            "lts_levels": None if solver.lts_levels is None else solver.lts_levels.resolved(),
+            "peak_rss_after_setup_gb": r["rss_setup"],
+            "peak_rss_after_compile_gb": r["rss_after_compile"],
+            "receiver_peak_uz_m": np.abs(np.asarray(r["recs"][0])[..., 2]).max(axis=0).tolist(),
+        }
+    mode = modes[0] if len(modes) == 1 else "single"
+    pm = per_mode[mode]
+    solver = runs[mode]["solver"]
+    per_step = pm["wall_time_per_step_s"]
     result = {
         "config": args.config,
         "absorbing_kind": solver.absorbing.kind if solver.absorbing.enabled else "none",
@@ -132,30 +167,43 @@ def main(argv: list[str] | None = None) -> dict:
             "n_x_elements": mesh.n_x_elements,
         },
         "dtype": "float32",
+        "time_stepping": args.time_stepping,
         "chunk_steps": solver.chunk_steps,
         "mesh_time_s": t_mesh,
-        "setup_time_s": t_setup,
-        "compile_time_s": t_compile,
+        "setup_time_s": pm["setup_time_s"],
+        "compile_time_s": pm["compile_time_s"],
         "wall_time_per_step_s": per_step,
-        "wall_time_per_step_all_s": times,
+        "wall_time_per_step_all_s": pm["wall_time_per_step_all_s"],
         "million_element_updates_per_s": n_el / per_step / 1e6,
         "operator_calls_per_step": operator_calls,
         "million_element_operator_applications_per_s": operator_calls * n_el / per_step / 1e6,
         "dt_stable_s": solver.dt_stable,
         "dt_stable_undamped_s": solver.dt_undamped,
-        "dt_used_s": dt,
-        "steps_per_simulated_second": steps_1s,
-        "projected_wall_time_1s_simulated_s": steps_1s * per_step,
-        "peak_rss_after_setup_gb": rss_setup,
+        "dt_used_s": pm["dt_used_s"],
+        "steps_per_simulated_second": pm["steps_per_simulated_second"],
+        "projected_wall_time_1s_simulated_s": pm["wall_time_per_simulated_second_s"],
+        "peak_rss_after_setup_gb": pm["peak_rss_after_setup_gb"],
         "peak_rss_gb": peak_rss_gb(),
         "stiffness_damping_fraction_of_elements": solver.stiffness_damping_fraction,
-        "receiver_peak_uz_m": np.abs(np.asarray(recs[0])[..., 2]).max(axis=0).tolist(),
+        "receiver_peak_uz_m": pm["receiver_peak_uz_m"],
+        "modes": per_mode,
     }
+    if len(modes) == 2:
+        s_, l_ = per_mode["single"], per_mode["lts"]
+        result["lts_speedup_per_simulated_second"] = (
+            s_["wall_time_per_simulated_second_s"] / l_["wall_time_per_simulated_second_s"])
+        result["lts_memory_note"] = (
+            "peak RSS is per process: the lts figures include the single-rate solver set up "
+            "first; peak_rss_after_compile_gb of each mode bounds its own need")
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     write_json(args.out, result)
     for k, v in result.items():
-        if k not in ("wall_time_per_step_all_s", "receiver_peak_uz_m"):
+        if k not in ("wall_time_per_step_all_s", "receiver_peak_uz_m", "modes"):
             print(f"{k}: {v}")
+    for mode, pm in per_mode.items():
+        print(f"[{mode}] dt {pm['dt_used_s']:.4g} s, {pm['wall_time_per_step_s'] * 1e3:.1f} ms per "
+              f"step, {pm['wall_time_per_simulated_second_s']:.0f} s per simulated second, "
+              f"levels {pm['lts_levels']}")
     print(f"wrote {args.out}")
     return result
 

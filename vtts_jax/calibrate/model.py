@@ -57,10 +57,10 @@ class FRFModel:
         from vtts_jax.soil.geometry_config import parse_geometry
         from vtts_jax.soil.mesh import build_mesh
         from vtts_jax.soil.run_config import (
-            absorbing_spec,
             build_loads,
             parse_run,
             receiver_points,
+            solver_options,
         )
         from vtts_jax.soil.simulate import SoilSolver
 
@@ -127,17 +127,12 @@ class FRFModel:
                 b = self.base[m]
                 corner_vals[m]["cp"] = b["cp"] / b["cs"] * vals["cs"]
         self.corner_materials = self._table(corner_vals)
-        sv = run["solver"]
         with jax.enable_x64(self.float64):
+            opts = solver_options(run)
+            opts.pop("chunk_steps")
             self.solver = SoilSolver(
                 mesh, self.corner_materials, loads=build_loads(mesh, run), receivers=pts,
-                receiver_keys=keys, receiver_names=rnames, dt=run["time"]["dt"],
-                cfl=run["time"]["cfl"], absorbing=absorbing_spec(run),
-                rayleigh_hz=(sv["rayleigh_f1_hz"], sv["rayleigh_f2_hz"]),
-                symmetry_x0=sv["symmetry_x0"], fixed_bottom=sv["fixed_bottom"],
-                formulation=sv["formulation"], dtype=self.dtype, beta_mode=sv["beta_mode"],
-                stiffness_damping=sv["stiffness_damping"],
-                stiffness_xi_max=sv["stiffness_xi_max"],
+                receiver_keys=keys, receiver_names=rnames, dtype=self.dtype, **opts,
             )
             self.duration = float(run["time"]["duration"] if duration is None else duration)
             self.n_steps = self.solver.n_steps_for(self.duration)

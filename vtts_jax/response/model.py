@@ -96,6 +96,7 @@ def build_soil(rc: RunConfig, sample_interval: float, rail_half_gauge: float = 0
         "beta_mode": sv["beta_mode"],
         "stiffness_damping": sv["stiffness_damping"],
         "stiffness_xi_max": sv["stiffness_xi_max"],
+        "time_stepping": sv["time_stepping"],
     }
     if sv["symmetry_x0"]:
         raise ConfigError(

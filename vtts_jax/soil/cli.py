@@ -132,10 +132,10 @@ def run_soil(config_path: str | Path, out_dir: str | Path, progress: bool = True
     from vtts_jax.soil.materials import rayleigh_coefficients
     from vtts_jax.soil.mesh import build_mesh
     from vtts_jax.soil.run_config import (
-        absorbing_spec,
         build_loads,
         receiver_points,
         resolved_run,
+        solver_options,
     )
     from vtts_jax.soil.simulate import SoilSolver
 
@@ -172,19 +172,9 @@ def run_soil(config_path: str | Path, out_dir: str | Path, progress: bool = True
             receivers=pts,
             receiver_keys=keys,
             receiver_names=names,
-            dt=run["time"]["dt"],
-            cfl=run["time"]["cfl"],
-            absorbing=absorbing_spec(run),
-            rayleigh_hz=(sv["rayleigh_f1_hz"], sv["rayleigh_f2_hz"]),
-            symmetry_x0=sv["symmetry_x0"],
-            fixed_bottom=sv["fixed_bottom"],
-            formulation=sv["formulation"],
             dtype=dtype,
-            beta_mode=sv["beta_mode"],
-            stiffness_damping=sv["stiffness_damping"],
-            stiffness_xi_max=sv["stiffness_xi_max"],
-            chunk_steps=run["time"]["chunk_steps"],
             snapshot_every=run["output"]["snapshot_interval"] if run["output"]["snapshots"] else 0,
+            **solver_options(run),
         )
         setup_time = time.perf_counter() - t_setup
         n_steps = solver.n_steps_for(run["time"]["duration"])
@@ -215,6 +205,11 @@ def run_soil(config_path: str | Path, out_dir: str | Path, progress: bool = True
                 )
             },
             "absorbing_faces": list(solver.geom.faces) if solver.geom is not None else [],
+            "time_stepping": (
+                solver.lts_levels.resolved() if solver.lts_levels is not None
+                else {"scheme": "single", "dt": solver.dt,
+                      "elements": mesh.n_elements, "requested": sv["time_stepping"]}
+            ),
         }
         if train_info is not None:
             resolved["derived"]["train_loads"] = train_info

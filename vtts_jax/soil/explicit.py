@@ -160,6 +160,7 @@ def make_step(
     loads: Load | None,
     receivers: PointWeights | None,
     pml=None,
+    lts=None,
 ) -> Callable[[SystemArrays, State, jax.Array], tuple[State, tuple]]:
     """One central-difference step ``step(sys, state, n) -> (state', (u_r, v_r, a_r))``.
 
@@ -174,6 +175,11 @@ def make_step(
 
         v_{n+1/2} (1 + g + h) = v_{n-1/2} (1 - g + h) + dt/m (r_n - m k1 u_n),
         g = e1 dt / 2,  h = k1 dt^2 / 4.
+
+    ``lts`` (a :class:`vtts_jax.soil.lts.LTSFilter`, ``dt`` its coarse step): local time
+    stepping; the acceleration ``M^-1 r_n`` of every explicit force is replaced by its filtered
+    ``G(M^-1 r_n)`` (p substeps on the fine level), the diagonal terms stay as above
+    (docs/soil_lts.md).
     """
 
     def step(sys: SystemArrays, state: State, n):
@@ -190,7 +196,13 @@ def make_step(
         gd = (0.5 * h) * sys.damping * sys.inv_mass
         if loads is not None:
             idx, vals = loads.nodal(t)
-        if pml is None:
+        if pml is None and lts is not None:
+            if loads is not None:
+                r = r.reshape(-1).at[idx].add(vals.astype(dtype)).reshape(r.shape)
+            acc = lts(sys.inv_mass * r, sys.ke, sys.inv_mass)
+            v_new = ((1.0 - gd) * v + h * acc) / (1.0 + gd)
+            mem_new = state.pml
+        elif pml is None:
             # the few loaded dofs are added to v_new in place: adding them to r first would make
             # XLA write and read the whole residual once more per step
             v_new = ((1.0 - gd) * v + h * sys.inv_mass * r) / (1.0 + gd)
@@ -209,7 +221,10 @@ def make_step(
             r = r - (sys.mass * pa["k1"])[None] * u
             g = (0.5 * h * pa["e1"])[None] + gd
             kk = (0.25 * h * h * pa["k1"])[None]
-            v_new = ((1.0 - g + kk) * v + h * sys.inv_mass * r) / (1.0 + g + kk)
+            acc = sys.inv_mass * r
+            if lts is not None:
+                acc = lts(acc, sys.ke, sys.inv_mass)
+            v_new = ((1.0 - g + kk) * v + h * acc) / (1.0 + g + kk)
         u_new = u + h * v_new
         if pml is not None:
             mem_new = pml.update(pa, state.pml, u, u_new, dt)

@@ -670,7 +670,7 @@ def solve_config(
 
     from vtts_jax.soil.geometry_config import parse_geometry
     from vtts_jax.soil.mesh import build_mesh
-    from vtts_jax.soil.run_config import absorbing_spec, build_loads, parse_run, receiver_points
+    from vtts_jax.soil.run_config import build_loads, parse_run, receiver_points, solver_options
     from vtts_jax.soil.simulate import SoilSolver
 
     cfg = copy.deepcopy(cfg)
@@ -682,16 +682,10 @@ def solve_config(
     with jax.enable_x64(float64):
         mesh, materials, _ = build_mesh(spec)
         pts, names, keys = receiver_points(run)
-        sv = run["solver"]
         solver = SoilSolver(
             mesh, materials, loads=build_loads(mesh, run), receivers=pts, receiver_keys=keys,
-            receiver_names=names, dt=run["time"]["dt"], cfl=run["time"]["cfl"],
-            absorbing=absorbing_spec(run), rayleigh_hz=(sv["rayleigh_f1_hz"],
-                                                        sv["rayleigh_f2_hz"]),
-            symmetry_x0=sv["symmetry_x0"], fixed_bottom=sv["fixed_bottom"],
-            formulation=sv["formulation"], dtype=jnp.float64 if float64 else jnp.float32,
-            beta_mode=sv["beta_mode"], stiffness_damping=sv["stiffness_damping"],
-            stiffness_xi_max=sv["stiffness_xi_max"], chunk_steps=run["time"]["chunk_steps"],
+            receiver_names=names, dtype=jnp.float64 if float64 else jnp.float32,
+            **solver_options(run),
         )
         res = solver.run(solver.n_steps_for(run["time"]["duration"]), progress=progress)
     res.info["mesh"] = mesh

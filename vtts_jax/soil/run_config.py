@@ -92,6 +92,7 @@ SOLVER_DEFAULTS: dict[str, Any] = {
     "stiffness_xi_max": 0.25,
     "symmetry_x0": False,
     "fixed_bottom": False,
+    "time_stepping": "lts",
 }
 OUTPUT_DEFAULTS: dict[str, Any] = {
     "snapshots": False,
@@ -249,6 +250,9 @@ def parse_run(cfg: Mapping[str, Any]) -> dict[str, Any]:
     )
     solver["symmetry_x0"] = _bool("solver.symmetry_x0", solver["symmetry_x0"])
     solver["fixed_bottom"] = _bool("solver.fixed_bottom", solver["fixed_bottom"])
+    solver["time_stepping"] = require_choice(
+        "solver.time_stepping", solver["time_stepping"], ("lts", "single")
+    )
 
     loads_raw = cfg.get("loads", {})
     if not isinstance(loads_raw, Mapping):
@@ -348,6 +352,27 @@ def _parse_receivers(raw: Any) -> list[dict[str, Any]]:
     if len(set(names)) != len(names):
         raise ConfigError(f"config key 'receivers': receiver names must be unique, got {names}")
     return out
+
+
+def solver_options(run: Mapping[str, Any]) -> dict[str, Any]:
+    """The :class:`~vtts_jax.soil.simulate.SoilSolver` keyword arguments that a parsed run's
+    ``[time]``, ``[solver]`` and ``[absorbing]`` tables set (dtype is the caller's, since it
+    needs ``jax.enable_x64``)."""
+    sv = run["solver"]
+    return {
+        "dt": run["time"]["dt"],
+        "cfl": run["time"]["cfl"],
+        "absorbing": absorbing_spec(run),
+        "rayleigh_hz": (sv["rayleigh_f1_hz"], sv["rayleigh_f2_hz"]),
+        "symmetry_x0": sv["symmetry_x0"],
+        "fixed_bottom": sv["fixed_bottom"],
+        "formulation": sv["formulation"],
+        "beta_mode": sv["beta_mode"],
+        "stiffness_damping": sv["stiffness_damping"],
+        "stiffness_xi_max": sv["stiffness_xi_max"],
+        "time_stepping": sv["time_stepping"],
+        "chunk_steps": run["time"]["chunk_steps"],
+    }
 
 
 def absorbing_spec(run: Mapping[str, Any]) -> AbsorbingSpec:

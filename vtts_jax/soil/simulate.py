@@ -47,6 +47,7 @@ from vtts_jax.soil.explicit import (
     zero_state,
 )
 from vtts_jax.soil.loads import Load, LoadSet
+from vtts_jax.soil.lts import MAX_SUBSTEPS, LTSFilter, LTSLevels, choose_levels, levels_for_dt
 from vtts_jax.soil.materials import MaterialTable, rayleigh_coefficients
 from vtts_jax.soil.mesh_types import ExtrudedMesh
 from vtts_jax.soil.operator import lumped_mass, make_internal_force, section_stiffness
@@ -142,6 +143,11 @@ class SoilSolver:
         dt_divides: with dt = "auto", take the largest step below ``cfl`` x the stable one that
             divides this interval [s] a whole number of times (a force sampled at that
             interval then falls on steps: the response stage's exact superposition).
+        time_stepping: "lts" (default): local time stepping where it pays
+            (:mod:`vtts_jax.soil.lts`: the levels come from the element stable steps; ``dt`` is
+            then the coarse step, ``lts_levels`` the split; where no split is predicted
+            :data:`~vtts_jax.soil.lts.MIN_GAIN` times faster the scheme is single rate);
+            "single": every element at the single-rate step.
     """
 
     def __init__(
@@ -169,6 +175,7 @@ class SoilSolver:
         record_every: int | None = 1,
         dt_divides: float | None = None,
         internal_force: Callable | None = None,
+        time_stepping: str = "lts",
     ):
         self.mesh = mesh
         self.dtype = jnp.dtype(jnp.float32 if dtype is None else dtype)
@@ -295,27 +302,58 @@ class SoilSolver:
         self.dt_stable, self.dt_undamped = damped_stable_time_step(
             mesh, ke, mass, beta_dt, rho_q=rho_q
         )
+        self.time_stepping = time_stepping
+        self.lts_levels: LTSLevels | None = None
+        if time_stepping not in ("lts", "single"):
+            raise ConfigError(
+                f"config key 'solver.time_stepping' = {time_stepping!r}: allowed 'lts' or "
+                "'single'"
+            )
         if isinstance(dt, str):
             if dt != "auto":
                 raise ConfigError(f"config key 'time.dt' = {dt!r}: give a number [s] or 'auto'")
             self.dt = cfl * self.dt_stable
+            if time_stepping == "lts":
+                self.lts_levels = choose_levels(mesh, omega_q, beta_dt, cfl, cfl * self.dt_stable)
+                if self.lts_levels is not None:
+                    self.dt = self.lts_levels.dt
             if dt_divides is not None:
                 # the largest step below the auto one that fits a whole number of times
                 p = int(np.ceil(float(dt_divides) / self.dt - 1e-9))
                 self.dt = float(dt_divides) / p
+                if self.lts_levels is not None:
+                    self.lts_levels = levels_for_dt(
+                        mesh, omega_q, beta_dt, self.dt, cfl * self.dt_stable, cfl, cfl
+                    )
         else:
             dt = float(dt)
             if not dt > 0:
                 raise ConfigError(f"config key 'time.dt' = {dt!r} is out of range: must be > 0")
-            if dt > self.dt_stable:
+            if dt > self.dt_stable and time_stepping == "lts":
+                self.lts_levels = levels_for_dt(mesh, omega_q, beta_dt, dt, self.dt_stable, cfl)
+                if self.lts_levels is None:
+                    raise ConfigError(
+                        f"config key 'time.dt' = {dt:g} s needs more than {MAX_SUBSTEPS} local "
+                        f"substeps on this mesh (single-rate stable step {self.dt_stable:.6g} "
+                        f"s): allowed (0, {self.dt_stable * MAX_SUBSTEPS:.6g}] at most, or use "
+                        "dt = 'auto'"
+                    )
+            elif dt > self.dt_stable:
                 raise ConfigError(
                     f"config key 'time.dt' = {dt:g} s is above the stable limit "
                     f"{self.dt_stable:.6g} s of this mesh and materials (explicit central "
                     f"differences; undamped limit {self.dt_undamped:.6g} s, reduced by Rayleigh "
                     "beta K and the absorbing layer): allowed (0, "
-                    f"{self.dt_stable:.6g}], or use dt = 'auto'"
+                    f"{self.dt_stable:.6g}], or use dt = 'auto' or solver.time_stepping = 'lts'"
                 )
             self.dt = dt
+        self.lts: LTSFilter | None = None
+        #: (nq,) beta [s] per section quad that the stable steps account for (Rayleigh + PML)
+        self.lts_beta_q = beta_dt
+        if self.lts_levels is not None and self.lts_levels.p > 1:
+            self.lts = LTSFilter(mesh, self.lts_levels, beta_dt, self.dtype, cfl)
+        else:
+            self.lts_levels = None
         if record_every is None:
             record_every = (
                 int(round(float(dt_divides) / self.dt)) if dt_divides is not None else 1
@@ -331,10 +369,10 @@ class SoilSolver:
         #: the SystemArrays of ``materials`` as set up (what :meth:`run` uses by default)
         self.arrays = sys0
         self._step = make_step(
-            self.internal_force, self.dt, self.loads, self.receivers, pml=self.pml
+            self.internal_force, self.dt, self.loads, self.receivers, pml=self.pml, lts=self.lts
         )
         self._quiet_step = (
-            make_step(self.internal_force, self.dt, self.loads, None, pml=self.pml)
+            make_step(self.internal_force, self.dt, self.loads, None, pml=self.pml, lts=self.lts)
             if self.record_every > 1 else None
         )
         self._compiled: dict[Any, Any] = {}
