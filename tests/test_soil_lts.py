@@ -130,6 +130,20 @@ def _lts_energy(mass, u, v_minus, v_plus, dt):
         u * mass[None] * (v_minus - v_plus)) / dt
 
 
+def _energy_history(s, st, n_steps):
+    step, sa, dt = s._step, s.arrays, s.dt
+
+    @jax.jit
+    def run(st):
+        def body(c, n):
+            new, _ = step(sa, c, n)
+            return new, _lts_energy(sa.mass, c.u, c.v, new.v, dt)
+
+        return jax.lax.scan(body, st, jnp.arange(n_steps))[1]
+
+    return run(st)
+
+
 def test_discrete_energy_is_conserved_undamped_and_decays_with_damping(short_tunnel):
     mesh, mat = short_tunnel
     n_steps = 10000
@@ -143,18 +157,7 @@ def test_discrete_energy_is_conserved_undamped_and_decays_with_damping(short_tun
                 assert float(jnp.max(s.arrays.damping)) > 0
             u0 = 1e-6 * np.random.default_rng(3).standard_normal(mesh.field_shape)
             st = State(jnp.asarray(u0) * s.mask, jnp.zeros(mesh.field_shape), None)
-            step, sa, dt = s._step, s.arrays, s.dt
-
-            @jax.jit
-            def run(st):
-                def body(c, n):
-                    new, _ = step(sa, c, n)
-                    return new, _lts_energy(sa.mass, c.u, c.v, new.v, dt)
-
-                return jax.lax.scan(body, st, jnp.arange(n_steps))
-
-            _, e = run(st)
-            out[name] = np.asarray(e)
+            out[name] = np.asarray(_energy_history(s, st, n_steps))
     e = out["undamped"]
     assert e.min() > 0
     assert np.abs(e / e[0] - 1.0).max() <= 1e-10
@@ -253,12 +256,13 @@ def test_gradient_through_lts_matches_central_differences(short_tunnel):
         assert s.lts is not None
         n = 200
 
+        e64 = jnp.asarray(np.asarray(s.materials.youngs_modulus), jnp.float64)
+
         def loss(scale):
-            m = dataclasses.replace(s.materials, youngs_modulus=s.materials.youngs_modulus
-                                    * scale)
+            m = dataclasses.replace(s.materials, youngs_modulus=e64 * scale)
             return jnp.sum(s.records(m, n).velocity ** 2)
 
         g = float(jax.grad(loss)(jnp.asarray(1.0)))
-        h = 1e-5
+        h = 1e-3
         fd = (float(loss(jnp.asarray(1.0 + h))) - float(loss(jnp.asarray(1.0 - h)))) / (2 * h)
     assert abs(g - fd) <= 1e-4 * abs(fd)

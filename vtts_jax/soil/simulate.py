@@ -330,21 +330,22 @@ class SoilSolver:
             if not dt > 0:
                 raise ConfigError(f"config key 'time.dt' = {dt!r} is out of range: must be > 0")
             if dt > self.dt_stable and time_stepping == "lts":
-                self.lts_levels = levels_for_dt(mesh, omega_q, beta_dt, dt, self.dt_stable, cfl)
-                if self.lts_levels is None:
-                    raise ConfigError(
-                        f"config key 'time.dt' = {dt:g} s needs more than {MAX_SUBSTEPS} local "
-                        f"substeps on this mesh (single-rate stable step {self.dt_stable:.6g} "
-                        f"s): allowed (0, {self.dt_stable * MAX_SUBSTEPS:.6g}] at most, or use "
-                        "dt = 'auto'"
-                    )
-            elif dt > self.dt_stable:
+                # substeps where only a few elements need them; a dt that most of the mesh
+                # cannot take is refused as for single rate
+                lv = levels_for_dt(mesh, omega_q, beta_dt, dt, self.dt_stable, cfl)
+                if lv is not None and len(lv.fine_quads) <= 0.5 * mesh.n_section_quads:
+                    self.lts_levels = lv
+            if dt > self.dt_stable and self.lts_levels is None:
                 raise ConfigError(
                     f"config key 'time.dt' = {dt:g} s is above the stable limit "
                     f"{self.dt_stable:.6g} s of this mesh and materials (explicit central "
                     f"differences; undamped limit {self.dt_undamped:.6g} s, reduced by Rayleigh "
                     "beta K and the absorbing layer): allowed (0, "
-                    f"{self.dt_stable:.6g}], or use dt = 'auto' or solver.time_stepping = 'lts'"
+                    f"{self.dt_stable:.6g}], or use dt = 'auto'"
+                    + ("" if time_stepping == "lts" else " or solver.time_stepping = 'lts'")
+                    + (f" (local time stepping: more than half of the elements would need "
+                       f"substeps, or more than {MAX_SUBSTEPS})" if time_stepping == "lts"
+                       else "")
                 )
             self.dt = dt
         self.lts: LTSFilter | None = None
