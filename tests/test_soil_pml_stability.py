@@ -157,6 +157,9 @@ def test_noise_decays_in_a_reduced_tunnel_model_with_the_pml():
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # the reduced mesh breaks the 40 Hz size rule: warned
         mesh, mat, _ = build_mesh(parse_geometry(cfg))
-    s = simulate.SoilSolver(mesh, mat, absorbing=AbsorbingSpec(kind="pml"), dtype=jnp.float32)
+    # single rate: the PML at the lining-governed step this test is about (local time
+    # stepping's own long run is in tests/test_soil_lts.py)
+    s = simulate.SoilSolver(mesh, mat, absorbing=AbsorbingSpec(kind="pml"), dtype=jnp.float32,
+                            time_stepping="single")
     assert np.isfinite(s.pml_beta_cap).sum() > 0  # the concrete's beta is bounded
     assert _decays(_noise_energies(s, 20000, 2000, seed=1), 10)
