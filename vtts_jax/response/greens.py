@@ -229,8 +229,7 @@ def compute_greens(
         "steps_per_sample": p,
         "dt_stable": float(solver.dt_stable),
         "dt": float(solver.dt),
-        "time_stepping": (solver.lts_levels.resolved() if solver.lts_levels is not None
-                          else {"scheme": "single"}),
+        "time_stepping": solver.time_stepping_info(),
         "setup_s": setup_s,
         "compile_s": float(res.compile_time),
         "wall_s": wall,

@@ -205,11 +205,7 @@ def run_soil(config_path: str | Path, out_dir: str | Path, progress: bool = True
                 )
             },
             "absorbing_faces": list(solver.geom.faces) if solver.geom is not None else [],
-            "time_stepping": (
-                solver.lts_levels.resolved() if solver.lts_levels is not None
-                else {"scheme": "single", "dt": solver.dt,
-                      "elements": mesh.n_elements, "requested": sv["time_stepping"]}
-            ),
+            "time_stepping": solver.time_stepping_info(),
         }
         if train_info is not None:
             resolved["derived"]["train_loads"] = train_info

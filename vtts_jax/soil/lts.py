@@ -37,8 +37,8 @@ from vtts_jax.soil.mesh_types import ExtrudedMesh
 
 #: Most substeps per coarse step considered by :func:`choose_levels`.
 MAX_SUBSTEPS = 32
-#: Cost of one halo element in a substep relative to one element of the full step (the halo
-#: uses the dense per-element product, the bulk the cheaper box stencil; measured 1.5-2.5x).
+#: Cost of one halo element in a substep relative to one element of the full step, an estimate
+#: (the halo uses the dense per-element product, the bulk the 4x cheaper box stencil).
 HALO_ELEMENT_COST = 2.0
 #: Predicted speed-up below which :func:`choose_levels` keeps the single-rate scheme.
 MIN_GAIN = 1.25
@@ -89,7 +89,8 @@ class LTSLevels:
         halo_quads: (nh,) section quads touching a fine node (the fine ones included): the
             elements of the substeps' operator.
         n_section_quads, n_x_elements: mesh size (for the counts).
-        dt_single: the single-rate stable step [s] of the same model (for the record).
+        dt_single: the single-rate step [s] the split is compared with (at the same CFL factor
+            for an automatic step, the stable one for a given step).
         predicted_gain: the cost model's speed-up over single rate at the same CFL factor.
     """
 
@@ -114,7 +115,7 @@ class LTSLevels:
                  "elements": len(self.fine_quads) * nx},
             ],
             "halo_elements": len(self.halo_quads) * nx,
-            "dt_single_rate_stable": self.dt_single,
+            "dt_single_rate": self.dt_single,
             "predicted_speedup": self.predicted_gain,
         }
 

@@ -184,6 +184,12 @@ class SoilSolver:
         self.symmetry_x0 = symmetry_x0
         self.fixed_bottom = fixed_bottom
         self.formulation = formulation
+        if time_stepping not in ("lts", "single"):
+            raise ConfigError(
+                f"config key 'solver.time_stepping' = {time_stepping!r}: allowed 'lts' or "
+                "'single'"
+            )
+        self.time_stepping = time_stepping
         if beta_mode not in ("auto", "uniform", "per_element"):
             raise ValueError(f"beta_mode must be auto, uniform or per_element, got {beta_mode!r}")
         if isinstance(loads, Load):
@@ -302,13 +308,7 @@ class SoilSolver:
         self.dt_stable, self.dt_undamped = damped_stable_time_step(
             mesh, ke, mass, beta_dt, rho_q=rho_q
         )
-        self.time_stepping = time_stepping
         self.lts_levels: LTSLevels | None = None
-        if time_stepping not in ("lts", "single"):
-            raise ConfigError(
-                f"config key 'solver.time_stepping' = {time_stepping!r}: allowed 'lts' or "
-                "'single'"
-            )
         if isinstance(dt, str):
             if dt != "auto":
                 raise ConfigError(f"config key 'time.dt' = {dt!r}: give a number [s] or 'auto'")
@@ -322,9 +322,11 @@ class SoilSolver:
                 p = int(np.ceil(float(dt_divides) / self.dt - 1e-9))
                 self.dt = float(dt_divides) / p
                 if self.lts_levels is not None:
+                    # a smaller coarse step needs no more substeps than the chosen one
                     self.lts_levels = levels_for_dt(
                         mesh, omega_q, beta_dt, self.dt, cfl * self.dt_stable, cfl, cfl
                     )
+                    assert self.lts_levels is not None
         else:
             dt = float(dt)
             if not dt > 0:
@@ -341,11 +343,10 @@ class SoilSolver:
                     f"{self.dt_stable:.6g} s of this mesh and materials (explicit central "
                     f"differences; undamped limit {self.dt_undamped:.6g} s, reduced by Rayleigh "
                     "beta K and the absorbing layer): allowed (0, "
-                    f"{self.dt_stable:.6g}], or use dt = 'auto'"
-                    + ("" if time_stepping == "lts" else " or solver.time_stepping = 'lts'")
-                    + (f" (local time stepping: more than half of the elements would need "
-                       f"substeps, or more than {MAX_SUBSTEPS})" if time_stepping == "lts"
-                       else "")
+                    f"{self.dt_stable:.6g}], or use dt = 'auto'" + (
+                        f" (local time stepping: more than half of the elements would need "
+                        f"substeps, or more than {MAX_SUBSTEPS})" if time_stepping == "lts"
+                        else " or solver.time_stepping = 'lts'")
                 )
             self.dt = dt
         self.lts: LTSFilter | None = None
@@ -377,6 +378,16 @@ class SoilSolver:
             if self.record_every > 1 else None
         )
         self._compiled: dict[Any, Any] = {}
+
+    def time_stepping_info(self) -> dict[str, Any]:
+        """The scheme as run (``config.resolved.json``'s ``derived.time_stepping``): the LTS
+        levels (:meth:`~vtts_jax.soil.lts.LTSLevels.resolved`) or the single-rate step."""
+        if self.lts_levels is not None:
+            info = self.lts_levels.resolved()
+        else:
+            info = {"scheme": "single", "dt": self.dt, "elements": self.mesh.n_elements}
+        info["requested"] = self.time_stepping
+        return info
 
     def _pml_beta_cap(self, mesh, ke, mass, beta_q, rho_q, omega_q) -> np.ndarray:
         """(nq,) upper bound [s] of the PML's stabilising beta per section quad.
