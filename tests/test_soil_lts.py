@@ -84,7 +84,7 @@ def undamped_lts(short_tunnel):
     mesh, mat = short_tunnel
     with jax.enable_x64(True):
         s = SoilSolver(mesh, _undamped(mat), absorbing=AbsorbingSpec(enabled=False),
-                       dtype=jnp.float64)
+                       dtype=jnp.float64, time_stepping="lts")
     return s
 
 
@@ -150,7 +150,8 @@ def test_discrete_energy_is_conserved_undamped_and_decays_with_damping(short_tun
     out = {}
     with jax.enable_x64(True):
         for name, m in (("undamped", _undamped(mat)), ("damped", mat)):
-            s = SoilSolver(mesh, m, absorbing=AbsorbingSpec(enabled=False), dtype=jnp.float64)
+            s = SoilSolver(mesh, m, absorbing=AbsorbingSpec(enabled=False), dtype=jnp.float64,
+                           time_stepping="lts")
             assert s.lts is not None
             if name == "damped":
                 # alpha M and beta K only: the same energy must fall
@@ -175,9 +176,10 @@ def reduced_paper_runs():
     rec = np.array([[7.0, y, 0.0] for y in (0.0, 4.0, 8.0, 12.0)])
     out = {}
     with jax.enable_x64(True):
-        for key, kw in (("single", {"time_stepping": "single"}), ("lts", {}), ("half", None)):
+        for key, kw in (("single", {"time_stepping": "single"}),
+                        ("lts", {"time_stepping": "lts"}), ("half", None)):
             if kw is None:
-                kw = {"dt": 0.5 * out["lts"][1].dt}
+                kw = {"dt": 0.5 * out["lts"][1].dt, "time_stepping": "lts"}
             s = SoilSolver(mesh, mat, loads=load, receivers=rec,
                            absorbing=AbsorbingSpec(kind="pml"), dtype=jnp.float64, **kw)
             out[key] = (s.run(s.n_steps_for(0.3), progress=False), s)
@@ -207,13 +209,14 @@ def test_receivers_follow_the_single_rate_solver_and_converge_with_the_coarse_st
 @pytest.mark.slow
 def test_lts_is_stable_over_50000_coarse_steps_with_the_pml_and_a_control_above_grows():
     mesh, mat = _tunnel(14.0)
-    s = SoilSolver(mesh, mat, absorbing=AbsorbingSpec(kind="pml"), dtype=jnp.float32)
+    s = SoilSolver(mesh, mat, absorbing=AbsorbingSpec(kind="pml"), dtype=jnp.float32,
+                   time_stepping="lts")
     e = s.noise_energy_history(50000, chunk=5000, seed=1)
     assert np.all(np.isfinite(e)) and e[-1] < e[0] and e[-1] < 1e-3
     # control: the plain LTS-LF polynomial (cfl = 1 in the substeps: fine modes reach the
     # boundary dt^2 lambda = 4) grows from the same noise
     bare = SoilSolver(mesh, mat, absorbing=AbsorbingSpec(kind="pml"), dtype=jnp.float32,
-                      cfl=0.9)
+                      cfl=0.9, time_stepping="lts")
     from vtts_jax.soil.explicit import make_step
     from vtts_jax.soil.lts import LTSFilter
 
@@ -229,7 +232,8 @@ def test_a_dt_above_the_single_rate_step_is_taken_with_substeps_or_refused(short
     with pytest.raises(ConfigError, match="time.dt"):
         SoilSolver(mesh, mat, absorbing=AbsorbingSpec(enabled=False), time_stepping="single",
                    dt=2 * s1.dt_stable)
-    s2 = SoilSolver(mesh, mat, absorbing=AbsorbingSpec(enabled=False), dt=2 * s1.dt_stable)
+    s2 = SoilSolver(mesh, mat, absorbing=AbsorbingSpec(enabled=False), dt=2 * s1.dt_stable,
+                    time_stepping="lts")
     assert s2.lts_levels is not None and s2.lts_levels.p >= 2
     with pytest.raises(ConfigError, match="solver.time_stepping"):
         SoilSolver(mesh, mat, absorbing=AbsorbingSpec(enabled=False), time_stepping="multi")
@@ -241,7 +245,7 @@ def test_a_homogeneous_half_space_stays_single_rate():
 
     mesh = box_mesh(6.0, 6.0, 6.0, 1.0)
     mat = MaterialTable.from_velocities(("soil",), [500.0], [250.0], [1900.0], [0.02])
-    s = SoilSolver(mesh, mat, absorbing=AbsorbingSpec(enabled=False))
+    s = SoilSolver(mesh, mat, absorbing=AbsorbingSpec(enabled=False), time_stepping="lts")
     assert s.lts is None and s.dt == pytest.approx(0.9 * s.dt_stable)
 
 
@@ -252,7 +256,8 @@ def test_gradient_through_lts_matches_central_differences(short_tunnel):
     load = PointLoad(mesh, (2.0, 0.0, float(track[:, 1].max())), "z", Ricker(-1e4, 40.0))
     with jax.enable_x64(True):
         s = SoilSolver(mesh, mat, loads=load, receivers=np.array([[2.0, 3.0, 0.0]]),
-                       absorbing=AbsorbingSpec(enabled=False), dtype=jnp.float64)
+                       absorbing=AbsorbingSpec(enabled=False), dtype=jnp.float64,
+                       time_stepping="lts")
         assert s.lts is not None
         n = 200
 

@@ -92,7 +92,7 @@ SOLVER_DEFAULTS: dict[str, Any] = {
     "stiffness_xi_max": 0.25,
     "symmetry_x0": False,
     "fixed_bottom": False,
-    "time_stepping": "lts",
+    "time_stepping": "single",
 }
 OUTPUT_DEFAULTS: dict[str, Any] = {
     "snapshots": False,

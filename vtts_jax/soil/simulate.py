@@ -143,11 +143,13 @@ class SoilSolver:
         dt_divides: with dt = "auto", take the largest step below ``cfl`` x the stable one that
             divides this interval [s] a whole number of times (a force sampled at that
             interval then falls on steps: the response stage's exact superposition).
-        time_stepping: "lts" (default): local time stepping where it pays
-            (:mod:`vtts_jax.soil.lts`: the levels come from the element stable steps; ``dt`` is
-            then the coarse step, ``lts_levels`` the split; where no split is predicted
-            :data:`~vtts_jax.soil.lts.MIN_GAIN` times faster the scheme is single rate);
-            "single": every element at the single-rate step.
+        time_stepping: "single" (default): every element at the single-rate step; "lts":
+            local time stepping where it pays (:mod:`vtts_jax.soil.lts`: the levels come from
+            the element stable steps; ``dt`` is then the coarse step, ``lts_levels`` the split;
+            where no split is predicted :data:`~vtts_jax.soil.lts.MIN_GAIN` times faster the
+            scheme stays single rate). Not the default: with loads on the fine level and
+            broadband content (the response stage's impulses) it changes the results
+            (docs/soil_lts.md, "Envelope").
     """
 
     def __init__(
@@ -175,7 +177,7 @@ class SoilSolver:
         record_every: int | None = 1,
         dt_divides: float | None = None,
         internal_force: Callable | None = None,
-        time_stepping: str = "lts",
+        time_stepping: str = "single",
     ):
         self.mesh = mesh
         self.dtype = jnp.dtype(jnp.float32 if dtype is None else dtype)

@@ -1,0 +1,89 @@
+"""The README's main job (`vtts run configs/quickstart.toml`) with single-rate and with local time
+stepping, back to back, each with an empty Green's cache: the Green's-function run of each
+(steps, record length, wall time) and the relative change of every metric at every receiver.
+
+    python benchmarks/lts_quickstart_compare.py [--config configs/quickstart.toml]
+
+Writes benchmarks/results/lts_quickstart_compare.json; docs/soil_lts.md ("Envelope") quotes it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import glob
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from vtts_jax.io import write_json  # noqa: E402
+
+
+def _run(config: Path, mode: str, tmp: Path) -> dict:
+    # the copy sits next to the original so that relative paths in it still resolve
+    cfg = config.with_name(f".{config.stem}_{mode}_{os.getpid()}.toml")
+    cfg.write_text(config.read_text() + f'\n[solver]\ntime_stepping = "{mode}"\n')
+    out, cache = tmp / f"out_{mode}", tmp / f"cache_{mode}"
+    env = dict(os.environ, VTTS_CACHE_DIR=str(cache), PYTHONPATH=str(ROOT))
+    try:
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "vtts_jax.cli", "run", str(cfg), "--out", str(out)],
+                       check=True, env=env, capture_output=True)
+        wall = time.perf_counter() - t0
+    finally:
+        cfg.unlink(missing_ok=True)
+    info = json.loads(str(np.load(glob.glob(str(cache / "*.npz"))[0])["info"]))
+    rows = list(csv.DictReader(open(out / "metrics.csv")))
+    return {"wall_s": wall, "greens": {k: info.get(k) for k in (
+        "steps", "dt", "record_length_s", "energy_ratio_at_end", "wall_s", "compile_s",
+        "time_stepping")}, "metrics": rows}
+
+
+def main(argv=None) -> dict:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--config", default=str(ROOT / "configs" / "quickstart.toml"))
+    ap.add_argument("--out", default=str(ROOT / "benchmarks/results/lts_quickstart_compare.json"))
+    args = ap.parse_args(argv)
+    with tempfile.TemporaryDirectory() as tmp:
+        runs = {m: _run(Path(args.config).resolve(), m, Path(tmp)) for m in ("single", "lts")}
+    change = {}
+    for a, b in zip(runs["single"]["metrics"], runs["lts"]["metrics"], strict=True):
+        d = {}
+        for k, x in a.items():
+            try:
+                x, y = float(x), float(b[k])
+            except ValueError:
+                continue
+            if k.endswith("_db_re_1e-6_m_s2") or "_db_re_" in k:
+                d[k + "_change_db"] = y - x
+            elif x != 0.0 and not k.endswith("_m") and k != "y_over_H":
+                d[k + "_change_rel"] = (y - x) / abs(x)
+        change[a["receiver"]] = d
+    result = {"config": args.config,
+              "single": {k: v for k, v in runs["single"].items() if k != "metrics"},
+              "lts": {k: v for k, v in runs["lts"].items() if k != "metrics"},
+              "change_lts_vs_single": change}
+    write_json(args.out, result)
+    for m in ("single", "lts"):
+        g = runs[m]["greens"]
+        print(f"[{m}] vtts run {runs[m]['wall_s']:.1f} s; Green's run {g['steps']} steps of "
+              f"{g['dt']:.3g} s, record {g['record_length_s']:.3f} s, {g['wall_s']:.1f} s")
+    for r, d in change.items():
+        vl = d.get("vlz_max_db_re_1e-6_m_s2_change_db", float("nan"))
+        pk = max(abs(v) for k, v in d.items() if k.startswith("peak_"))
+        print(f"{r}: VLz {vl:+.2f} dB, largest peak change {100 * pk:.1f} %")
+    print(f"wrote {args.out}")
+    return result
+
+
+if __name__ == "__main__":
+    main()
