@@ -14,8 +14,15 @@ load on the track, surface receivers) and measures
 * with ``--time-stepping both``: the local-time-stepping and the single-rate solver in one
   process, alternating chunk by chunk, their wall time per simulated second and the ratio.
 
-Usage:  python benchmarks/bench_soil.py [--config configs/paper/h13.toml] [--chunk 20]
-        [--chunks 5] [--layout LAYOUT] [--time-stepping lts|single|both]
+* with ``--mesh halfspace|quickstart``: the small models the tests, the verification and the
+  calibration run on, with their own config's loads, receivers and solver options:
+  ``halfspace`` is configs/verification/lamb.toml (Lamb's quarter model) at 0.5 m elements
+  (129,024 elements; ``--element-size`` changes it), ``quickstart`` is
+  configs/quickstart_soil.toml (8,740 elements). ``paper`` (the default) is the paper model above.
+
+Usage:  python benchmarks/bench_soil.py [--mesh paper|halfspace|quickstart] [--config PATH]
+        [--element-size M] [--chunk 20] [--chunks 5] [--layout LAYOUT]
+        [--absorbing-kind pml|damping] [--time-stepping lts|single|both]
 Prints a summary and writes benchmarks/results/bench_soil.json. The machine is shared: quote
 medians and say when other jobs were running.
 """
@@ -37,9 +44,22 @@ def peak_rss_gb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024**2  # KiB -> GiB
 
 
+# preset -> (config, element size override [m] or None, use the config's run tables)
+MESH_PRESETS = {
+    "paper": ("configs/paper/h13.toml", None, False),
+    "halfspace": ("configs/verification/lamb.toml", 0.5, True),
+    "quickstart": ("configs/quickstart_soil.toml", None, True),
+}
+
+
 def main(argv: list[str] | None = None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--config", default="configs/paper/h13.toml")
+    ap.add_argument("--mesh", choices=tuple(MESH_PRESETS), default="paper",
+                    help="model preset: paper (h13, a point load on the track), halfspace or "
+                         "quickstart (their config's loads, receivers and solver options)")
+    ap.add_argument("--config", default=None, help="config of the preset's kind instead")
+    ap.add_argument("--element-size", type=float, default=None,
+                    help="[m] override [mesh] element_size")
     ap.add_argument("--chunk", type=int, default=20, help="steps per compiled chunk")
     ap.add_argument("--chunks", type=int, default=5, help="timed chunks after the first")
     ap.add_argument("--layout", default=None, help="operator layout (make_internal_force)")
@@ -63,23 +83,38 @@ def main(argv: list[str] | None = None) -> dict:
     from vtts_jax.soil.loads import PointLoad, Ricker
     from vtts_jax.soil.mesh import build_mesh
     from vtts_jax.soil.operator import make_internal_force
-    from vtts_jax.soil.run_config import absorbing_spec, parse_run
+    from vtts_jax.soil.run_config import (
+        absorbing_spec, build_loads, parse_run, receiver_points, solver_options)
     from vtts_jax.soil.simulate import SoilSolver
 
     t0 = time.perf_counter()
+    preset_config, preset_h, config_run = MESH_PRESETS[args.mesh]
+    args.config = args.config or preset_config
     cfg = load_toml(args.config)
+    h = args.element_size if args.element_size is not None else preset_h
+    if h is not None:
+        cfg.setdefault("mesh", {})["element_size"] = h
     spec = parse_geometry(cfg, base_dir=Path(args.config).parent)
     absorbing = dict(cfg.get("absorbing", {}))
     if args.absorbing_kind:
         absorbing["kind"] = args.absorbing_kind
-    run = parse_run({"absorbing": absorbing} if absorbing else {})
+        absorbing["enabled"] = True
     mesh, materials, report = build_mesh(spec)
     t_mesh = time.perf_counter() - t0
-    track = mesh.section_nodes[mesh.node_sets["track"]]
-    x_mid = 0.5 * (mesh.x_nodes[0] + mesh.x_nodes[-1])
-    load = PointLoad(mesh, (x_mid, 0.0, float(track[:, 1].max())), "z", Ricker(-1e4, 20.0))
-    rec = np.array([[x_mid, y, 0.0] for y in np.arange(0.0, 21.0, 2.0)])
     kw = {}
+    if config_run:
+        run = parse_run({**cfg, "absorbing": absorbing})
+        load = build_loads(mesh, run)
+        rec = receiver_points(run)[0]
+        kw.update({k: v for k, v in solver_options(run).items()
+                   if k in ("rayleigh_hz", "symmetry_x0", "fixed_bottom", "formulation",
+                            "beta_mode", "stiffness_damping", "stiffness_xi_max")})
+    else:
+        run = parse_run({"absorbing": absorbing} if absorbing else {})
+        track = mesh.section_nodes[mesh.node_sets["track"]]
+        x_mid = 0.5 * (mesh.x_nodes[0] + mesh.x_nodes[-1])
+        load = PointLoad(mesh, (x_mid, 0.0, float(track[:, 1].max())), "z", Ricker(-1e4, 20.0))
+        rec = np.array([[x_mid, y, 0.0] for y in np.arange(0.0, 21.0, 2.0)])
     if args.layout:
         kw["internal_force"] = make_internal_force(mesh, dtype=jnp.float32, layout=args.layout)
     if args.no_operator:
@@ -150,7 +185,9 @@ def main(argv: list[str] | None = None) -> dict:
     solver = runs[mode]["solver"]
     per_step = pm["wall_time_per_step_s"]
     result = {
+        "mesh_preset": args.mesh,
         "config": args.config,
+        "element_size_m": h,
         "absorbing_kind": solver.absorbing.kind if solver.absorbing.enabled else "none",
         "machine": {
             "platform": platform.platform(),
