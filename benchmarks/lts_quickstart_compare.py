@@ -2,7 +2,10 @@
 stepping, back to back, each with an empty Green's cache: the Green's-function run of each
 (steps, record length, wall time) and the relative change of every metric at every receiver.
 
-    python benchmarks/lts_quickstart_compare.py [--config configs/quickstart.toml]
+    python benchmarks/lts_quickstart_compare.py [--config configs/quickstart.toml] [--record S]
+
+``--record S`` gives both schemes the same Green's record of S seconds (no energy criterion), to
+separate the schemes' difference from that of the record lengths their criteria choose.
 
 Writes benchmarks/results/lts_quickstart_compare.json; docs/soil_lts.md ("Envelope") quotes it.
 """
@@ -28,10 +31,16 @@ sys.path.insert(0, str(ROOT))
 from vtts_jax.io import write_json  # noqa: E402
 
 
-def _run(config: Path, mode: str, tmp: Path) -> dict:
+def _run(config: Path, mode: str, tmp: Path, record: float | None = None) -> dict:
     # the copy sits next to the original so that relative paths in it still resolve
     cfg = config.with_name(f".{config.stem}_{mode}_{os.getpid()}.toml")
-    cfg.write_text(config.read_text() + f'\n[solver]\ntime_stepping = "{mode}"\n')
+    text = config.read_text()
+    if record is not None:
+        # the same Green's record length for both schemes: no energy criterion
+        fixed = f"[response]\nmax_record = {record!r}\nenergy_tolerance = 1e-8\n"
+        text = text.replace("[response]\n", fixed, 1) if "[response]\n" in text else (
+            text + "\n" + fixed)
+    cfg.write_text(text + f'\n[solver]\ntime_stepping = "{mode}"\n')
     out, cache = tmp / f"out_{mode}", tmp / f"cache_{mode}"
     env = dict(os.environ, VTTS_CACHE_DIR=str(cache), PYTHONPATH=str(ROOT))
     try:
@@ -51,10 +60,20 @@ def _run(config: Path, mode: str, tmp: Path) -> dict:
 def main(argv=None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--config", default=str(ROOT / "configs" / "quickstart.toml"))
-    ap.add_argument("--out", default=str(ROOT / "benchmarks/results/lts_quickstart_compare.json"))
+    ap.add_argument("--record", type=float, default=None,
+                    help="[s] a fixed Green's record for both schemes (response.max_record, "
+                         "no energy criterion); default: the config's criterion")
+    ap.add_argument("--out", default=None,
+                    help="default benchmarks/results/lts_quickstart_compare.json, with --record "
+                         "lts_quickstart_compare_record.json")
     args = ap.parse_args(argv)
+    if args.out is None:
+        args.out = str(ROOT / "benchmarks/results" / (
+            "lts_quickstart_compare.json" if args.record is None
+            else "lts_quickstart_compare_record.json"))
     with tempfile.TemporaryDirectory() as tmp:
-        runs = {m: _run(Path(args.config).resolve(), m, Path(tmp)) for m in ("single", "lts")}
+        runs = {m: _run(Path(args.config).resolve(), m, Path(tmp), args.record)
+                for m in ("single", "lts")}
     change = {}
     for a, b in zip(runs["single"]["metrics"], runs["lts"]["metrics"], strict=True):
         d = {}
@@ -68,7 +87,7 @@ def main(argv=None) -> dict:
             elif x != 0.0 and not k.endswith("_m") and k != "y_over_H":
                 d[k + "_change_rel"] = (y - x) / abs(x)
         change[a["receiver"]] = d
-    result = {"config": args.config,
+    result = {"config": args.config, "fixed_record_s": args.record,
               "single": {k: v for k, v in runs["single"].items() if k != "metrics"},
               "lts": {k: v for k, v in runs["lts"].items() if k != "metrics"},
               "change_lts_vs_single": change}

@@ -166,6 +166,23 @@ def test_discrete_energy_is_conserved_undamped_and_decays_with_damping(short_tun
     assert d[-1] < 0.5 * d[0] and np.all(np.diff(d) <= 1e-12 * d[0])
 
 
+def test_solver_energy_is_the_schemes_own_energy(short_tunnel):
+    """SoilSolver.energy with LTS weighs u by the filtered operator the step integrates: from
+    rest, 1/2 u^T K_p u with K_p u = M (v_- - v_+) / dt of one step. For a noise field, whose
+    grid-scale fine modes the filter slows down, the true K gives about twice as much."""
+    mesh, mat = short_tunnel
+    with jax.enable_x64(True):
+        s = SoilSolver(mesh, _undamped(mat), absorbing=AbsorbingSpec(enabled=False),
+                       dtype=jnp.float64, time_stepping="lts")
+        u0 = 1e-6 * np.random.default_rng(5).standard_normal(mesh.field_shape)
+        st = State(jnp.asarray(u0) * s.mask, jnp.zeros(mesh.field_shape), None)
+        new, _ = s._step(s.arrays, st, jnp.asarray(0, jnp.int32))
+        exact = float(_lts_energy(s.arrays.mass, st.u, st.v, new.v, s.dt))
+        true_k = 0.5 * float(jnp.sum(st.u * s.internal_force(st.u, s.arrays.ke)))
+        assert s.energy(st) == pytest.approx(exact, rel=1e-10)
+    assert 1.5 < true_k / exact < 3.0
+
+
 @pytest.fixture(scope="module")
 def reduced_paper_runs():
     """The reduced paper case (14 m long half model, PML, 20 Hz Ricker on the track), float64:

@@ -42,7 +42,7 @@ def direct_record(soil: SoilModel, forces: TrackForces, layout: PassageLayout, *
         )
         solver = SoilSolver(
             mesh, soil.materials_table, loads=train.load, receivers=pts, dt="auto",
-            dt_divides=T, record_every=None, absorbing=setup.absorbing,
+            dt_divides=T, record_every=None, record_mean=True, absorbing=setup.absorbing,
             dtype=jnp.float64 if float64 else jnp.float32, chunk_steps=setup.chunk_steps,
             **setup.solver,
         )

@@ -16,6 +16,15 @@ time-invariant recursion, ``u(k T) = sum_j F_j G_{k-j}`` reproduces the direct r
 model's own sampling. ``G_k`` is the Green's run's record at ``(k + 1) T`` (lag k T after the
 hat's peak; the record at t = 0 is exactly zero).
 
+**Which record.** Each record at ``t_k = k T`` is the mean of the p soil steps in
+``(t_k - T, t_k]`` (``record_mean``), not the sample at ``t_k``: next to the loaded rails (the
+invert) the model's response above the record's Nyquist frequency 1 / (2 T) carries ~200 times
+the energy of 1--80 Hz (quickstart, acceleration), and plain samples alias it into the band
+(2 dB there with the single-rate step, 7 dB with local time stepping, whose fine-level
+response up there differs). The box mean's zeros sit at the multiples of 1 / T, the frequencies
+that alias to the lowest ones; it costs a delay of ~T / 2 and sinc(f T) in the band (-0.09 dB at
+80 Hz for T = 1 ms). The direct run records the same way, so the superposition stays exact.
+
 **Where.** The load goes where :func:`~vtts_jax.soil.train_loads.fastener_loads` puts a support
 at ``x_c``: on the ``track`` node set at ``y_c +- rail_half_gauge`` (both rails in a full model;
 the one rail at y > 0 in a half model, whose symmetry plane supplies the other). The receivers
@@ -44,7 +53,7 @@ from vtts_jax.config import ConfigError
 from vtts_jax.io import write_npz
 
 #: Bumped whenever what a Green's file holds or how it is computed changes (old caches miss).
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
 
 ARRAYS = ("displacement", "velocity", "acceleration")
 
@@ -191,7 +200,7 @@ def compute_greens(
     with jax.enable_x64(float64):
         solver = SoilSolver(
             mesh, materials_table, loads=unit.load, receivers=pts, receiver_keys=keys,
-            receiver_names=names, dt="auto", dt_divides=T, record_every=None,
+            receiver_names=names, dt="auto", dt_divides=T, record_every=None, record_mean=True,
             absorbing=setup.absorbing, dtype=jnp.float64 if float64 else jnp.float32,
             chunk_steps=setup.chunk_steps, **setup.solver,
         )

@@ -248,13 +248,16 @@ def make_chunk(
     snapshot_nodes: np.ndarray | None = None,
     record_every: int = 1,
     quiet_step: Callable | None = None,
+    record_mean: bool = False,
 ) -> Callable:
     """``chunk(sys, state, n0) -> (state', records, snapshots)``: ``chunk_steps`` steps from n0.
 
     records: the step's records stacked along a leading time axis (chunk_steps, ...), or with
     ``record_every = k > 1`` those of every k-th step only (chunk_steps // k, ...): the group's
     first step is ``step``, the other k - 1 are ``quiet_step`` (the same step built without
-    receivers), so the skipped samples cost nothing.
+    receivers), so the skipped samples cost nothing. With ``record_mean`` every step of a group
+    is sampled and the records are twice as many, ``first + rest``: the first step's sample and
+    the sum over the other k - 1 (:func:`trailing_means` makes the box means of them).
     snapshots: u at ``snapshot_nodes`` (section nodes, all x) every ``snapshot_every`` steps,
     (chunk_steps // snapshot_every, 3, n_nodes, nxn), or None.
     """
@@ -270,6 +273,17 @@ def make_chunk(
         def body(s, n):
             return step(sys, s, n)
 
+        if record_every > 1 and record_mean:
+            def group(s, g0):
+                s, first = step(sys, s, g0)
+                s, rest = jax.lax.scan(
+                    lambda c, n: step(sys, c, n), s, g0 + 1 + jnp.arange(record_every - 1)
+                )
+                return s, tuple(first) + tuple(jnp.sum(r, axis=0) for r in rest)
+
+            n_groups = chunk_steps // record_every
+            state, recs = jax.lax.scan(group, state, n0 + record_every * jnp.arange(n_groups))
+            return state, recs, None
         if record_every > 1:
             def group(s, g0):
                 s, rec = step(sys, s, g0)
@@ -299,6 +313,34 @@ def make_chunk(
         return state, recs, snaps
 
     return chunk
+
+
+def trailing_means(first: np.ndarray, rest: np.ndarray, k: int) -> np.ndarray:
+    """Box means over the k steps (t_j - k dt, t_j] from :func:`make_chunk`'s ``record_mean``
+    records (time on axis 0): record j is ``(first_j + rest_{j-1}) / k`` with ``rest_{-1} = 0``
+    (a run from rest: nothing happened before t = 0).
+
+    Why: a record of every k-th sample aliases whatever the model carries above 1 / (2 k dt)
+    into the band; the k-step mean is a box filter whose zeros sit at the multiples of
+    1 / (k dt), exactly the frequencies that alias to near zero, at the price of a delay of
+    (k - 1) dt / 2 and sinc(f k dt) in the band (-0.09 dB at 80 Hz for k dt = 1 ms).
+    """
+    first, rest = np.asarray(first), np.asarray(rest)
+    shifted = np.concatenate([np.zeros_like(rest[:1]), rest[:-1]], axis=0)
+    return (first + shifted) / k
+
+
+def balanced_chunk_steps(n_steps: int, chunk_max: int, group: int = 1) -> int:
+    """Steps per chunk for a run of ``n_steps``: as many chunks as ``chunk_max`` needs, of equal
+    length (a multiple of ``group``, the record or snapshot group; ``chunk_max`` is one), so the
+    padded steps of the last chunk are fewer than ``group`` per chunk instead of up to
+    ``chunk_max - 1`` (e.g. 256 steps with chunk_max 200: two chunks of 128, not 200 + 200).
+    """
+    if n_steps < 1:
+        return chunk_max
+    n_chunks = -(-n_steps // chunk_max)
+    steps = -(-n_steps // n_chunks)
+    return min(chunk_max, -(-steps // group) * group)
 
 
 def run_checkpointed(

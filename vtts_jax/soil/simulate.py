@@ -40,10 +40,12 @@ from vtts_jax.soil.explicit import (
     State,
     SystemArrays,
     constraint_mask,
+    balanced_chunk_steps,
     damped_stable_time_step,
     make_chunk,
     make_step,
     run_checkpointed,
+    trailing_means,
     zero_state,
 )
 from vtts_jax.soil.loads import Load, LoadSet
@@ -135,11 +137,15 @@ class SoilSolver:
             ``beta omega_max,e / 2 <= stiffness_xi_max`` from it (beta K shortens the stable
             step by ``sqrt(1 + xi^2) - xi``; the thin stiff lining would cut it ~5x). The
             others keep only alpha M. See docs/soil_solver.md.
-        chunk_steps: steps per compiled chunk.
+        chunk_steps: the most steps per compiled chunk; a run of known length uses equal
+            chunks of at most this (:func:`~vtts_jax.soil.explicit.balanced_chunk_steps`).
         snapshot_every: record u on the "surface" node set every this many steps (0: off).
         record_every: record the receivers at every this many steps only (t = k record_every
             dt); the steps in between are built without receivers and cost nothing extra.
             None: at every ``dt_divides`` interval (the whole number of steps in it).
+        record_mean: with record_every = k > 1, each record is the mean of the k step samples
+            in (t - k dt, t] instead of the sample at t: an anti-aliasing box filter
+            (:func:`~vtts_jax.soil.explicit.trailing_means`; every step is then sampled).
         dt_divides: with dt = "auto", take the largest step below ``cfl`` x the stable one that
             divides this interval [s] a whole number of times (a force sampled at that
             interval then falls on steps: the response stage's exact superposition).
@@ -147,9 +153,8 @@ class SoilSolver:
             local time stepping where it pays (:mod:`vtts_jax.soil.lts`: the levels come from
             the element stable steps; ``dt`` is then the coarse step, ``lts_levels`` the split;
             where no split is predicted :data:`~vtts_jax.soil.lts.MIN_GAIN` times faster the
-            scheme stays single rate). Not the default: with loads on the fine level and
-            broadband content (the response stage's impulses) it changes the results
-            (docs/soil_lts.md, "Envelope").
+            scheme stays single rate). Not the default: on the response stage's impulses the
+            Green's energy criterion runs it longer (docs/soil_lts.md, "Envelope").
     """
 
     def __init__(
@@ -175,6 +180,7 @@ class SoilSolver:
         chunk_steps: int = 200,
         snapshot_every: int = 0,
         record_every: int | None = 1,
+        record_mean: bool = False,
         dt_divides: float | None = None,
         internal_force: Callable | None = None,
         time_stepping: str = "single",
@@ -363,6 +369,7 @@ class SoilSolver:
                 int(round(float(dt_divides) / self.dt)) if dt_divides is not None else 1
             )
         self.record_every = int(record_every)
+        self.record_mean = bool(record_mean) and self.record_every > 1
         if self.record_every < 1:
             raise ValueError(f"record_every must be >= 1, got {record_every!r}")
         if self.record_every > 1:
@@ -498,14 +505,21 @@ class SoilSolver:
         """Kinetic + strain energy [J] of ``state`` (default: the state after the last run).
 
         Uses the stored half-step velocity: ``1/2 v^T M v + 1/2 u^T K u`` (for a state after
-        the waves have passed, the O(dt) offset between u and v does not matter).
+        the waves have passed, the O(dt) offset between u and v does not matter). With local
+        time stepping the strain energy is that of the operator the scheme integrates,
+        ``K_p = -M G(-M^-1 K)`` (docs/soil_lts.md, "Energy"): the true K would weigh the fine
+        level's grid-scale modes, which the filter slows to the coarse step, by their true
+        stiffness, up to ~p² times the energy they carry in the scheme.
         """
         state = self.last_state if state is None else state
         if not hasattr(self, "_energy_fn"):
             f = self.internal_force
+            lts = self.lts
 
             def e(sys, st):
                 ku = f(st.u, sys.ke)
+                if lts is not None:
+                    ku = -sys.mass[None] * lts(-sys.inv_mass * ku, sys.ke, sys.inv_mass)
                 return 0.5 * jnp.sum(sys.mass[None] * st.v**2) + 0.5 * jnp.sum(st.u * ku)
 
             self._energy_fn = jax.jit(e)
@@ -598,17 +612,23 @@ class SoilSolver:
         nodes = self.mesh.node_sets.get("surface") if self.snapshot_every else None
         if self.snapshot_every and nodes is None:
             raise ValueError("snapshots need a 'surface' node set in the mesh")
-        key = jax.tree_util.tree_structure((sys, state))
+        # a run that may stop early keeps chunk_steps, the cadence of its stop_when checks;
+        # one of known length takes equal chunks, so the last one computes no wasted steps
+        chunk_steps = self.chunk_steps if stop_when is not None else balanced_chunk_steps(
+            n_steps, self.chunk_steps, max(self.record_every, self.snapshot_every or 1))
+        key = (jax.tree_util.tree_structure((sys, state)), chunk_steps)
         t0 = time.perf_counter()
         if key not in self._compiled:
             chunk_fn = jax.jit(make_chunk(
-                self._step, self.chunk_steps, self.snapshot_every, nodes,
-                self.record_every, self._quiet_step,
+                self._step, chunk_steps, self.snapshot_every, nodes,
+                self.record_every, self._quiet_step, self.record_mean,
             ))
             self._compiled[key] = chunk_fn.lower(sys, state, jnp.asarray(0, jnp.int32)).compile()
         compiled = self._compiled[key]
         compile_time = time.perf_counter() - t0
-        n_chunks = -(-n_steps // self.chunk_steps)
+        n_chunks = -(-n_steps // chunk_steps)
+        #: steps per chunk of the last run (padding of its last chunk: n_chunks * it - n_steps)
+        self.last_chunk_steps = chunk_steps
         recs: list[tuple[np.ndarray, ...]] = []
         snaps: list[np.ndarray] = []
         bar = Progress(n_steps, "vtts soil", enabled=progress)
@@ -621,9 +641,9 @@ class SoilSolver:
         finite = jax.jit(lambda u: jnp.all(jnp.isfinite(u)))  # NaN/Inf check after every chunk
         try:
             for c in range(n_chunks):
-                n0 = jnp.asarray(c * self.chunk_steps, jnp.int32)
+                n0 = jnp.asarray(c * chunk_steps, jnp.int32)
                 state, rec, snap = compiled(sys, state, n0)
-                take = min(self.chunk_steps, n_steps - done)
+                take = min(chunk_steps, n_steps - done)
                 if rec:
                     n_rec = -(-take // self.record_every)
                     recs.append(tuple(np.asarray(r)[:n_rec] for r in rec))
@@ -688,6 +708,9 @@ class SoilSolver:
         p = 0 if self.receivers is None else self.receivers.n_points
         if recs:
             u, v, a = (np.concatenate([r[k] for r in recs], axis=0) for k in range(3))
+            if self.record_mean:
+                u, v, a = (trailing_means(x, np.concatenate([r[k + 3] for r in recs], axis=0),
+                                          self.record_every) for k, x in enumerate((u, v, a)))
             u, v, a = (np.transpose(x, (1, 0, 2)) for x in (u, v, a))
         else:
             u = v = a = np.zeros((p, -(-done // self.record_every), 3))
