@@ -84,7 +84,12 @@ def main(argv: list[str] | None = None) -> dict:
     from vtts_jax.soil.mesh import build_mesh
     from vtts_jax.soil.operator import make_internal_force
     from vtts_jax.soil.run_config import (
-        absorbing_spec, build_loads, parse_run, receiver_points, solver_options)
+        absorbing_spec,
+        build_loads,
+        parse_run,
+        receiver_points,
+        solver_options,
+    )
     from vtts_jax.soil.simulate import SoilSolver
 
     t0 = time.perf_counter()

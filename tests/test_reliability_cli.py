@@ -121,6 +121,34 @@ def test_bad_output_paths_refused_before_any_work(tmp_path):
     assert MESH_SUFFIXES == __import__("vtts_jax.soil.mesh_io", fromlist=["x"]).SUFFIXES
 
 
+def test_soil_config_errors_come_back_before_jax_is_imported(tmp_path):
+    """A bad value in a soil table is reported by vtts soil, mesh, run and sweep without
+    importing JAX (the 1.5 s that import costs is the whole wait otherwise)."""
+    root = Path(__file__).resolve().parents[1]
+    soil = (root / "configs" / "verification" / "lamb.toml").read_text()
+    run = (root / "configs" / "quickstart.toml").read_text()
+    (tmp_path / "soil.toml").write_text(soil.replace("element_size = 0.25", "element_size = -1.0"))
+    (tmp_path / "run.toml").write_text(run.replace("poisson_ratio = 0.37", "poisson_ratio = 0.6",
+                                                   1))
+    assert "poisson_ratio = 0.6" in (tmp_path / "run.toml").read_text()
+    probe = (
+        "import sys; from vtts_jax.cli import main; "
+        "rc = main(sys.argv[1:]); print('JAX_IMPORTED' if 'jax' in sys.modules else 'NO_JAX'); "
+        "sys.exit(rc)"
+    )
+    for cmd, cfg, out, key in (
+        ("soil", "soil.toml", "o", "mesh.element_size"),
+        ("mesh", "soil.toml", "m.vtu", "mesh.element_size"),
+        ("run", "run.toml", "o", "poisson_ratio"),
+        ("sweep", "run.toml", "o", "poisson_ratio"),
+    ):
+        p = subprocess.run([sys.executable, "-c", probe, cmd, str(tmp_path / cfg), "--out",
+                            str(tmp_path / out)], capture_output=True, text=True, timeout=120)
+        assert p.returncode == 2 and key in p.stderr, (cmd, p.stderr)
+        assert "NO_JAX" in p.stdout, (cmd, p.stdout, p.stderr)
+    assert not (tmp_path / "o").exists()
+
+
 def test_absurd_values_refused_up_front_with_the_figure(tmp_path, capsys):
     """In-process (the same code path as the program; JAX already imported here)."""
     cases = [

@@ -86,6 +86,12 @@ def _receiver_columns(prep, rec) -> dict[str, Any]:
 def run_main(config_path, out_dir, progress: bool = True) -> dict[str, Any]:
     """``vtts run``: one scenario ([scenario]) end to end into ``out_dir``."""
     from vtts_jax.io import check_output_dir, run_folder
+    from vtts_jax.response.model import parse_soil
+
+    # the run, response and soil tables are checked before JAX is imported
+    rc = _load(config_path)
+    parse_soil(rc)
+    check_output_dir(out_dir)
     from vtts_jax.report import figures
     from vtts_jax.report.markdown import run_report
     from vtts_jax.report.tables import write_csv
@@ -100,8 +106,6 @@ def run_main(config_path, out_dir, progress: bool = True) -> dict[str, Any]:
     )
     from vtts_jax.response.zones import amplification_zones
 
-    rc = _load(config_path)
-    check_output_dir(out_dir)
     t_all = time.perf_counter()
     speeds, classes, seeds = scenario_list(rc, sweep=False)
     stages = Stages(5 if rc.response["mode"] == "superposition" else 4, enabled=progress)
@@ -215,10 +219,10 @@ def run_main(config_path, out_dir, progress: bool = True) -> dict[str, Any]:
 def sweep_main(config_path, out_dir, progress: bool = True) -> dict[str, Any]:
     """``vtts sweep``: every scenario of ``[sweep]`` (speeds x classes x seeds) into ``out_dir``."""
     from vtts_jax.io import check_output_dir, run_folder
-    from vtts_jax.response.run import Stages
-    from vtts_jax.response.sweep import run_sweep, write_sweep
+    from vtts_jax.response.model import parse_soil
 
     rc = _load(config_path)
+    parse_soil(rc)
     check_output_dir(out_dir)
     if rc.response["mode"] == "direct":
         from vtts_jax.config import ConfigError
@@ -227,6 +231,8 @@ def sweep_main(config_path, out_dir, progress: bool = True) -> dict[str, Any]:
             "config key 'response.mode' = 'direct' is not allowed for vtts sweep (one FE run of "
             "the whole passage per scenario): allowed 'superposition'"
         )
+    from vtts_jax.response.run import Stages
+    from vtts_jax.response.sweep import run_sweep, write_sweep
     t0 = time.perf_counter()
     stages = Stages(3, enabled=progress)
     res = run_sweep(rc, stages, progress=progress)

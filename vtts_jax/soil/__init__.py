@@ -1,65 +1,64 @@
 """The 3D FE tunnel--soil model: mesh, materials, matrix-free operator, explicit solver.
 
-Public API (re-exported from the modules below):
+Public API (re-exported from the modules below, each imported on first use, so that importing a
+config parser such as ``vtts_jax.soil.geometry_config`` does not import JAX):
 
 * geometry and materials: :class:`ExtrudedMesh`, :func:`box_mesh` (mesh_types),
   :class:`MaterialTable`, :func:`rayleigh_coefficients` (materials);
-* the solver: :class:`SoilSolver`, :func:`simulate`, :class:`SimulationResult` (simulate),
-  :class:`AbsorbingSpec` (absorbing), :func:`constraint_mask`, :func:`discrete_energy`
-  (explicit);
+* the solver: :class:`SoilSolver`, :class:`SimulationResult` (simulate; its one-call helper
+  is ``vtts_jax.soil.simulate.simulate``, since the package attribute ``simulate`` is that
+  module), :class:`AbsorbingSpec` (absorbing), :func:`constraint_mask`,
+  :func:`discrete_energy` (explicit);
 * loads and receivers: :class:`PointLoad`, :class:`MovingLoad`, :class:`NodalSeries`,
   :class:`LoadSet`, :class:`Ricker`, :class:`SmoothedStep`, :class:`Sampled` (loads),
   :func:`locate_points`, :func:`line_receivers` (receivers);
-* train loads from the track model: :func:`fastener_loads`, :class:`TrainLoads` (train_loads);
-* Lamb's problem reference: :class:`HalfSpace`, :func:`step_response`,
-  :func:`convolved_response` (lamb);
-* the command line: :func:`run_soil`, :func:`run_mesh` (cli).
+* train loads from the track model: :func:`fastener_loads`, :class:`TrainLoads` (train_loads).
+
+The command line (``vtts_jax.soil.cli``) and Lamb's closed-form reference
+(``vtts_jax.soil.lamb``) are not part of it: import those modules themselves.
 """
 
-from vtts_jax.soil.absorbing import AbsorbingSpec
-from vtts_jax.soil.cli import run_mesh, run_soil
-from vtts_jax.soil.explicit import constraint_mask, discrete_energy
-from vtts_jax.soil.lamb import HalfSpace, convolved_response, step_response
-from vtts_jax.soil.loads import (
-    LoadSet,
-    MovingLoad,
-    NodalSeries,
-    PointLoad,
-    Ricker,
-    Sampled,
-    SmoothedStep,
-)
-from vtts_jax.soil.materials import MaterialTable, rayleigh_coefficients
-from vtts_jax.soil.mesh_types import ExtrudedMesh, box_mesh
-from vtts_jax.soil.receivers import line_receivers, locate_points
-from vtts_jax.soil.simulate import SimulationResult, SoilSolver, simulate
-from vtts_jax.soil.train_loads import TrainLoads, fastener_loads
+from __future__ import annotations
 
-__all__ = [
-    "AbsorbingSpec",
-    "ExtrudedMesh",
-    "HalfSpace",
-    "LoadSet",
-    "MaterialTable",
-    "MovingLoad",
-    "NodalSeries",
-    "PointLoad",
-    "Ricker",
-    "Sampled",
-    "SimulationResult",
-    "SmoothedStep",
-    "SoilSolver",
-    "TrainLoads",
-    "box_mesh",
-    "constraint_mask",
-    "convolved_response",
-    "discrete_energy",
-    "fastener_loads",
-    "line_receivers",
-    "locate_points",
-    "rayleigh_coefficients",
-    "run_mesh",
-    "run_soil",
-    "simulate",
-    "step_response",
-]
+import importlib
+from typing import Any
+
+#: public name -> (module, attribute)
+_EXPORTS = {
+    "AbsorbingSpec": ("absorbing", "AbsorbingSpec"),
+    "ExtrudedMesh": ("mesh_types", "ExtrudedMesh"),
+    "box_mesh": ("mesh_types", "box_mesh"),
+    "MaterialTable": ("materials", "MaterialTable"),
+    "rayleigh_coefficients": ("materials", "rayleigh_coefficients"),
+    "SoilSolver": ("simulate", "SoilSolver"),
+    "SimulationResult": ("simulate", "SimulationResult"),
+    "constraint_mask": ("explicit", "constraint_mask"),
+    "discrete_energy": ("explicit", "discrete_energy"),
+    "LoadSet": ("loads", "LoadSet"),
+    "MovingLoad": ("loads", "MovingLoad"),
+    "NodalSeries": ("loads", "NodalSeries"),
+    "PointLoad": ("loads", "PointLoad"),
+    "Ricker": ("loads", "Ricker"),
+    "Sampled": ("loads", "Sampled"),
+    "SmoothedStep": ("loads", "SmoothedStep"),
+    "line_receivers": ("receivers", "line_receivers"),
+    "locate_points": ("receivers", "locate_points"),
+    "TrainLoads": ("train_loads", "TrainLoads"),
+    "fastener_loads": ("train_loads", "fastener_loads"),
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str) -> Any:
+    try:
+        module, attr = _EXPORTS[name]
+    except KeyError:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}") from None
+    value = getattr(importlib.import_module(f"{__name__}.{module}"), attr)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_EXPORTS))

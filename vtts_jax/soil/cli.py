@@ -104,12 +104,13 @@ def _load(config_path: str | Path) -> tuple[dict[str, Any], Any, dict[str, Any]]
 
 def run_mesh(config_path: str | Path, out_file: str | Path) -> Path:
     """Mesh a config's geometry and write it (VTU or XDMF by suffix) with material ids."""
-    from vtts_jax.soil.mesh import build_mesh
-    from vtts_jax.soil.mesh_io import SUFFIXES, write_mesh
+    from vtts_jax.cli import MESH_SUFFIXES
 
-    out_file = check_output_file(out_file, suffixes=SUFFIXES)
+    out_file = check_output_file(out_file, suffixes=MESH_SUFFIXES)
     _, spec, _ = _load(config_path)
     _check_mesh_size(spec)
+    from vtts_jax.soil.mesh import build_mesh
+    from vtts_jax.soil.mesh_io import write_mesh
     mesh, _, report = build_mesh(spec)
     check_interrupt()
     path = write_mesh(mesh, out_file, node_sets=True)
@@ -125,6 +126,15 @@ def run_soil(config_path: str | Path, out_dir: str | Path, progress: bool = True
     at the end (:func:`vtts_jax.io.run_folder`); an interrupted or failed run leaves ``out_dir``
     as it was and its own files in ``<out_dir>.partial``."""
     out_dir = check_output_dir(out_dir)
+    # the whole config is checked before JAX is imported (an error comes back in well under 1 s)
+    cfg, spec, run = _load(config_path)
+    if not run["loads"]["point"] and not run["loads"]["moving"] and run["train_loads"] is None:
+        raise ConfigError(
+            "config has no loads: add [[loads.point]], [[loads.moving]] or [train_loads]"
+        )
+    if not run["receivers"]:
+        raise ConfigError("config has no receivers: add [[receivers]] or a [receivers] line")
+    _check_mesh_size(spec)
     import jax
     import jax.numpy as jnp
 
@@ -138,15 +148,6 @@ def run_soil(config_path: str | Path, out_dir: str | Path, progress: bool = True
         solver_options,
     )
     from vtts_jax.soil.simulate import SoilSolver
-
-    cfg, spec, run = _load(config_path)
-    if not run["loads"]["point"] and not run["loads"]["moving"] and run["train_loads"] is None:
-        raise ConfigError(
-            "config has no loads: add [[loads.point]], [[loads.moving]] or [train_loads]"
-        )
-    if not run["receivers"]:
-        raise ConfigError("config has no receivers: add [[receivers]] or a [receivers] line")
-    _check_mesh_size(spec)
     float64 = run["time"]["dtype"] == "float64"
     with jax.enable_x64(float64), run_folder(out_dir) as out:
         t_setup = time.perf_counter()

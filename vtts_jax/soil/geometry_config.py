@@ -24,7 +24,7 @@ import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -37,14 +37,16 @@ from vtts_jax.config import (
     require_positive,
     require_range,
 )
-from vtts_jax.soil.materials import (
+from vtts_jax.soil.material_params import (
     MATERIAL_KEYS,
     PAPER_LAYERS,
     PAPER_MATERIALS,
-    MaterialTable,
     e_nu_from_velocities,
     wave_speeds_from_dict,
 )
+
+if TYPE_CHECKING:
+    from vtts_jax.soil.materials import MaterialTable
 
 #: The config tables that describe the geometry (the solver owns all other tables).
 GEOMETRY_TABLES: tuple[str, ...] = ("domain", "mesh", "tunnel", "layers", "materials")
@@ -154,6 +156,8 @@ class GeometrySpec:
 
     def material_table(self, dtype: Any = None) -> MaterialTable:
         """The used materials as a :class:`MaterialTable` (ids in ``material_names`` order)."""
+        from vtts_jax.soil.materials import MaterialTable
+
         return MaterialTable.from_dicts(self.materials, dtype=dtype)
 
     def size_limit(self, name: str) -> float:

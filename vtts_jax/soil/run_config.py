@@ -32,7 +32,7 @@ from __future__ import annotations
 
 import copy
 from collections.abc import Mapping
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -45,9 +45,13 @@ from vtts_jax.config import (
     require_positive,
     require_range,
 )
-from vtts_jax.soil.absorbing import AbsorbingSpec
-from vtts_jax.soil.loads import MovingLoad, PointLoad, Ricker, Sampled, SmoothedStep
 from vtts_jax.soil.mesh_types import ExtrudedMesh
+
+if TYPE_CHECKING:
+    from vtts_jax.soil.absorbing import AbsorbingSpec
+
+# The parsers here import no JAX (vtts checks a config before JAX is imported); what builds
+# solver objects (absorbing_spec, make_time_function, build_loads) imports them when called.
 
 #: The tables this module owns.
 RUN_TABLES: tuple[str, ...] = (
@@ -179,6 +183,8 @@ def _time_function(key: str, t: Mapping[str, Any]) -> dict[str, Any]:
 
 def make_time_function(tf: Mapping[str, Any]):
     """The :mod:`~vtts_jax.soil.loads` time function of a parsed time-function dict."""
+    from vtts_jax.soil.loads import Ricker, Sampled, SmoothedStep
+
     kind = tf["time_function"]
     if kind == "ricker":
         return Ricker(tf["amplitude"], tf["f0"], tf["t0"])
@@ -376,6 +382,9 @@ def solver_options(run: Mapping[str, Any]) -> dict[str, Any]:
 
 
 def absorbing_spec(run: Mapping[str, Any]) -> AbsorbingSpec:
+    """The :class:`~vtts_jax.soil.absorbing.AbsorbingSpec` of a parsed run's [absorbing]."""
+    from vtts_jax.soil.absorbing import AbsorbingSpec
+
     a = run["absorbing"]
     return AbsorbingSpec(
         enabled=a["enabled"], thickness=a["thickness"], power=a["power"],
@@ -388,6 +397,8 @@ def absorbing_spec(run: Mapping[str, Any]) -> AbsorbingSpec:
 
 def build_loads(mesh: ExtrudedMesh, run: Mapping[str, Any]) -> list:
     """The loads of a parsed run on ``mesh``; a point outside the model is a ConfigError."""
+    from vtts_jax.soil.loads import MovingLoad, PointLoad
+
     loads = []
     for i, p in enumerate(run["loads"]["point"]):
         loads.append(

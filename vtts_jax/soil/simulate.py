@@ -39,8 +39,8 @@ from vtts_jax.soil.absorbing import (
 from vtts_jax.soil.explicit import (
     State,
     SystemArrays,
-    constraint_mask,
     balanced_chunk_steps,
+    constraint_mask,
     damped_stable_time_step,
     make_chunk,
     make_step,
