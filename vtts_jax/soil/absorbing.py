@@ -48,7 +48,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from vtts_jax.soil.mesh_types import ExtrudedMesh
+from vtts_jax.soil.mesh_types import ExtrudedMesh, node_average, node_quad_table
 
 _G = 1.0 / math.sqrt(3.0)  # 2-point Gauss abscissa
 
@@ -236,28 +236,6 @@ def absorbing_geometry(
         dp_normal=np.asarray(rows_normal, dtype=np.int32),
         faces=faces,
     )
-
-
-def node_quad_table(quads: np.ndarray, n_nodes: int) -> np.ndarray:
-    """(n_nodes, kmax) int32: the quads touching each section node, padded with -1."""
-    adj: list[list[int]] = [[] for _ in range(n_nodes)]
-    for q, quad in enumerate(np.asarray(quads)):
-        for a in quad:
-            adj[int(a)].append(q)
-    kmax = max(len(a) for a in adj)
-    table = -np.ones((n_nodes, kmax), dtype=np.int32)
-    for j, a in enumerate(adj):
-        table[j, : len(a)] = a
-    return table
-
-
-def node_average(node_quads: np.ndarray, per_quad: jnp.ndarray) -> jnp.ndarray:
-    """(n2,) mean over the adjacent quads (``node_quads`` (n2, kmax), -1 padded) of a per-quad
-    quantity (nq,)."""
-    idx = node_quads
-    valid = idx >= 0
-    vals = jnp.where(valid, per_quad[np.maximum(idx, 0)], 0.0)
-    return vals.sum(axis=1) / valid.sum(axis=1)
 
 
 def absorbing_damping(

@@ -104,13 +104,12 @@ def _load(config_path: str | Path) -> tuple[dict[str, Any], Any, dict[str, Any]]
 
 def run_mesh(config_path: str | Path, out_file: str | Path) -> Path:
     """Mesh a config's geometry and write it (VTU or XDMF by suffix) with material ids."""
-    from vtts_jax.cli import MESH_SUFFIXES
+    from vtts_jax.soil.mesh_io import SUFFIXES, write_mesh  # JAX-free
 
-    out_file = check_output_file(out_file, suffixes=MESH_SUFFIXES)
+    out_file = check_output_file(out_file, suffixes=SUFFIXES)
     _, spec, _ = _load(config_path)
     _check_mesh_size(spec)
     from vtts_jax.soil.mesh import build_mesh
-    from vtts_jax.soil.mesh_io import write_mesh
     mesh, _, report = build_mesh(spec)
     check_interrupt()
     path = write_mesh(mesh, out_file, node_sets=True)

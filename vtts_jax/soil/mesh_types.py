@@ -20,6 +20,7 @@ live elsewhere (``materials.py``) as JAX pytrees, indexed by ``section_material`
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -181,3 +182,25 @@ def box_mesh(
         material_names=material_names,
         node_sets=sets,
     )
+
+
+def node_quad_table(quads: np.ndarray, n_nodes: int) -> np.ndarray:
+    """(n_nodes, kmax) int32: the quads touching each section node, padded with -1."""
+    adj: list[list[int]] = [[] for _ in range(n_nodes)]
+    for q, quad in enumerate(np.asarray(quads)):
+        for a in quad:
+            adj[int(a)].append(q)
+    kmax = max(len(a) for a in adj)
+    table = -np.ones((n_nodes, kmax), dtype=np.int32)
+    for j, a in enumerate(adj):
+        table[j, : len(a)] = a
+    return table
+
+
+def node_average(node_quads: np.ndarray, per_quad: Any) -> Any:
+    """(n2,) mean over the adjacent quads (``node_quads`` (n2, kmax), -1 padded) of a per-quad
+    quantity (nq,): a numpy or a JAX array (traced and differentiated like any product)."""
+    idx = node_quads
+    valid = idx >= 0
+    vals = per_quad[np.maximum(idx, 0)] * valid
+    return vals.sum(axis=1) / valid.sum(axis=1)

@@ -40,8 +40,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from vtts_jax.soil import hex8
-from vtts_jax.soil.absorbing import node_average, node_quad_table
-from vtts_jax.soil.mesh_types import ExtrudedMesh
+from vtts_jax.soil.mesh_types import ExtrudedMesh, node_average, node_quad_table
 
 DIRS = ("x", "y", "z")
 _AX = {"x": 0, "y": 1, "z": 2}
