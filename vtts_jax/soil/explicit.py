@@ -162,9 +162,31 @@ def make_step(
     pml=None,
     lts=None,
 ) -> Callable[[SystemArrays, State, jax.Array], tuple[State, tuple]]:
-    """One central-difference step ``step(sys, state, n) -> (state', (u_r, v_r, a_r))``.
+    """:func:`make_forced_step` with ``loads`` and ``receivers`` fixed:
+    ``step(sys, state, n) -> (state', (u_r, v_r, a_r))`` (they become constants of a program
+    that traces it)."""
+    forced = make_forced_step(internal_force, dt, pml=pml, lts=lts)
 
-    ``n`` is the step index (t_n = n dt); the records are the receivers' (P, 3) displacement,
+    def step(sys: SystemArrays, state: State, n):
+        return forced(sys, loads, receivers, state, n)
+
+    return step
+
+
+def make_forced_step(
+    internal_force: Callable[[jax.Array, jax.Array], jax.Array],
+    dt: float,
+    pml=None,
+    lts=None,
+) -> Callable[[SystemArrays, Load | None, PointWeights | None, State, jax.Array],
+              tuple[State, tuple]]:
+    """One central-difference step
+    ``step(sys, loads, receivers, state, n) -> (state', (u_r, v_r, a_r))``.
+
+    ``n`` is the step index (t_n = n dt); ``loads`` (a :class:`~vtts_jax.soil.loads.Load`
+    pytree, or None) and ``receivers`` (a :class:`~vtts_jax.soil.receivers.PointWeights`, or
+    None) are arguments, so a program traced from it takes another load or receiver set of the
+    same shapes without recompiling. The records are the receivers' (P, 3) displacement,
     velocity and acceleration at t_n (empty tuple without receivers).
 
     ``pml`` (a :class:`vtts_jax.soil.pml.PML`, arrays in ``sys.pml``, memory in ``state.pml``):
@@ -182,7 +204,8 @@ def make_step(
     (docs/soil_lts.md).
     """
 
-    def step(sys: SystemArrays, state: State, n):
+    def step(sys: SystemArrays, loads: Load | None, receivers: PointWeights | None,
+             state: State, n):
         u, v = state.u, state.v
         dtype = u.dtype
         t = n.astype(dtype) * jnp.asarray(dt, dtype)

@@ -123,7 +123,7 @@ class PointLoad(Load):
     nodes: jnp.ndarray  # (8,) flat node index j * nxn + ix
     weights: jnp.ndarray  # (8,)
     time_function: TimeFunction
-    point: tuple[float, float, float] = eqx.field(static=True)
+    point: np.ndarray  # (3,) [m]: a leaf, so a load elsewhere runs the same compiled program
     component: int = eqx.field(static=True)
     n_field: int = eqx.field(static=True)  # n2 * nxn
 
@@ -132,7 +132,7 @@ class PointLoad(Load):
         self.nodes = pw.nodes[0]
         self.weights = pw.weights[0]
         self.time_function = time_function
-        self.point = tuple(float(c) for c in point)
+        self.point = np.asarray(point, dtype=float).reshape(3)
         self.component = _component(component)
         self.n_field = mesh.n_nodes
 

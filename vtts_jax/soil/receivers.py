@@ -170,14 +170,6 @@ def section_weights(
     return nodes, weights
 
 
-class ReceiverRecord(eqx.Module):
-    """Receiver histories, each (n_t, P, 3): displacement [m], velocity [m/s], accel. [m/s^2]."""
-
-    displacement: jnp.ndarray
-    velocity: jnp.ndarray
-    acceleration: jnp.ndarray
-
-
 def line_receivers(start: Sequence[float], stop: Sequence[float], n: int) -> np.ndarray:
     """``n`` points evenly spaced from ``start`` to ``stop`` (both included) -> (n, 3) [m]."""
     return np.linspace(np.asarray(start, float), np.asarray(stop, float), int(n))

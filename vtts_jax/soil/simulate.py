@@ -43,8 +43,8 @@ from vtts_jax.soil.explicit import (
     constraint_mask,
     damped_stable_time_step,
     make_chunk,
+    make_forced_step,
     make_step,
-    run_checkpointed,
     trailing_means,
     zero_state,
 )
@@ -62,7 +62,8 @@ from vtts_jax.soil.pml import (
     pml_geometry,
     pml_strength,
 )
-from vtts_jax.soil.receivers import PointWeights, ReceiverRecord, locate_points
+from vtts_jax.soil.receivers import PointWeights, locate_points
+from vtts_jax.soil.solve import Problem, Solution, solve
 
 #: Default Rayleigh frequencies [Hz] (see docs/soil_solver.md for the choice).
 RAYLEIGH_HZ = (5.0, 40.0)
@@ -379,12 +380,12 @@ class SoilSolver:
         self._sys0 = sys0
         #: the SystemArrays of ``materials`` as set up (what :meth:`run` uses by default)
         self.arrays = sys0
+        self._forced_step = make_forced_step(self.internal_force, self.dt, pml=self.pml,
+                                             lts=self.lts)
+        #: the static part of the model for :func:`vtts_jax.soil.solve.solve`
+        self.problem = Problem(step=self._forced_step, dt=self.dt, zero_state=self.zero_state)
         self._step = make_step(
             self.internal_force, self.dt, self.loads, self.receivers, pml=self.pml, lts=self.lts
-        )
-        self._quiet_step = (
-            make_step(self.internal_force, self.dt, self.loads, None, pml=self.pml, lts=self.lts)
-            if self.record_every > 1 else None
         )
         self._compiled: dict[Any, Any] = {}
 
@@ -562,8 +563,9 @@ class SoilSolver:
         chunk_steps: int | None = None,
         checkpoint: bool = True,
         state: State | None = None,
-    ) -> ReceiverRecord:
-        """Receiver histories (n_steps, P, 3) as a pure function of ``materials``.
+    ) -> Solution:
+        """Receiver histories (n_steps, P, 3) as a pure function of ``materials``: the
+        :func:`~vtts_jax.soil.solve.solve` of this set-up's problem, loads and receivers.
 
         Differentiable (``jax.grad`` of a misfit of these w.r.t. the material table). The
         time step is the one fixed at setup. With several materials, beta is applied per
@@ -574,10 +576,8 @@ class SoilSolver:
             raise ValueError("records() needs receivers")
         per_element = self.n_used_materials > 1 or not self.uniform_beta
         sys = self.system(materials, per_element_beta=per_element)
-        chunk = chunk_steps or max(1, int(round(np.sqrt(n_steps))))
-        state = self.zero_state() if state is None else state
-        _, (u, v, a) = run_checkpointed(self._step, sys, state, n_steps, chunk, checkpoint)
-        return ReceiverRecord(u, v, a)
+        return solve(self.problem, sys, self.loads, self.receivers, n_steps, state=state,
+                     chunk_steps=chunk_steps, checkpoint=checkpoint)
 
     # -- forward run -------------------------------------------------------------------------
     def n_steps_for(self, duration: float) -> int:
@@ -618,12 +618,23 @@ class SoilSolver:
             n_steps, self.chunk_steps, max(self.record_every, self.snapshot_every or 1))
         key = (jax.tree_util.tree_structure((sys, state)), chunk_steps)
         t0 = time.perf_counter()
+        forcing, saveat = self.loads, self.receivers
         if key not in self._compiled:
-            chunk_fn = jax.jit(make_chunk(
-                self._step, chunk_steps, self.snapshot_every, nodes,
-                self.record_every, self._quiet_step, self.record_mean,
-            ))
-            self._compiled[key] = chunk_fn.lower(sys, state, jnp.asarray(0, jnp.int32)).compile()
+            forced, snap_every, rec_every, mean = (
+                self._forced_step, self.snapshot_every, self.record_every, self.record_mean)
+
+            def chunk_fn(sys, forcing, saveat, state, n0):
+                def step(s, st, n):
+                    return forced(s, forcing, saveat, st, n)
+
+                def quiet(s, st, n):
+                    return forced(s, forcing, None, st, n)
+
+                return make_chunk(step, chunk_steps, snap_every, nodes, rec_every,
+                                  quiet if rec_every > 1 else None, mean)(sys, state, n0)
+
+            self._compiled[key] = jax.jit(chunk_fn).lower(
+                sys, forcing, saveat, state, jnp.asarray(0, jnp.int32)).compile()
         compiled = self._compiled[key]
         compile_time = time.perf_counter() - t0
         n_chunks = -(-n_steps // chunk_steps)
@@ -642,7 +653,7 @@ class SoilSolver:
         try:
             for c in range(n_chunks):
                 n0 = jnp.asarray(c * chunk_steps, jnp.int32)
-                state, rec, snap = compiled(sys, state, n0)
+                state, rec, snap = compiled(sys, forcing, saveat, state, n0)
                 take = min(chunk_steps, n_steps - done)
                 if rec:
                     n_rec = -(-take // self.record_every)
