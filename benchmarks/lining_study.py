@@ -112,6 +112,7 @@ def stable_dt_study(counts: list[int]) -> dict:
     from vtts_jax.soil.materials import rayleigh_coefficients
     from vtts_jax.soil.mesh import build_mesh
     from vtts_jax.soil.operator import element_omega_max
+    from vtts_jax.soil.quad import corner_angles, edge_lengths
     from vtts_jax.soil.simulate import SoilSolver
 
     cfg = load_toml(ROOT / "configs" / "paper" / "h13.toml")
@@ -136,10 +137,7 @@ def stable_dt_study(counts: list[int]) -> dict:
         dt_d = 2.0 / element_omega_max(mesh, ke * (1 + 2 * beta_q / dt)[:, None, None],
                                        mass, rho_q)
         p = mesh.section_nodes[mesh.section_quads]
-        edges = np.linalg.norm(np.roll(p, -1, 1) - p, axis=2)
-        en, ep = np.roll(p, -1, 1) - p, np.roll(p, 1, 1) - p
-        ang = np.degrees(np.arccos(np.clip(np.sum(en * ep, 2) / (
-            np.linalg.norm(en, axis=2) * np.linalg.norm(ep, axis=2)), -1, 1)))
+        edges, ang = edge_lengths(p), corner_angles(p)
         names = mesh.material_names
 
         row = dict(elements=int(mesh.n_elements), section_quads=int(mesh.n_section_quads),

@@ -49,8 +49,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from vtts_jax.soil.mesh_types import ExtrudedMesh
-
-_G = 1.0 / math.sqrt(3.0)  # 2-point Gauss abscissa
+from vtts_jax.soil.quad import shape_integrals
 
 
 @dataclass(frozen=True)
@@ -147,23 +146,6 @@ def _boundary_edges(mesh: ExtrudedMesh) -> list[tuple[int, int, int]]:
     return [(a, b, qs[0]) for (a, b), qs in count.items() if len(qs) == 1]
 
 
-def _quad_nodal_areas(corners: np.ndarray) -> np.ndarray:
-    """(nq, 4) ``int N_k dA`` over each bilinear quad (2x2 Gauss) [m^2]."""
-    r = np.array([-1.0, 1.0, 1.0, -1.0])
-    s = np.array([-1.0, -1.0, 1.0, 1.0])
-    out = np.zeros(corners.shape[:2])
-    for gr in (-_G, _G):
-        for gs in (-_G, _G):
-            n = 0.25 * (1 + r * gr) * (1 + s * gs)
-            dr = 0.25 * r * (1 + s * gs)
-            ds = 0.25 * s * (1 + r * gr)
-            jr = np.einsum("a,qad->qd", dr, corners)
-            js = np.einsum("a,qad->qd", ds, corners)
-            det = np.abs(jr[:, 0] * js[:, 1] - jr[:, 1] * js[:, 0])
-            out += n[None, :] * det[:, None]
-    return out
-
-
 def absorbing_geometry(
     mesh: ExtrudedMesh, spec: AbsorbingSpec, symmetry_x0: bool = False
 ) -> AbsorbingGeometry:
@@ -198,7 +180,9 @@ def absorbing_geometry(
     if spec.dashpots:
         size = float(np.ptp(mesh.section_nodes, axis=0).max())
         tol = 1e-9 * max(size, 1.0)
-        areas = _quad_nodal_areas(mesh.section_nodes[mesh.section_quads])
+        # int N_k dA of each quad node, the same shares as the lumped mass; abs() so that a
+        # clockwise quad still gives its dashpots positive areas
+        areas = np.abs(shape_integrals(mesh.section_nodes[mesh.section_quads]))
         for face, ix in (("x_min", 0), ("x_max", mesh.n_x_nodes - 1)):
             if face in faces:
                 for q, quad in enumerate(mesh.section_quads):

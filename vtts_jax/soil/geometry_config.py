@@ -44,6 +44,7 @@ from vtts_jax.soil.material_params import (
     e_nu_from_velocities,
     wave_speeds_from_dict,
 )
+from vtts_jax.soil.quad import edge_lengths, signed_area2
 
 if TYPE_CHECKING:
     from vtts_jax.soil.materials import MaterialTable
@@ -421,7 +422,7 @@ def parse_geometry(cfg: Mapping[str, Any], base_dir: str | Path | None = None) -
     file_size: dict[str, float] = {}
     if section is not None:
         p = section.nodes[section.quads]
-        edge = np.linalg.norm(np.roll(p, -1, axis=1) - p, axis=2).max(axis=1)
+        edge = edge_lengths(p).max(axis=1)
         for i, name in enumerate(used):
             file_size[name] = float(edge[section.material == i].max())
     for name in used:
@@ -575,8 +576,7 @@ def _read_section(path_s: str, base_dir: str | Path | None, cell_data: str,
     nodes = pts[:, :2].copy()
     # orient every quad counter-clockwise in (y, z)
     p = nodes[quads]
-    area2 = np.sum(p[:, :, 0] * np.roll(p[:, :, 1], -1, 1) - np.roll(p[:, :, 0], -1, 1)
-                   * p[:, :, 1], axis=1)
+    area2 = signed_area2(p)
     if np.any(np.abs(area2) < 1e-12 * max(np.ptp(nodes), 1.0) ** 2):
         raise ConfigError(f"config key 'mesh.section_file' = {path_s!r}: the section has "
                           "degenerate (zero-area) quads")

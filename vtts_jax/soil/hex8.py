@@ -21,12 +21,11 @@ from __future__ import annotations
 
 import numpy as np
 
+from vtts_jax.soil import quad
 from vtts_jax.soil.mesh_types import ExtrudedMesh
 
-# quad natural coordinates of local quad nodes 0..3 (counter-clockwise)
-QUAD_ETA = np.array([-1.0, 1.0, 1.0, -1.0])
-QUAD_ZETA = np.array([-1.0, -1.0, 1.0, 1.0])
-GAUSS_1D = np.array([-1.0, 1.0]) / np.sqrt(3.0)
+# the section quad's own geometry (natural coordinates, Jacobian, areas) is in quad.py
+GAUSS_1D = quad.GAUSS_1D
 
 D_LAM = np.zeros((6, 6))
 D_LAM[:3, :3] = 1.0
@@ -59,33 +58,14 @@ def _b_matrix(grad: np.ndarray) -> np.ndarray:
     return b
 
 
-def _quad_jacobian(coords: np.ndarray, eta: float, zeta: float):
-    """(nq, 2, 2) Jacobian J[i, j] = d(y, z)_j / d(eta, zeta)_i and the (4,) shape derivatives."""
-    dn_deta = QUAD_ETA * (1.0 + zeta * QUAD_ZETA) / 4.0
-    dn_dzeta = QUAD_ZETA * (1.0 + eta * QUAD_ETA) / 4.0
-    dn = np.stack([dn_deta, dn_dzeta])  # (2, 4)
-    jac = np.einsum("ik,qkj->qij", dn, coords)
-    return jac, dn
-
-
 def quad_areas(mesh: ExtrudedMesh) -> np.ndarray:
     """(nq,) area of each section quad [m^2] (positive for counter-clockwise quads)."""
-    c = quad_coordinates(mesh)
-    y, z = c[..., 0], c[..., 1]
-    return 0.5 * np.sum(y * np.roll(z, -1, axis=1) - np.roll(y, -1, axis=1) * z, axis=1)
+    return 0.5 * quad.signed_area2(quad_coordinates(mesh))
 
 
 def quad_node_shares(mesh: ExtrudedMesh) -> np.ndarray:
     """(nq, 4) integral of each quad shape function over the quad [m^2] (row-sum lumping)."""
-    coords = quad_coordinates(mesh)
-    out = np.zeros(coords.shape[:2])
-    for eta in GAUSS_1D:
-        for zeta in GAUSS_1D:
-            jac, _ = _quad_jacobian(coords, eta, zeta)
-            det = np.linalg.det(jac)
-            n = (1.0 + eta * QUAD_ETA) * (1.0 + zeta * QUAD_ZETA) / 4.0
-            out += det[:, None] * n[None, :]
-    return out
+    return quad.shape_integrals(quad_coordinates(mesh))
 
 
 def unique_shapes(mesh: ExtrudedMesh, rtol: float = 1e-9) -> tuple[np.ndarray, np.ndarray]:
@@ -111,7 +91,7 @@ def gauss_b_matrices(coords: np.ndarray, dx: float):
     (ns, 8) the Gauss weight times det J [m^3]. Gauss point g = 4*i_xi + 2*i_eta + i_zeta.
     """
     ns = coords.shape[0]
-    jac0, _ = _quad_jacobian(coords, 0.0, 0.0)
+    jac0, _ = quad.jacobian(coords, 0.0, 0.0)
     det0 = (dx / 2.0) * np.linalg.det(jac0)
     if np.any(det0 <= 0):
         raise ValueError("section quads must be counter-clockwise and non-degenerate")
@@ -120,11 +100,11 @@ def gauss_b_matrices(coords: np.ndarray, dx: float):
     for xi in GAUSS_1D:
         for eta in GAUSS_1D:
             for zeta in GAUSS_1D:
-                jac2, dn2 = _quad_jacobian(coords, eta, zeta)
+                jac2, dn2 = quad.jacobian(coords, eta, zeta)
                 det = (dx / 2.0) * np.linalg.det(jac2)
                 if np.any(det <= 0):
                     raise ValueError("section quad with non-positive Jacobian at a Gauss point")
-                n2 = (1.0 + eta * QUAD_ETA) * (1.0 + zeta * QUAD_ZETA) / 4.0  # (4,)
+                n2 = quad.shape_functions(eta, zeta)  # (4,)
                 grad2 = np.einsum("qij,jk->qik", np.linalg.inv(jac2), dn2)  # (ns, 2, 4) d/dy,dz
                 nx = np.array([(1.0 - xi) / 2.0, (1.0 + xi) / 2.0])
                 dnx = np.array([-0.5, 0.5]) * (2.0 / dx)

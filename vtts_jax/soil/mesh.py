@@ -41,7 +41,7 @@ from typing import Any
 import numpy as np
 
 from vtts_jax.config import ConfigError
-from vtts_jax.soil import hex8
+from vtts_jax.soil import hex8, quad
 from vtts_jax.soil.geometry_config import GeometrySpec
 from vtts_jax.soil.materials import MaterialTable, wave_speeds_from_dict
 from vtts_jax.soil.mesh_types import ExtrudedMesh, structured_section
@@ -207,14 +207,8 @@ def _merge(parts: list[tuple[np.ndarray, np.ndarray, np.ndarray]], scale: float)
 
 
 def _orient_ccw(nodes: np.ndarray, quads: np.ndarray) -> np.ndarray:
-    area2 = _signed_area2(nodes, quads)
+    area2 = quad.signed_area2(nodes[quads])
     return np.where(area2[:, None] < 0, quads[:, ::-1], quads)
-
-
-def _signed_area2(nodes: np.ndarray, quads: np.ndarray) -> np.ndarray:
-    p = nodes[quads]
-    y, z = p[:, :, 0], p[:, :, 1]
-    return np.sum(y * np.roll(z, -1, 1) - np.roll(y, -1, 1) * z, axis=1)
 
 
 def _renumber(nodes: np.ndarray, quads: np.ndarray, mat: np.ndarray):
@@ -359,12 +353,9 @@ def _tunnel_ogrid(spec: GeometrySpec, ys: np.ndarray, zs: np.ndarray, names: lis
         sr_ = np.linspace(0.0, 1.0, nr + 1)[:, None, None]
         pts = (1 - sr_) * outer_[None] + sr_ * perim[None]
         # counter-clockwise: outward first, then along the circle
-        quad = np.stack([pts[:-1], pts[1:], np.roll(pts[1:], -1, 1), np.roll(pts[:-1], -1, 1)],
-                        axis=2).reshape(-1, 4, 2)
-        e1 = np.roll(quad, -1, axis=1) - quad
-        e2 = np.roll(quad, 1, axis=1) - quad
-        cr = e1[..., 0] * e2[..., 1] - e1[..., 1] * e2[..., 0]
-        return float(np.min(cr / (np.linalg.norm(e1, axis=2) * np.linalg.norm(e2, axis=2))))
+        cells = np.stack([pts[:-1], pts[1:], np.roll(pts[1:], -1, 1), np.roll(pts[:-1], -1, 1)],
+                         axis=2).reshape(-1, 4, 2)
+        return float(np.min(quad.scaled_jacobian(cells)))
 
     # 1. the track points (required): the nearest boundary nodes that keep the spacing
     a_t = math.asin(tn["base_top_below_centre"] / ri)
@@ -523,9 +514,7 @@ def step_length(cells: np.ndarray, dx: float, nu: float = STEP_LENGTH_POISSON) -
     Plain numpy (float64); cells in any orientation.
     """
     c = np.asarray(cells, dtype=float)
-    area2 = np.sum(c[:, :, 0] * np.roll(c[:, :, 1], -1, 1)
-                   - np.roll(c[:, :, 0], -1, 1) * c[:, :, 1], axis=1)
-    c = np.where(area2[:, None, None] < 0, c[:, ::-1], c)
+    c = np.where(quad.signed_area2(c)[:, None, None] < 0, c[:, ::-1], c)
     b, ba, wdet = hex8.gauss_b_matrices(c, dx)
     lam, mu = nu / ((1 + nu) * (1 - 2 * nu)), 1.0 / (2 * (1 + nu))  # E = 1, rho = 1
     d = lam * hex8.D_LAM + mu * hex8.D_MU
@@ -535,12 +524,7 @@ def step_length(cells: np.ndarray, dx: float, nu: float = STEP_LENGTH_POISSON) -
     kua = np.sum(bt @ ((d @ ba) * w), axis=1)
     kaa = np.sum(np.swapaxes(ba, 2, 3) @ ((d @ ba) * w), axis=1)
     ke = kuu - kua @ np.linalg.solve(kaa, np.swapaxes(kua, 1, 2))
-    shares = np.zeros(c.shape[:2])  # integral of each quad shape function [m^2]
-    for eta in hex8.GAUSS_1D:
-        for zeta in hex8.GAUSS_1D:
-            jac, _ = hex8._quad_jacobian(c, eta, zeta)
-            n = (1.0 + eta * hex8.QUAD_ETA) * (1.0 + zeta * hex8.QUAD_ZETA) / 4.0
-            shares += np.linalg.det(jac)[:, None] * n[None, :]
+    shares = quad.shape_integrals(c)  # the operator's row-sum lumped mass per unit rho [m^2]
     s = 1.0 / np.sqrt(np.repeat(np.concatenate([shares, shares], axis=1) * dx / 2.0, 3, axis=1))
     w2 = np.linalg.eigvalsh(0.5 * (ke + np.swapaxes(ke, 1, 2)) * s[:, :, None] * s[:, None, :])
     return 2.0 * math.sqrt(lam + 2 * mu) / np.sqrt(w2[:, -1])
@@ -548,8 +532,7 @@ def step_length(cells: np.ndarray, dx: float, nu: float = STEP_LENGTH_POISSON) -
 
 def _width(cells: np.ndarray) -> np.ndarray:
     """(k,) area over the longer of the two mid-lines [m]: a cheap screen for step_length."""
-    area2 = np.abs(np.sum(cells[:, :, 0] * np.roll(cells[:, :, 1], -1, 1)
-                          - np.roll(cells[:, :, 0], -1, 1) * cells[:, :, 1], axis=1))
+    area2 = np.abs(quad.signed_area2(cells))
     m1 = np.linalg.norm(cells[:, 1] + cells[:, 2] - cells[:, 0] - cells[:, 3], axis=1)
     m2 = np.linalg.norm(cells[:, 2] + cells[:, 3] - cells[:, 0] - cells[:, 1], axis=1)
     return area2 / np.maximum(m1, m2)
@@ -602,15 +585,6 @@ def _base_end(arc_end: np.ndarray, c1: np.ndarray, a: int, b: int, c: int) -> li
     ]
 
 
-def _scaled_jacobian(cells: np.ndarray) -> np.ndarray:
-    e1 = np.roll(cells, -1, axis=1) - cells
-    e2 = np.roll(cells, 1, axis=1) - cells
-    cr = e1[..., 0] * e2[..., 1] - e1[..., 1] * e2[..., 0]
-    sj = cr / (np.linalg.norm(e1, axis=2) * np.linalg.norm(e2, axis=2))
-    # orientation is fixed later: judge the shape only
-    return np.where(np.sum(cr, axis=1, keepdims=True) < 0, -sj, sj)
-
-
 def _base_section(arc: np.ndarray, z_track: float,
                   dx: float) -> tuple[np.ndarray, np.ndarray, float]:
     """Quad mesh of the segment between the arc nodes ``arc`` (A .. B, increasing angle) and the
@@ -659,7 +633,8 @@ def _base_section(arc: np.ndarray, z_track: float,
                         grids.append(_tfi(arc[n_t: m - n_t + 1], _lerp(arc[m - n_t], c2, rows),
                                           _lerp(c1, c2, n_mid), _lerp(arc[n_t], c1, rows)))
                     cells = np.concatenate([_grid_cells(x) for x in grids])
-                    q = float(_scaled_jacobian(cells).min())
+                    # orientation is fixed later: judge the shape only
+                    q = float(quad.scaled_jacobian(cells, orientation_free=True).min())
                     candidates.append((q, float(_width(cells).min()), cells))
     if not candidates:
         raise ConfigError("the concrete base has too few lining nodes along it (at least 4 "
@@ -695,14 +670,9 @@ def _free_boundary_nodes(nodes, quads, mat, mat_id, bbox, tol):
 
 def _quality(nodes: np.ndarray, quads: np.ndarray, dx: float) -> tuple[dict, np.ndarray]:
     p = nodes[quads]
-    e_next = np.roll(p, -1, axis=1) - p
-    e_prev = np.roll(p, 1, axis=1) - p
-    cross = e_next[..., 0] * e_prev[..., 1] - e_next[..., 1] * e_prev[..., 0]
-    ln, lp = np.linalg.norm(e_next, axis=2), np.linalg.norm(e_prev, axis=2)
-    sj = cross / (ln * lp)
-    cosang = np.clip(np.sum(e_next * e_prev, axis=2) / (ln * lp), -1, 1)
-    ang = np.degrees(np.arccos(cosang))
-    edges = ln  # (nq, 4)
+    sj = quad.scaled_jacobian(p)
+    ang = quad.corner_angles(p)
+    edges = quad.edge_lengths(p)  # (nq, 4)
     q = dict(
         min_scaled_jacobian=float(sj.min()),
         min_angle_deg=float(ang.min()),
@@ -710,7 +680,7 @@ def _quality(nodes: np.ndarray, quads: np.ndarray, dx: float) -> tuple[dict, np.
         max_aspect_ratio=float((edges.max(1) / edges.min(1)).max()),
         max_aspect_ratio_3d=float((np.maximum(edges.max(1), dx)
                                    / np.minimum(edges.min(1), dx)).max()),
-        min_section_area=float((0.5 * _signed_area2(nodes, quads)).min()),
+        min_section_area=float((0.5 * quad.signed_area2(p)).min()),
     )
     return q, edges
 
@@ -729,8 +699,7 @@ def _clip_area_above(poly: np.ndarray, z0: float) -> float:
             out.append(p + t * (q - p))
     if len(out) < 3:
         return 0.0
-    o = np.array(out)
-    return 0.5 * abs(np.sum(o[:, 0] * np.roll(o[:, 1], -1) - np.roll(o[:, 0], -1) * o[:, 1]))
+    return quad.polygon_area(np.array(out))
 
 
 def _interface_report(spec, nodes, quads, mat, names, soil_ids):
@@ -746,7 +715,7 @@ def _interface_report(spec, nodes, quads, mat, names, soil_ids):
         offset = 0.0
         for c in cut:
             poly = p[c]
-            a_tot = 0.5 * abs(_signed_area2(nodes, quads[c:c + 1])[0])
+            a_tot = quad.polygon_area(poly)
             a_up = _clip_area_above(poly, zi)
             assigned_above = mat[c] == upper
             wrong += (a_tot - a_up) if assigned_above else a_up

@@ -42,6 +42,7 @@ import numpy as np
 from vtts_jax.soil import hex8
 from vtts_jax.soil.absorbing import node_average, node_quad_table
 from vtts_jax.soil.mesh_types import ExtrudedMesh
+from vtts_jax.soil.quad import edge_lengths
 
 DIRS = ("x", "y", "z")
 _AX = {"x": 0, "y": 1, "z": 2}
@@ -190,7 +191,7 @@ def pml_geometry(mesh: ExtrudedMesh, spec: PMLSpec, faces: tuple[str, ...]) -> P
     sx_el = _depth(xc, xlo, xhi, L)
     sq_el = np.maximum(_depth(cen[:, 0], ylo, yhi, L), _depth(cen[:, 1], zlo, None, L))
     corners = mesh.section_nodes[mesh.section_quads]
-    edge = np.linalg.norm(corners - np.roll(corners, 1, axis=1), axis=2).min(axis=1)
+    edge = edge_lengths(corners).min(axis=1)
     h_q = np.minimum(edge, mesh.dx)
 
     coords = hex8.quad_coordinates(mesh)
@@ -322,7 +323,7 @@ def pml_strength(mesh: ExtrudedMesh, spec: PMLSpec, geom: PMLGeometry) -> float:
     Cp, so this is geometric): d_e the largest stretching at the element centre [1/s], h_e the
     element's largest edge [m]. ``(n + 1) ln(1/R) / (2 L) * max(h_e (s_e/L)^n)``."""
     corners = mesh.section_nodes[mesh.section_quads]
-    edge = np.linalg.norm(corners - np.roll(corners, 1, axis=1), axis=2).max(axis=1)
+    edge = edge_lengths(corners).max(axis=1)
     h_q = np.maximum(edge, mesh.dx)
     worst = 0.0
     for g in geom.groups:
