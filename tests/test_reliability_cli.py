@@ -121,9 +121,9 @@ def test_bad_output_paths_refused_before_any_work(tmp_path):
     assert MESH_SUFFIXES == __import__("vtts_jax.soil.mesh_io", fromlist=["x"]).SUFFIXES
 
 
-def test_soil_config_errors_come_back_before_jax_is_imported(tmp_path):
-    """A bad value in a soil table is reported by vtts soil, mesh, run and sweep without
-    importing JAX (the 1.5 s that import costs is the whole wait otherwise)."""
+def test_config_errors_come_back_before_jax_is_imported(tmp_path):
+    """A bad value in a soil or a track table is reported by vtts soil, mesh, forces, run and
+    sweep without importing JAX (the 1.5 s that import costs is the whole wait otherwise)."""
     root = Path(__file__).resolve().parents[1]
     soil = (root / "configs" / "verification" / "lamb.toml").read_text()
     run = (root / "configs" / "quickstart.toml").read_text()
@@ -131,6 +131,10 @@ def test_soil_config_errors_come_back_before_jax_is_imported(tmp_path):
     (tmp_path / "run.toml").write_text(run.replace("poisson_ratio = 0.37", "poisson_ratio = 0.6",
                                                    1))
     assert "poisson_ratio = 0.6" in (tmp_path / "run.toml").read_text()
+    (tmp_path / "track.toml").write_text(run.replace("speed_kmh = 60.0", "speed_kmh = -60.0", 1))
+    forces = (root / "configs" / "forces.toml").read_text()
+    (tmp_path / "forces.toml").write_text(forces.replace("n_cars = ", "n_cars = 0 #", 1))
+    assert "n_cars = 0" in (tmp_path / "forces.toml").read_text()
     probe = (
         "import sys; from vtts_jax.cli import main; "
         "rc = main(sys.argv[1:]); print('JAX_IMPORTED' if 'jax' in sys.modules else 'NO_JAX'); "
@@ -141,6 +145,9 @@ def test_soil_config_errors_come_back_before_jax_is_imported(tmp_path):
         ("mesh", "soil.toml", "m.vtu", "mesh.element_size"),
         ("run", "run.toml", "o", "poisson_ratio"),
         ("sweep", "run.toml", "o", "poisson_ratio"),
+        ("run", "track.toml", "o", "scenario.speed_kmh"),
+        ("sweep", "track.toml", "o", "scenario.speed_kmh"),
+        ("forces", "forces.toml", "o", "train.n_cars"),
     ):
         p = subprocess.run([sys.executable, "-c", probe, cmd, str(tmp_path / cfg), "--out",
                             str(tmp_path / out)], capture_output=True, text=True, timeout=120)

@@ -29,6 +29,20 @@ def _load(config_path):
     return parse_run_config(cfg, Path(config_path).parent)
 
 
+def _check_tables(rc) -> None:
+    """The soil and track tables' checks, before JAX is imported (the track's warnings come
+    once, later, from the run)."""
+    import warnings
+
+    from vtts_jax.response.model import parse_soil
+    from vtts_jax.track.config import resolve
+
+    parse_soil(rc)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        resolve(rc.track_user)
+
+
 def _resolved(prep) -> dict[str, Any]:
     from vtts_jax.soil.geometry_config import resolved_geometry
     from vtts_jax.soil.run_config import resolved_run
@@ -86,11 +100,10 @@ def _receiver_columns(prep, rec) -> dict[str, Any]:
 def run_main(config_path, out_dir, progress: bool = True) -> dict[str, Any]:
     """``vtts run``: one scenario ([scenario]) end to end into ``out_dir``."""
     from vtts_jax.io import check_output_dir, run_folder
-    from vtts_jax.response.model import parse_soil
 
-    # the run, response and soil tables are checked before JAX is imported
+    # every table is checked before JAX is imported
     rc = _load(config_path)
-    parse_soil(rc)
+    _check_tables(rc)
     check_output_dir(out_dir)
     from vtts_jax.report import figures
     from vtts_jax.report.markdown import run_report
@@ -219,10 +232,9 @@ def run_main(config_path, out_dir, progress: bool = True) -> dict[str, Any]:
 def sweep_main(config_path, out_dir, progress: bool = True) -> dict[str, Any]:
     """``vtts sweep``: every scenario of ``[sweep]`` (speeds x classes x seeds) into ``out_dir``."""
     from vtts_jax.io import check_output_dir, run_folder
-    from vtts_jax.response.model import parse_soil
 
     rc = _load(config_path)
-    parse_soil(rc)
+    _check_tables(rc)
     check_output_dir(out_dir)
     if rc.response["mode"] == "direct":
         from vtts_jax.config import ConfigError

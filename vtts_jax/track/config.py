@@ -10,9 +10,8 @@ import dataclasses
 import math
 import os
 import warnings
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import jax.numpy as jnp
 import numpy as np
 
 from vtts_jax.config import (
@@ -23,10 +22,13 @@ from vtts_jax.config import (
     require_positive,
     require_range,
 )
-from vtts_jax.track import irregularity as irr
-from vtts_jax.track import rail as rl
-from vtts_jax.track.integrate import newmark_constants
-from vtts_jax.track.params import Settings, TrackModel, TrackParams, VehicleParams
+from vtts_jax.track import irregularity_config as irc
+
+if TYPE_CHECKING:
+    from vtts_jax.track.params import TrackModel
+
+# resolve() (every check of the tables) imports no JAX: vtts reports a bad value before JAX is
+# imported; build_model() imports the model's modules.
 
 DEFAULTS: dict[str, Any] = {
     "scenario": {"speed_kmh": 60.0, "track_class": 6, "seed": 0},
@@ -57,7 +59,7 @@ DEFAULTS: dict[str, Any] = {
         "elements_per_span": 1,
     },
     "contact": {"model": "linear"},
-    "irregularity": dict(irr.DEFAULTS),
+    "irregularity": dict(irc.DEFAULTS),
     "simulation": {
         "method": "newmark",
         "dt": 5e-4,
@@ -201,7 +203,7 @@ def resolve(user: dict[str, Any] | None = None) -> dict[str, Any]:
             "bogie_centre_spacing + fixed_wheelbase (the wheels must lie inside the car)"
         )
     co["model"] = require_choice("contact.model", co["model"], ["linear", "hertz"])
-    ip, ir_res = irr.from_config(ir)
+    ir_res = irc.resolve_table(ir)
     cfg["irregularity"] = ir_res
     si["method"] = require_choice("simulation.method", si["method"], ["newmark", "zhai"])
     si["rail_mass"] = require_choice("simulation.rail_mass", si["rail_mass"],
@@ -263,13 +265,19 @@ def resolve(user: dict[str, Any] | None = None) -> dict[str, Any]:
             "spread): the forces may be inaccurate",
             UserWarning, stacklevel=2,
         )
-    del ip
     return cfg
 
 
 def build_model(cfg: dict[str, Any], *, check_stability: bool = True) -> TrackModel:
     """The :class:`TrackModel` of a resolved config (:func:`resolve`), with the derived settings
     (Khat^-1 band width, static patch width) computed here and the explicit limit checked."""
+    import jax.numpy as jnp
+
+    from vtts_jax.track import irregularity as irr
+    from vtts_jax.track import rail as rl
+    from vtts_jax.track.integrate import newmark_constants
+    from vtts_jax.track.params import Settings, TrackModel, TrackParams, VehicleParams
+
     ve, tk, si, tr = cfg["vehicle"], cfg["track"], cfg["simulation"], cfg["train"]
     geom_keys = ("bogie_centre_spacing", "fixed_wheelbase", "car_length", "wheel_radius")
     vp = VehicleParams(**{k: (float(v) if k in geom_keys else float(v)) for k, v in ve.items()})

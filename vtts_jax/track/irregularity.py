@@ -29,7 +29,15 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from vtts_jax.config import ConfigError, merge_defaults, require_int_range, require_positive
+from vtts_jax.config import ConfigError, require_int_range
+from vtts_jax.track.irregularity_config import (  # noqa: F401  (re-exported: one definition)
+    AAR_K_DEFAULT,
+    DEFAULTS,
+    WAVELENGTH_MAX_DEFAULT,
+    WAVELENGTH_MIN_DEFAULT,
+    check_band,
+    resolve_table,
+)
 
 __all__ = [
     "AAR_AV_CM2_RAD_PER_M",
@@ -53,20 +61,8 @@ __all__ = [
 AAR_AV_CM2_RAD_PER_M = np.array([1.2107, 1.0181, 0.6816, 0.5376, 0.2095, 0.0339])
 #: Table 1, cut-off angular frequency Omega_c for classes 1..6 [rad/m].
 AAR_OMEGA_C_RAD_PER_M = np.array([0.8245, 0.8245, 0.8245, 0.8245, 0.8245, 0.8245])
-#: Empirical correction coefficient k ('Kc' in the paper; not printed there) [-].
-AAR_K_DEFAULT = 0.25
 #: cm^2 -> m^2.
 CM2_TO_M2 = 1.0e-4
-#: Default band [m]: see docs/irregularity.md for why 0.5-50 m.
-WAVELENGTH_MIN_DEFAULT = 0.5
-WAVELENGTH_MAX_DEFAULT = 50.0
-
-#: Defaults of the ``[irregularity]`` config table (SI units).
-DEFAULTS: dict[str, float] = {
-    "k": AAR_K_DEFAULT,
-    "wavelength_min": WAVELENGTH_MIN_DEFAULT,
-    "wavelength_max": WAVELENGTH_MAX_DEFAULT,
-}
 
 N_CLASSES = 6
 
@@ -329,15 +325,9 @@ def validate(
     ``track_class`` (an int or a sequence of ints): a class outside 1..6; with ``xq_range``
     (min, max wheel position [m]): positions outside the grid. Returns ``params`` unchanged.
     """
-    kk, kmin, kmax = f"{where}.k", f"{where}.wavelength_min", f"{where}.wavelength_max"
-    require_positive(kk, _py(params.k))
-    wmin = require_positive(kmin, _py(params.wavelength_min))
-    wmax = require_positive(kmax, _py(params.wavelength_max))
-    if not wmin < wmax:
-        raise ConfigError(
-            f"config key {kmin!r} = {wmin:g} is out of range: the band is out of order, "
-            f"allowed (0, {kmax} = {wmax:g})"
-        )
+    kmin, kmax = f"{where}.wavelength_min", f"{where}.wavelength_max"
+    _, wmin, wmax = check_band(_py(params.k), _py(params.wavelength_min),
+                               _py(params.wavelength_max), where)
     if track_class is not None:
         classes = np.ravel(np.asarray(track_class, dtype=object)) if np.ndim(track_class) else [
             track_class
@@ -391,15 +381,5 @@ def _py(v: Any) -> Any:
 def from_config(table: Mapping[str, Any] | None = None, where: str = "irregularity"):
     """Build :class:`IrregularityParams` from the ``[irregularity]`` TOML table (defaults filled,
     unknown keys refused, values checked); returns (params, resolved dict)."""
-    resolved = merge_defaults(dict(table or {}), DEFAULTS, where)
-    params = IrregularityParams(
-        k=float(require_positive(f"{where}.k", resolved["k"])),
-        wavelength_min=float(
-            require_positive(f"{where}.wavelength_min", resolved["wavelength_min"])
-        ),
-        wavelength_max=float(
-            require_positive(f"{where}.wavelength_max", resolved["wavelength_max"])
-        ),
-    )
-    validate(params, where=where)
+    params = IrregularityParams(**resolve_table(table, where))
     return params, params.to_dict()
