@@ -112,6 +112,12 @@ class SimulationResult:
     info: dict[str, Any] = field(default_factory=dict)
 
 
+@jax.jit
+def _all_finite(u: jax.Array) -> jax.Array:
+    """The NaN/Inf check of SoilSolver.run after every chunk (one compile per field shape)."""
+    return jnp.all(jnp.isfinite(u))
+
+
 class SoilSolver:
     """Static setup of one soil model; see the module docstring.
 
@@ -607,7 +613,12 @@ class SoilSolver:
         ``stop_when(state, steps_done)``, called after every chunk, ends the run early when it
         returns True (a complete run of ``steps_done`` steps: e.g. an energy criterion).
         """
-        sys = self._sys0 if materials is None else jax.jit(self.system)(materials)
+        if materials is None:
+            sys = self._sys0
+        else:
+            if not hasattr(self, "_system_jit"):
+                self._system_jit = jax.jit(self.system)  # one compile per solver, not per run
+            sys = self._system_jit(materials)
         state = self.zero_state() if state is None else state
         nodes = self.mesh.node_sets.get("surface") if self.snapshot_every else None
         if self.snapshot_every and nodes is None:
@@ -649,7 +660,6 @@ class SoilSolver:
         last_write = -np.inf
         complete = False
         out = Path(out_dir) if out_dir is not None else None
-        finite = jax.jit(lambda u: jnp.all(jnp.isfinite(u)))  # NaN/Inf check after every chunk
         try:
             for c in range(n_chunks):
                 n0 = jnp.asarray(c * chunk_steps, jnp.int32)
@@ -662,7 +672,7 @@ class SoilSolver:
                     n_snap = -(-take // self.snapshot_every)
                     snaps.append(np.asarray(snap)[:n_snap])
                 done += take
-                if not bool(finite(state.u)):
+                if not bool(_all_finite(state.u)):
                     self._raise_nonfinite(state, recs, done, take)
                 bar.update(take)
                 if out is not None and time.perf_counter() - last_write >= write_every_s:
