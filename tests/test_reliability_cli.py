@@ -122,8 +122,9 @@ def test_bad_output_paths_refused_before_any_work(tmp_path):
 
 
 def test_config_errors_come_back_before_jax_is_imported(tmp_path):
-    """A bad value in a soil or a track table is reported by vtts soil, mesh, forces, run and
-    sweep without importing JAX (the 1.5 s that import costs is the whole wait otherwise)."""
+    """A bad value in a soil, track or calibration table is reported by vtts soil, mesh,
+    forces, run, sweep and calibrate without importing JAX (the 1.5 s that import costs is the
+    whole wait otherwise)."""
     root = Path(__file__).resolve().parents[1]
     soil = (root / "configs" / "verification" / "lamb.toml").read_text()
     run = (root / "configs" / "quickstart.toml").read_text()
@@ -135,6 +136,10 @@ def test_config_errors_come_back_before_jax_is_imported(tmp_path):
     forces = (root / "configs" / "forces.toml").read_text()
     (tmp_path / "forces.toml").write_text(forces.replace("n_cars = ", "n_cars = 0 #", 1))
     assert "n_cars = 0" in (tmp_path / "forces.toml").read_text()
+    cal = (root / "configs" / "calibration" / "twin_small.toml").read_text()
+    (tmp_path / "cal.toml").write_text(cal.replace("iterations = 80", "iterations = -3", 1))
+    assert "iterations = -3" in (tmp_path / "cal.toml").read_text()
+    data = ["--data", str(root / "configs" / "calibration" / "twin_small_data.csv")]
     probe = (
         "import sys; from vtts_jax.cli import main; "
         "rc = main(sys.argv[1:]); print('JAX_IMPORTED' if 'jax' in sys.modules else 'NO_JAX'); "
@@ -148,9 +153,12 @@ def test_config_errors_come_back_before_jax_is_imported(tmp_path):
         ("run", "track.toml", "o", "scenario.speed_kmh"),
         ("sweep", "track.toml", "o", "scenario.speed_kmh"),
         ("forces", "forces.toml", "o", "train.n_cars"),
+        ("calibrate", "cal.toml", "o", "calibration.iterations"),
     ):
+        extra = data if cmd == "calibrate" else []
         p = subprocess.run([sys.executable, "-c", probe, cmd, str(tmp_path / cfg), "--out",
-                            str(tmp_path / out)], capture_output=True, text=True, timeout=120)
+                            str(tmp_path / out), *extra], capture_output=True, text=True,
+                           timeout=120)
         assert p.returncode == 2 and key in p.stderr, (cmd, p.stderr)
         assert "NO_JAX" in p.stdout, (cmd, p.stdout, p.stderr)
     assert not (tmp_path / "o").exists()

@@ -24,6 +24,7 @@ import argparse
 import sys
 import warnings
 from collections.abc import Callable
+from pathlib import Path
 
 from vtts_jax.config import ConfigError, SimulationError, load_toml
 from vtts_jax.progress import EXIT_INTERRUPTED, hard_exit, interrupt_guard
@@ -95,6 +96,12 @@ def _sweep(args: argparse.Namespace) -> None:
 
 
 def _calibrate(args: argparse.Namespace) -> None:
+    from vtts_jax.calibrate.config import check_setup, parse_calibration
+    from vtts_jax.calibrate.data import read_frf_csv
+
+    # every check of the config and the data before JAX is imported
+    cfg = load_toml(args.config)
+    check_setup(cfg, parse_calibration(cfg), read_frf_csv(args.data), Path(args.config).parent)
     from vtts_jax.calibrate.cli import run_calibrate
 
     run_calibrate(args.config, args.data, args.out, resume=args.resume)

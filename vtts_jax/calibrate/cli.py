@@ -36,77 +36,19 @@ from typing import Any
 
 import numpy as np
 
+from vtts_jax.calibrate.config import (  # noqa: F401  (CAL_DEFAULTS re-exported)
+    CAL_DEFAULTS,
+    check_setup,
+    parse_calibration,
+)
 from vtts_jax.calibrate.data import FRFData, read_frf_csv, write_frf_csv
-from vtts_jax.calibrate.misfit import KINDS as MISFIT_KINDS
 from vtts_jax.calibrate.misfit import error_db, phase_error_deg
-from vtts_jax.calibrate.optimise import METHODS, Optimiser
+from vtts_jax.calibrate.optimise import Optimiser
 from vtts_jax.calibrate.tomlw import dumps
-from vtts_jax.calibrate.transforms import Parameter, parse_parameters
 from vtts_jax.config import (
-    ConfigError,
     load_toml,
-    merge_defaults,
-    require_choice,
-    require_int_range,
-    require_positive,
-    require_range,
 )
 from vtts_jax.io import atomic_path, save_figure, write_json
-
-CAL_DEFAULTS: dict[str, Any] = {
-    "parameters": [],
-    "band": [5.0, 40.0],
-    "points": [],
-    "point_weights": {},
-    "misfit": "log",
-    "phase_weight": 1.0,
-    "optimiser": "lbfgs",
-    "iterations": 30,
-    "tol": 1e-5,
-    "gtol": 1e-7,
-    "learning_rate": 0.05,
-    "memory_size": 10,
-    "max_linesearch_steps": 12,
-    "uncertainty": True,
-    "gradient": "reverse",
-}
-
-
-def parse_calibration(cfg: Mapping[str, Any]) -> dict[str, Any]:
-    """Validate ``[calibration]`` (not the parameters' materials; see :func:`check_setup`)."""
-    if "calibration" not in cfg:
-        raise ConfigError("config has no [calibration] table: add [[calibration.parameters]]")
-    c = merge_defaults(cfg["calibration"], CAL_DEFAULTS, "calibration")
-    band = c["band"]
-    if not isinstance(band, list) or len(band) != 2:
-        raise ConfigError(f"config key 'calibration.band' must be [f_lo, f_hi] in Hz, got "
-                          f"{band!r}")
-    lo = require_positive("calibration.band[0]", band[0])
-    hi = require_range("calibration.band[1]", band[1], lo, None, lo_open=True)
-    c["band"] = [lo, hi]
-    c["misfit"] = require_choice("calibration.misfit", c["misfit"], MISFIT_KINDS)
-    c["phase_weight"] = require_range("calibration.phase_weight", c["phase_weight"], 0.0, None)
-    c["gradient"] = require_choice("calibration.gradient", c["gradient"], ("forward", "reverse"))
-    c["optimiser"] = require_choice("calibration.optimiser", c["optimiser"], METHODS)
-    c["iterations"] = require_int_range("calibration.iterations", c["iterations"], 1, 100000)
-    c["tol"] = require_range("calibration.tol", c["tol"], 0.0, 1.0)
-    c["gtol"] = require_range("calibration.gtol", c["gtol"], 0.0, None)
-    c["learning_rate"] = require_positive("calibration.learning_rate", c["learning_rate"])
-    c["memory_size"] = require_int_range("calibration.memory_size", c["memory_size"], 1, 100)
-    c["max_linesearch_steps"] = require_int_range(
-        "calibration.max_linesearch_steps", c["max_linesearch_steps"], 1, 100)
-    if not isinstance(c["uncertainty"], bool):
-        raise ConfigError(f"config key 'calibration.uncertainty' must be true or false, got "
-                          f"{c['uncertainty']!r}")
-    if not isinstance(c["points"], list) or not all(isinstance(p, str) for p in c["points"]):
-        raise ConfigError(f"config key 'calibration.points' must be a list of point names, got "
-                          f"{c['points']!r}")
-    pw = c["point_weights"]
-    if not isinstance(pw, Mapping):
-        raise ConfigError("config key 'calibration.point_weights' must be a table {A = 1.0}")
-    c["point_weights"] = {k: require_range(f"calibration.point_weights.{k}", v, 0.0, None)
-                          for k, v in pw.items()}
-    return c
 
 
 def optimiser_of(c: Mapping[str, Any]) -> Optimiser:
@@ -114,56 +56,6 @@ def optimiser_of(c: Mapping[str, Any]) -> Optimiser:
                      gtol=c["gtol"], learning_rate=c["learning_rate"],
                      memory_size=c["memory_size"],
                      max_linesearch_steps=c["max_linesearch_steps"])
-
-
-def check_setup(cfg: Mapping[str, Any], cal: Mapping[str, Any], data: FRFData,
-                base_dir: Path | None) -> tuple[list[Parameter], FRFData, np.ndarray]:
-    """Cross-checks of config, parameters and data before anything is built.
-
-    Returns the parameters, the data of the used points and the frequencies the model
-    computes (the data's inside the model's band)."""
-    from vtts_jax.calibrate.model import SOIL_TABLES
-    from vtts_jax.config import check_keys
-    from vtts_jax.soil.geometry_config import parse_geometry
-    from vtts_jax.soil.run_config import parse_run
-
-    check_keys(cfg, SOIL_TABLES + ("calibration",))
-    soil = {k: v for k, v in cfg.items() if k in SOIL_TABLES}
-    spec = parse_geometry(soil, base_dir=base_dir)
-    run = parse_run(soil)
-    params = parse_parameters(cal["parameters"], list(spec.materials))
-    names = [r["name"] for r in run["receivers"]]
-    points = cal["points"] or list(data.points)
-    for p in points:
-        if p not in data.points:
-            raise ConfigError(f"config key 'calibration.points' names {p!r}, which is not in "
-                              f"the data's column 'point' ({', '.join(data.points)})")
-        if p not in names:
-            raise ConfigError(f"data column 'point' = {p!r} is not a receiver of the model; "
-                              f"its [[receivers]] are: {', '.join(names)} (or set "
-                              "calibration.points)")
-    for k in cal["point_weights"]:
-        if k not in points:
-            raise ConfigError(f"config key 'calibration.point_weights.{k}': no such point; "
-                              f"the points are: {', '.join(points)}")
-    f_lo, f_hi = 2.0 / run["time"]["duration"], float(spec.mesh["fmax_hz"])
-    lo, hi = cal["band"]
-    if lo < f_lo - 1e-9 or hi > f_hi + 1e-9:
-        raise ConfigError(
-            f"config key 'calibration.band' = [{lo:g}, {hi:g}] Hz is outside the model's band: "
-            f"allowed [{f_lo:g}, {f_hi:g}] Hz (2 / time.duration .. mesh.fmax_hz)")
-    in_band = (data.freqs >= lo - 1e-9) & (data.freqs <= hi + 1e-9)
-    if not in_band.any():
-        raise ConfigError(f"data column 'f_Hz' has no frequency in calibration.band = "
-                          f"[{lo:g}, {hi:g}] Hz (data: {data.freqs.min():g}.."
-                          f"{data.freqs.max():g} Hz)")
-    modelled = (data.freqs >= f_lo - 1e-9) & (data.freqs <= f_hi + 1e-9)
-    sub = data.select(points)
-    sub = FRFData(sub.freqs[modelled], sub.points, sub.y, sub.h[:, modelled])
-    if np.any(np.abs(sub.h) == 0):
-        raise ConfigError("data columns 're_uz_m_per_N', 'im_uz_m_per_N': |H| = 0 somewhere in "
-                          "the model's band (the log misfit needs |H| > 0)")
-    return params, sub, sub.freqs
 
 
 def _write_history(path: Path, labels: list[str], history: list[dict]) -> None:

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import jax.numpy as jnp
 import numpy as np
 
-KINDS = ("log", "complex")
+from vtts_jax.calibrate.config import MISFIT_KINDS as KINDS
 
 
 @dataclass

@@ -25,14 +25,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from vtts_jax.calibrate.config import SOIL_TABLES
 from vtts_jax.calibrate.frf import FRFTransform
 from vtts_jax.calibrate.transforms import Parameter, Transform
 from vtts_jax.config import ConfigError, check_keys
 from vtts_jax.soil.materials import MaterialTable, wave_speeds_from_dict
-
-#: the soil tables a calibration config may hold besides [calibration]
-SOIL_TABLES = ("domain", "mesh", "tunnel", "layers", "materials", "absorbing", "time", "solver",
-               "loads", "receivers", "output")
 
 
 def cp_from_nu(cs, nu):

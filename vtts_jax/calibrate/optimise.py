@@ -28,9 +28,8 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
+from vtts_jax.calibrate.config import METHODS
 from vtts_jax.io import write_npz
-
-METHODS = ("adam", "lbfgs")
 
 
 @dataclass

@@ -14,99 +14,19 @@ nu in (0, 0.5); xi in [0, 1). ``cp`` and ``nu`` of one material are exclusive.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
-from typing import Any
+from collections.abc import Sequence
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from vtts_jax.config import ConfigError, require_range
-
-#: allowed (lo, hi, lo_open, hi_open) of each parameter kind
-KINDS: dict[str, tuple[float, float | None, bool, bool]] = {
-    "cs": (0.0, None, True, False),
-    "cp": (0.0, None, True, False),
-    "nu": (0.0, 0.5, True, True),
-    "rho": (0.0, None, True, False),
-    "xi": (0.0, 1.0, False, True),
-}
-CP_MARGIN = np.sqrt(2.0) * (1.0 + 1e-3)
-
-
-@dataclass(frozen=True)
-class Parameter:
-    """One calibrated property: material name, kind, bounds and start value."""
-
-    material: str
-    kind: str
-    lower: float
-    upper: float
-    start: float
-
-    @property
-    def label(self) -> str:
-        return f"{self.material}.{self.kind}"
-
-
-def parse_parameters(raw: Any, materials: Sequence[str], key: str = "calibration.parameters"
-                     ) -> list[Parameter]:
-    """Validate ``[[calibration.parameters]]`` (material, name, lower, upper, start)."""
-    if isinstance(raw, Mapping):
-        raw = [raw]
-    if not isinstance(raw, list) or not raw:
-        raise ConfigError(f"config key {key!r} must be a non-empty array of tables "
-                          "[[calibration.parameters]] with material, name, lower, upper, start")
-    out: list[Parameter] = []
-    for i, t in enumerate(raw):
-        k = f"{key}[{i}]"
-        if not isinstance(t, Mapping):
-            raise ConfigError(f"config key {k!r} must be a table")
-        extra = [x for x in t if x not in ("material", "name", "lower", "upper", "start")]
-        if extra:
-            raise ConfigError(f"unknown config key '{k}.{extra[0]}'; allowed keys are: "
-                              "lower, material, name, start, upper")
-        for need in ("material", "name", "lower", "upper", "start"):
-            if need not in t:
-                raise ConfigError(f"config key '{k}.{need}' is missing")
-        mat = t["material"]
-        if mat not in materials:
-            raise ConfigError(f"config key '{k}.material' = {mat!r} is not a material of the "
-                              f"model; the model's materials are: {', '.join(materials)}")
-        kind = t["name"]
-        if kind not in KINDS:
-            raise ConfigError(f"config key '{k}.name' = {kind!r} is not a parameter of the "
-                              f"model; choose one of: {', '.join(KINDS)}")
-        lo_a, hi_a, lo_open, hi_open = KINDS[kind]
-        lo = require_range(f"{k}.lower", t["lower"], lo_a, hi_a, lo_open=lo_open,
-                           hi_open=hi_open)
-        hi = require_range(f"{k}.upper", t["upper"], lo, hi_a, lo_open=True, hi_open=hi_open)
-        # the start strictly inside (the sigmoid reaches the bounds only at infinity)
-        start = require_range(f"{k}.start", t["start"], lo, hi, lo_open=True, hi_open=True)
-        p = Parameter(mat, kind, lo, hi, start)
-        if any(q.label == p.label for q in out):
-            raise ConfigError(f"config key '{k}': parameter {p.label!r} is given twice")
-        out.append(p)
-    labels = {p.label for p in out}
-    for p in out:
-        if p.kind == "cp" and f"{p.material}.nu" in labels:
-            raise ConfigError(f"config key {key!r}: give cp or nu of material {p.material!r}, "
-                              "not both")
-        if p.kind == "cp" and f"{p.material}.cs" in labels:
-            cs = next(q for q in out if q.label == f"{p.material}.cs")
-            i = out.index(p)
-            if p.upper <= CP_MARGIN * cs.upper:
-                raise ConfigError(
-                    f"config key '{key}[{i}].upper' = {p.upper:g} is out of range: with Cs "
-                    f"up to {cs.upper:g} m/s it must be > sqrt(2) x 1.001 x {cs.upper:g} = "
-                    f"{CP_MARGIN * cs.upper:.6g} (Cp > sqrt(2) Cs, nu > 0)")
-            if p.start <= CP_MARGIN * cs.start:
-                raise ConfigError(
-                    f"config key '{key}[{i}].start' = {p.start:g} is out of range: with Cs "
-                    f"starting at {cs.start:g} m/s it must be > {CP_MARGIN * cs.start:.6g} "
-                    "(Cp > sqrt(2) Cs)")
-    return out
+from vtts_jax.calibrate.config import (  # noqa: F401  (re-exported: one definition)
+    CP_MARGIN,
+    PARAMETER_KINDS,
+    Parameter,
+    parse_parameters,
+)
+from vtts_jax.config import ConfigError
 
 
 class Transform:
