@@ -20,8 +20,7 @@ The command line (``vtts_jax.soil.cli``) and Lamb's closed-form reference
 
 from __future__ import annotations
 
-import importlib
-from typing import Any
+from vtts_jax.lazy import lazy_exports
 
 #: public name -> (module, attribute)
 _EXPORTS = {
@@ -50,15 +49,4 @@ _EXPORTS = {
 __all__ = sorted(_EXPORTS)
 
 
-def __getattr__(name: str) -> Any:
-    try:
-        module, attr = _EXPORTS[name]
-    except KeyError:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}") from None
-    value = getattr(importlib.import_module(f"{__name__}.{module}"), attr)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(_EXPORTS))
+__getattr__, __dir__ = lazy_exports(__name__, globals(), _EXPORTS)

@@ -7,10 +7,9 @@ The names below are imported from their modules on first use, so that the config
 
 from __future__ import annotations
 
-import importlib
-from typing import Any
+from vtts_jax.lazy import lazy_exports
 
-#: public name -> module
+#: public name -> the submodule that defines it
 _EXPORTS = {
     "build_model": "config",
     "load": "config",
@@ -36,15 +35,4 @@ _EXPORTS = {
 __all__ = sorted(_EXPORTS)
 
 
-def __getattr__(name: str) -> Any:
-    try:
-        module = _EXPORTS[name]
-    except KeyError:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}") from None
-    value = getattr(importlib.import_module(f"{__name__}.{module}"), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(_EXPORTS))
+__getattr__, __dir__ = lazy_exports(__name__, globals(), {k: (m, k) for k, m in _EXPORTS.items()})
