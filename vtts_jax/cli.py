@@ -30,21 +30,12 @@ from vtts_jax.config import ConfigError, SimulationError, load_toml
 from vtts_jax.progress import EXIT_INTERRUPTED, hard_exit, interrupt_guard
 
 
-def _check_track_tables(cfg: dict) -> None:
-    """Every check of the track tables, before JAX is imported (their warnings come later,
-    once, from the run itself)."""
-    from vtts_jax.track.config import resolve
-
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        resolve(cfg)
-
-
 def _forces(args: argparse.Namespace) -> None:
     from vtts_jax.io import check_output_dir
+    from vtts_jax.track.config import check
 
     # fast checks first: no JAX import for a missing or binary file or a bad value
-    _check_track_tables(load_toml(args.config))
+    check(load_toml(args.config))
     check_output_dir(args.out)
     from vtts_jax.track.cli import run_forces
 

@@ -30,17 +30,12 @@ def _load(config_path):
 
 
 def _check_tables(rc) -> None:
-    """The soil and track tables' checks, before JAX is imported (the track's warnings come
-    once, later, from the run)."""
-    import warnings
-
+    """The soil and track tables' checks, before JAX is imported."""
     from vtts_jax.response.model import parse_soil
-    from vtts_jax.track.config import resolve
+    from vtts_jax.track.config import check
 
     parse_soil(rc)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        resolve(rc.track_user)
+    check(rc.track_user)
 
 
 def _resolved(prep) -> dict[str, Any]:

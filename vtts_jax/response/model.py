@@ -49,7 +49,7 @@ def build_soil(rc: RunConfig, sample_interval: float, rail_half_gauge: float = 0
                spec=None, run=None) -> SoilModel:
     """Mesh the config's soil model and fix its Green's-function setup."""
     from vtts_jax.soil.mesh import build_mesh
-    from vtts_jax.soil.run_config import absorbing_spec
+    from vtts_jax.soil.run_config import absorbing_spec, solver_options
 
     if spec is None:
         spec, run = parse_soil(rc)
@@ -83,21 +83,18 @@ def build_soil(rc: RunConfig, sample_interval: float, rail_half_gauge: float = 0
     r = dict(r)
     r["map_x_step"] = max(1, round(r["map_x_step"] / h)) * h
     sv = run["solver"]
-    solver = {
-        "cfl": run["time"]["cfl"],
-        "rayleigh_hz": (sv["rayleigh_f1_hz"], sv["rayleigh_f2_hz"]),
+    # the run's [solver] and [time] settings; dt, the absorbing spec and the chunking are the
+    # Green's run's own (GreensSetup)
+    solver = {k: v for k, v in solver_options(run).items()
+              if k not in ("dt", "absorbing", "chunk_steps")}
+    solver.update({
         "symmetry_x0": False,
         # a train's weight is a static load: with dashpots alone (no static stiffness) the
         # whole model sinks under it, and the truncated Green's functions turn that drift into
         # a mean acceleration over the passage; a fixed bottom face behind the absorbing layer
         # carries it (docs/response.md). A config that sets solver.fixed_bottom keeps its value.
         "fixed_bottom": rc.soil_cfg.get("solver", {}).get("fixed_bottom", True),
-        "formulation": sv["formulation"],
-        "beta_mode": sv["beta_mode"],
-        "stiffness_damping": sv["stiffness_damping"],
-        "stiffness_xi_max": sv["stiffness_xi_max"],
-        "time_stepping": sv["time_stepping"],
-    }
+    })
     if sv["symmetry_x0"]:
         raise ConfigError(
             "config key 'solver.symmetry_x0' = true is not allowed for vtts run: a train "

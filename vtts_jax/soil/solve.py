@@ -56,7 +56,7 @@ class Solution(eqx.Module):
 
     Attributes:
         t: (n_t,) times t_n = n dt [s] (numpy, float64).
-        coords: (P, 3) the receivers' points [m] (numpy).
+        coords: (P, 3) the receivers' points [m] (``saveat.coords``).
         displacement, velocity, acceleration: (n_t, P, 3) [m], [m/s], [m/s^2]
             (velocity at t_n: the mean of the two staggered ones; acceleration their difference
             over dt).
@@ -94,7 +94,7 @@ def solve(
     state = problem.zero_state() if state is None else state
     u, v, a = _solve(problem, n_steps, chunk, bool(checkpoint), system, forcing, saveat, state)
     t = np.arange(n_steps) * float(problem.dt)  # float64 whatever the compute dtype
-    return Solution(t, np.asarray(saveat.coords), u, v, a, float(problem.dt))
+    return Solution(t, saveat.coords, u, v, a, float(problem.dt))
 
 
 @partial(jax.jit, static_argnums=(0, 1, 2, 3))

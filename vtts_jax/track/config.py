@@ -268,6 +268,14 @@ def resolve(user: dict[str, Any] | None = None) -> dict[str, Any]:
     return cfg
 
 
+def check(user: dict[str, Any] | None = None) -> None:
+    """Every check of :func:`resolve` and nothing else: the commands' first step, before JAX
+    is imported (its warnings are silenced here; the run's own :func:`resolve` gives them)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        resolve(user)
+
+
 def build_model(cfg: dict[str, Any], *, check_stability: bool = True) -> TrackModel:
     """The :class:`TrackModel` of a resolved config (:func:`resolve`), with the derived settings
     (Khat^-1 band width, static patch width) computed here and the explicit limit checked."""
@@ -371,4 +379,4 @@ def resolved_si(cfg: dict[str, Any], model: TrackModel) -> dict[str, Any]:
     return out
 
 
-__all__ = ["DEFAULTS", "resolve", "build_model", "load", "scenario", "resolved_si", "np"]
+__all__ = ["DEFAULTS", "resolve", "check", "build_model", "load", "scenario", "resolved_si", "np"]
