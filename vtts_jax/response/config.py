@@ -34,7 +34,9 @@ RESPONSE_DEFAULTS: dict[str, Any] = {
     "cache_dir": "",  # "" -> $VTTS_CACHE_DIR or ~/.cache/vtts
     "receiver_y_step": 2.0,  # [m] surface receivers from the tunnel axis every this
     "receiver_y_max": "auto",  # [m] or "auto": the unabsorbed edge of the model
-    "energy_tolerance": 1e-4,  # Green's record ends when this fraction of the energy is left
+    # Green's record ends when this fraction of the energy is left: metrics within 3 % and
+    # 0.06 dB of a 1.6 s record on the quickstart (1e-4: 17 % and 0.8 dB; docs/response.md)
+    "energy_tolerance": 1e-6,
     "max_record": 4.0,  # [s] longest Green's record
     "settle_time": "auto",  # [s] track start-up transient kept away from the receivers
     "map": True,  # peak maps over the surface (Fig. 9)

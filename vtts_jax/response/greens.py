@@ -117,11 +117,11 @@ class GreensSetup:
     receiver_z: tuple[float, ...]
     absorbing: Any  # AbsorbingSpec
     solver: dict[str, Any]
+    energy_tolerance: float  # [response] energy_tolerance
+    max_record: float  # [s] [response] max_record
     dtype: str = "float32"
     rail_half_gauge: float = 0.7175
     track_set: str = "track"
-    energy_tolerance: float = 1e-4
-    max_record: float = 4.0
     chunk_steps: int = 200
 
 

@@ -40,8 +40,10 @@ MAX_SUBSTEPS = 32
 #: Cost of one halo element in a substep relative to one element of the full step, an estimate
 #: (the halo uses the dense per-element product, the bulk the 4x cheaper box stencil).
 HALO_ELEMENT_COST = 2.0
-#: Predicted speed-up below which :func:`choose_levels` keeps the single-rate scheme.
-MIN_GAIN = 1.25
+#: Predicted speed-up below which :func:`choose_levels` keeps the single-rate scheme: the cost
+#: model's prediction was 0.7-1.2x the measured gain (docs/soil_lts.md, "Where it is the
+#: default"), so a smaller prediction does not promise a faster run.
+MIN_GAIN = 1.5
 
 
 def chebyshev_parameters(p: int, cfl: float) -> tuple[float, float, float]:

@@ -96,13 +96,17 @@ SOLVER_DEFAULTS: dict[str, Any] = {
     "stiffness_xi_max": 0.25,
     "symmetry_x0": False,
     "fixed_bottom": False,
-    "time_stepping": "single",
+    # LTS where it is predicted faster, except the response stage's Green's functions
+    # (docs/soil_lts.md, "Where it is the default")
+    "time_stepping": "auto",
 }
 OUTPUT_DEFAULTS: dict[str, Any] = {
     "snapshots": False,
     "snapshot_interval": 50,  # [steps]
     "figure": True,
 }
+#: solver.time_stepping's choices (:class:`~vtts_jax.soil.simulate.SoilSolver`)
+TIME_STEPPING = ("auto", "lts", "single")
 TIME_FUNCTIONS = ("ricker", "smoothed_step", "sampled")
 _TF_KEYS = ("time_function", "amplitude", "f0", "t0", "rise_time", "times", "values")
 POINT_LOAD_KEYS = ("position", "component") + _TF_KEYS
@@ -257,7 +261,7 @@ def parse_run(cfg: Mapping[str, Any]) -> dict[str, Any]:
     solver["symmetry_x0"] = _bool("solver.symmetry_x0", solver["symmetry_x0"])
     solver["fixed_bottom"] = _bool("solver.fixed_bottom", solver["fixed_bottom"])
     solver["time_stepping"] = require_choice(
-        "solver.time_stepping", solver["time_stepping"], ("lts", "single")
+        "solver.time_stepping", solver["time_stepping"], TIME_STEPPING
     )
 
     loads_raw = cfg.get("loads", {})

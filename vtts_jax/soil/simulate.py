@@ -63,6 +63,7 @@ from vtts_jax.soil.pml import (
     pml_strength,
 )
 from vtts_jax.soil.receivers import PointWeights, locate_points
+from vtts_jax.soil.run_config import TIME_STEPPING
 from vtts_jax.soil.solve import Problem, Solution, solve
 
 #: Default Rayleigh frequencies [Hz] (see docs/soil_solver.md for the choice).
@@ -156,12 +157,13 @@ class SoilSolver:
         dt_divides: with dt = "auto", take the largest step below ``cfl`` x the stable one that
             divides this interval [s] a whole number of times (a force sampled at that
             interval then falls on steps: the response stage's exact superposition).
-        time_stepping: "single" (default): every element at the single-rate step; "lts":
-            local time stepping where it pays (:mod:`vtts_jax.soil.lts`: the levels come from
-            the element stable steps; ``dt`` is then the coarse step, ``lts_levels`` the split;
-            where no split is predicted :data:`~vtts_jax.soil.lts.MIN_GAIN` times faster the
-            scheme stays single rate). Not the default: on the response stage's impulses the
-            Green's energy criterion runs it longer (docs/soil_lts.md, "Envelope").
+        time_stepping: "auto" (default) or "lts": local time stepping where it pays
+            (:mod:`vtts_jax.soil.lts`: the levels come from the element stable steps; ``dt``
+            is then the coarse step, ``lts_levels`` the split; where no split is predicted
+            :data:`~vtts_jax.soil.lts.MIN_GAIN` times faster the scheme stays single rate);
+            "single": every element at the single-rate step. The two differ in the response
+            stage only, whose Green's functions "auto" runs single rate
+            (:mod:`vtts_jax.response.model`; docs/soil_lts.md, "Where it is the default").
     """
 
     def __init__(
@@ -190,7 +192,7 @@ class SoilSolver:
         record_mean: bool = False,
         dt_divides: float | None = None,
         internal_force: Callable | None = None,
-        time_stepping: str = "single",
+        time_stepping: str = "auto",
     ):
         self.mesh = mesh
         self.dtype = jnp.dtype(jnp.float32 if dtype is None else dtype)
@@ -199,10 +201,10 @@ class SoilSolver:
         self.symmetry_x0 = symmetry_x0
         self.fixed_bottom = fixed_bottom
         self.formulation = formulation
-        if time_stepping not in ("lts", "single"):
+        if time_stepping not in TIME_STEPPING:
             raise ConfigError(
-                f"config key 'solver.time_stepping' = {time_stepping!r}: allowed 'lts' or "
-                "'single'"
+                f"config key 'solver.time_stepping' = {time_stepping!r}: allowed "
+                + ", ".join(repr(c) for c in TIME_STEPPING)
             )
         self.time_stepping = time_stepping
         if beta_mode not in ("auto", "uniform", "per_element"):
@@ -328,7 +330,7 @@ class SoilSolver:
             if dt != "auto":
                 raise ConfigError(f"config key 'time.dt' = {dt!r}: give a number [s] or 'auto'")
             self.dt = cfl * self.dt_stable
-            if time_stepping == "lts":
+            if time_stepping != "single":
                 self.lts_levels = choose_levels(mesh, omega_q, beta_dt, cfl, cfl * self.dt_stable)
                 if self.lts_levels is not None:
                     self.dt = self.lts_levels.dt
@@ -346,7 +348,7 @@ class SoilSolver:
             dt = float(dt)
             if not dt > 0:
                 raise ConfigError(f"config key 'time.dt' = {dt!r} is out of range: must be > 0")
-            if dt > self.dt_stable and time_stepping == "lts":
+            if dt > self.dt_stable and time_stepping != "single":
                 # substeps where only a few elements need them; a dt that most of the mesh
                 # cannot take is refused as for single rate
                 lv = levels_for_dt(mesh, omega_q, beta_dt, dt, self.dt_stable, cfl)
@@ -360,8 +362,8 @@ class SoilSolver:
                     "beta K and the absorbing layer): allowed (0, "
                     f"{self.dt_stable:.6g}], or use dt = 'auto'" + (
                         f" (local time stepping: more than half of the elements would need "
-                        f"substeps, or more than {MAX_SUBSTEPS})" if time_stepping == "lts"
-                        else " or solver.time_stepping = 'lts'")
+                        f"substeps, or more than {MAX_SUBSTEPS})" if time_stepping != "single"
+                        else " or solver.time_stepping = 'auto'")
                 )
             self.dt = dt
         self.lts: LTSFilter | None = None
