@@ -84,7 +84,6 @@ def main(argv: list[str] | None = None) -> dict:
     from vtts_jax.soil.mesh import build_mesh
     from vtts_jax.soil.operator import make_internal_force
     from vtts_jax.soil.run_config import (
-        absorbing_spec,
         build_loads,
         parse_run,
         receiver_points,
@@ -131,7 +130,7 @@ def main(argv: list[str] | None = None) -> dict:
     for mode in modes:
         t1 = time.perf_counter()
         solver = SoilSolver(
-            mesh, materials, loads=load, receivers=rec, absorbing=absorbing_spec(run),
+            mesh, materials, loads=load, receivers=rec, absorbing=run["absorbing"],
             dtype=jnp.float32, chunk_steps=args.chunk, time_stepping=mode, **kw,
         )
         t_setup = time.perf_counter() - t1

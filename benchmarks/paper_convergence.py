@@ -100,13 +100,12 @@ def _run_case(cfg, forces, h, fmax, dt_factor, duration, x_offset, t_track0, flo
 
     from vtts_jax.soil.geometry_config import parse_geometry
     from vtts_jax.soil.mesh import build_mesh
-    from vtts_jax.soil.run_config import absorbing_spec, parse_run
+    from vtts_jax.soil.run_config import parse_run, solver_options
     from vtts_jax.soil.simulate import SoilSolver
     from vtts_jax.soil.train_loads import fastener_loads
 
     study = cfg["study"]
     run = parse_run({k: cfg[k] for k in ("absorbing", "time", "solver") if k in cfg})
-    sv = run["solver"]
     t_setup = time.perf_counter()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # the size-rule warnings of the two top layers
@@ -118,15 +117,12 @@ def _run_case(cfg, forces, h, fmax, dt_factor, duration, x_offset, t_track0, flo
         x_offset=x_offset, t_start=t_track0, duration=duration,
         rail_half_gauge=tl.get("rail_half_gauge", 0.7175), x_margin=tl.get("x_margin", 0.0),
     )
-    kw = dict(
-        loads=[loads.load], receivers=np.array([study["point_a"]], float),
-        receiver_keys=["study.point_a"], receiver_names=["A"],
-        cfl=run["time"]["cfl"], absorbing=absorbing_spec(run),
-        rayleigh_hz=(sv["rayleigh_f1_hz"], sv["rayleigh_f2_hz"]), formulation=sv["formulation"],
-        dtype=jnp.float64 if float64 else jnp.float32, beta_mode=sv["beta_mode"],
-        stiffness_damping=sv["stiffness_damping"],
-        stiffness_xi_max=sv["stiffness_xi_max"], chunk_steps=run["time"]["chunk_steps"],
-    )
+    # the paper's study varies the one global step: single rate (LTS would set the coarse one)
+    kw = {**solver_options(run), "time_stepping": "single"}
+    kw.pop("dt")
+    kw.update(loads=[loads.load], receivers=np.array([study["point_a"]], float),
+              receiver_keys=["study.point_a"], receiver_names=["A"],
+              dtype=jnp.float64 if float64 else jnp.float32)
     solver = SoilSolver(mesh, materials, dt="auto", **kw)
     dt_auto = solver.dt
     if dt_factor != 1.0:

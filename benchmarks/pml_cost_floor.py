@@ -54,7 +54,7 @@ def main(argv: list[str] | None = None) -> dict:
     from vtts_jax.soil.geometry_config import parse_geometry
     from vtts_jax.soil.mesh import build_mesh
     from vtts_jax.soil.pml import PML
-    from vtts_jax.soil.run_config import absorbing_spec, parse_run
+    from vtts_jax.soil.run_config import parse_run
     from vtts_jax.soil.simulate import SoilSolver
 
     cfg = load_toml(args.config)
@@ -62,7 +62,7 @@ def main(argv: list[str] | None = None) -> dict:
     absorbing = dict(cfg.get("absorbing", {}))
 
     def solver(kind: str) -> SoilSolver:
-        spec = absorbing_spec(parse_run({"absorbing": {**absorbing, "kind": kind}}))
+        spec = parse_run({"absorbing": {**absorbing, "kind": kind}})["absorbing"]
         return SoilSolver(mesh, materials, absorbing=spec, dtype=jnp.float32)
 
     class WithoutElementForce(PML):

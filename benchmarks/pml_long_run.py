@@ -36,7 +36,7 @@ def main(argv: list[str] | None = None) -> dict:
     from vtts_jax.io import write_json
     from vtts_jax.soil.geometry_config import parse_geometry
     from vtts_jax.soil.mesh import build_mesh
-    from vtts_jax.soil.run_config import absorbing_spec, parse_run
+    from vtts_jax.soil.run_config import parse_run
     from vtts_jax.soil.simulate import SoilSolver
 
     cfg = load_toml(args.config)
@@ -44,7 +44,7 @@ def main(argv: list[str] | None = None) -> dict:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # element-size rule warnings are the mesher's business
         mesh, materials, _ = build_mesh(parse_geometry(cfg, base_dir=Path(args.config).parent))
-    spec = absorbing_spec(parse_run({"absorbing": cfg["absorbing"]}))
+    spec = parse_run({"absorbing": cfg["absorbing"]})["absorbing"]
     solver = SoilSolver(mesh, materials, absorbing=spec, dtype=jnp.float32)
     out = {
         "config": args.config, "absorbing": spec.__dict__, "dt_s": solver.dt,

@@ -177,7 +177,7 @@ def test_receiver_line_spec_and_defaults():
                                    "prefix": "S", "points": [[1, 2, -3]]}})
     assert [r["name"] for r in run["receivers"]] == ["S0", "S1", "S2", "S3", "S4", "S5", "p0"]
     assert run["receivers"][2]["y"] == pytest.approx(4.0)
-    assert run["absorbing"]["thickness"] == 5.0 and run["time"]["dt"] == "auto"
+    assert run["absorbing"].thickness == 5.0 and run["time"].dt == "auto"
 
 
 def test_vtts_mesh_writes_a_mesh(tmp_path, capsys):

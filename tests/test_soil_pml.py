@@ -41,7 +41,8 @@ def test_groups_cover_the_layer_once_and_the_correction_vanishes_with_d():
     from vtts_jax.soil.absorbing import absorbing_faces
 
     mesh = box_mesh(10.0, 10.0, 8.0, 1.0)
-    spec = PMLSpec(thickness=3.0)
+    spec = PMLSpec(thickness=3.0, reflection=1e-3, power=2.0, alpha_hz=0.0, stiffness_xi=0.0,
+                   stiffness_power=0.0)  # the classical PML
     geom = pml_geometry(mesh, spec, absorbing_faces(mesh))
     # every element within 3 m of x_min, x_max, y_min, y_max or the bottom, exactly once
     seen = np.zeros((mesh.n_section_quads, mesh.n_x_elements), int)
@@ -141,8 +142,8 @@ def test_plane_wave_reflection_at_normal_incidence_matches_theory(comp):
         n_steps = int(t_end / (0.2 * 0.5 / CP))
         out = {}
         for name, spec in (("rigid", None),
-                           ("weak", PMLSpec(thickness=10.0, reflection=0.3, power=2.0)),
-                           ("strong", PMLSpec(thickness=10.0, reflection=1e-3, power=2.0))):
+                           ("weak", PMLSpec(10.0, 0.3, 2.0, 0.0, 0.0, 0.0)),
+                           ("strong", PMLSpec(10.0, 1e-3, 2.0, 0.0, 0.0, 0.0))):
             t, u, _ = _column(comp, spec, n_steps)
             inc = np.abs(u[t < t_split]).max()
             out[name] = np.abs(u[t > t_split]).max() / inc

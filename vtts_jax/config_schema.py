@@ -71,13 +71,13 @@ class Option:
             if not isinstance(value, bool):
                 raise ConfigError(f"config key {key!r} must be true or false, got {value!r}")
             return value
-        lo, hi = (parsed[b] if isinstance(b, str) else b for b in (self.lo, self.hi))
-        if isinstance(default, int):
-            return require_int_range(key, value, int(lo), int(hi))
-        if isinstance(default, str):
+        if isinstance(default, str) and self.auto is None:
             if not isinstance(value, str):
                 raise ConfigError(f"config key {key!r} must be a string, got {value!r}")
             return value
+        lo, hi = (parsed[b] if isinstance(b, str) else b for b in (self.lo, self.hi))
+        if isinstance(default, int):
+            return require_int_range(key, value, int(lo), int(hi))
         if self.positive:
             return require_positive(key, value)
         return require_range(key, value, lo, hi, lo_open=self.lo_open, hi_open=self.hi_open)

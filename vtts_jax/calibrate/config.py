@@ -200,7 +200,7 @@ def check_setup(cfg: Mapping[str, Any], cal: Mapping[str, Any], data: FRFData,
         if k not in points:
             raise ConfigError(f"config key 'calibration.point_weights.{k}': no such point; "
                               f"the points are: {', '.join(points)}")
-    f_lo, f_hi = 2.0 / run["time"]["duration"], float(spec.mesh["fmax_hz"])
+    f_lo, f_hi = 2.0 / run["time"].duration, float(spec.mesh["fmax_hz"])
     lo, hi = cal["band"]
     if lo < f_lo - 1e-9 or hi > f_hi + 1e-9:
         raise ConfigError(

@@ -82,7 +82,7 @@ class FRFModel:
                 raise ConfigError(f"config key 'loads.point[0].position' = {load['position']}: "
                                   "with domain.half_model = true the load must lie on y = 0")
             self.symmetry_factor *= 2.0
-        if run["solver"]["symmetry_x0"]:
+        if run["solver"].symmetry_x0:
             if abs(load["position"][0] - x0) > 1e-9:
                 raise ConfigError(f"config key 'loads.point[0].position' = {load['position']}: "
                                   f"with solver.symmetry_x0 = true the load must lie on x = "
@@ -93,7 +93,7 @@ class FRFModel:
 
         self.params = list(params)
         self.transform = Transform(self.params)
-        self.float64 = run["time"]["dtype"] == "float64"
+        self.float64 = run["time"].dtype == "float64"
         self.dtype = jnp.float64 if self.float64 else jnp.float32
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
@@ -131,7 +131,7 @@ class FRFModel:
                 mesh, self.corner_materials, loads=build_loads(mesh, run), receivers=pts,
                 receiver_keys=keys, receiver_names=rnames, dtype=self.dtype, **opts,
             )
-            self.duration = float(run["time"]["duration"] if duration is None else duration)
+            self.duration = float(run["time"].duration if duration is None else duration)
             self.n_steps = self.solver.n_steps_for(self.duration)
             self.dt = self.solver.dt
             t = np.arange(self.n_steps) * self.dt

@@ -49,12 +49,12 @@ def build_soil(rc: RunConfig, sample_interval: float, rail_half_gauge: float = 0
                spec=None, run=None) -> SoilModel:
     """Mesh the config's soil model and fix its Green's-function setup."""
     from vtts_jax.soil.mesh import build_mesh
-    from vtts_jax.soil.run_config import absorbing_spec, solver_options
+    from vtts_jax.soil.run_config import solver_options
 
     if spec is None:
         spec, run = parse_soil(rc)
     mesh, materials_table, report = build_mesh(spec)
-    absorbing = absorbing_spec(run)
+    absorbing = run["absorbing"]
     r = rc.response
     ys = mesh.section_nodes[:, 0]
     y_edge = float(ys.max()) - (absorbing.thickness if absorbing.enabled else 0.0)
@@ -91,7 +91,7 @@ def build_soil(rc: RunConfig, sample_interval: float, rail_half_gauge: float = 0
         # "auto" runs the Green's functions single rate: with LTS the energy-ended record runs
         # ~3x longer (an undamped ~435 Hz mode of the concrete base rings ~5x stronger), for
         # the same wall time on the quickstart (docs/soil_lts.md, "Where it is the default")
-        "time_stepping": "single" if sv["time_stepping"] == "auto" else sv["time_stepping"],
+        "time_stepping": "single" if sv.time_stepping == "auto" else sv.time_stepping,
         "symmetry_x0": False,
         # a train's weight is a static load: with dashpots alone (no static stiffness) the
         # whole model sinks under it, and the truncated Green's functions turn that drift into
@@ -99,19 +99,19 @@ def build_soil(rc: RunConfig, sample_interval: float, rail_half_gauge: float = 0
         # carries it (docs/response.md). A config that sets solver.fixed_bottom keeps its value.
         "fixed_bottom": rc.soil_cfg.get("solver", {}).get("fixed_bottom", True),
     })
-    if sv["symmetry_x0"]:
+    if sv.symmetry_x0:
         raise ConfigError(
             "config key 'solver.symmetry_x0' = true is not allowed for vtts run: a train "
             "passage is not symmetric about a cross-section; allowed false"
         )
     setup = GreensSetup(
         sample_interval=float(sample_interval), receiver_y=tuple(ry), receiver_z=tuple(rz),
-        absorbing=absorbing, solver=solver, dtype=run["time"]["dtype"],
+        absorbing=absorbing, solver=solver, dtype=run["time"].dtype,
         rail_half_gauge=float(rail_half_gauge), energy_tolerance=r["energy_tolerance"],
-        max_record=r["max_record"], chunk_steps=run["time"]["chunk_steps"],
+        max_record=r["max_record"], chunk_steps=run["time"].chunk_steps,
     )
     run = dict(run)
-    run["solver"] = {**run["solver"], "fixed_bottom": solver["fixed_bottom"]}
+    run["solver"] = run["solver"].replace(fixed_bottom=solver["fixed_bottom"])
     run["_extra"] = extra
     run["_response"] = r
     if planes.size < 3:

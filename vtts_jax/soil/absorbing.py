@@ -41,7 +41,6 @@ the material table, so they are differentiable with respect to rho, E, nu.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import jax
@@ -50,61 +49,7 @@ import numpy as np
 
 from vtts_jax.soil.mesh_types import ExtrudedMesh, node_average, node_quad_table
 from vtts_jax.soil.quad import shape_integrals
-
-
-@dataclass(frozen=True)
-class AbsorbingSpec:
-    """Settings of the absorbing boundary (the ``[absorbing]`` config table).
-
-    Attributes:
-        enabled: False for a model with free (or fixed) outer faces.
-        thickness: layer thickness L [m] (default 5 m, the paper's infinite-element layer).
-        power: grading power p of ``d(s) = d_max (s/L)^p`` (kind "damping").
-        reflection: target theoretical normal-incidence reflection R of the damping layer
-            (kind "damping").
-        reference_speed: "cs" or "cp": the wave speed c in ``d_max = (p+1) c ln(1/R) / L``
-            (kind "damping").
-        dashpots: add Lysmer--Kuhlemeyer dashpots on the outer faces.
-        kind: "pml" (stretched-coordinate PML, :mod:`vtts_jax.soil.pml`) or "damping".
-        pml_reflection: theoretical reflection R of the continuous PML,
-            ``d_0 = (n + 1) Cp ln(1/R) / (2 L)``.
-        pml_power: grading power n of ``d(s) = d_0 (s/L)^n``.
-        pml_alpha_hz: CFS frequency f_a [Hz], ``alpha = 2 pi f_a`` (0: classical PML).
-        pml_stiffness_xi: stabilising Rayleigh ``beta K`` in the PML elements, as the damping
-            ratio at each element's grid frequency ``2 Cp / h``: ``beta_e = xi h / Cp`` [s].
-        pml_stiffness_power: grading power of that beta over the depth (0: constant).
-
-    The PML defaults (R = 3e-2, alpha 10 Hz, xi 0.35 with beta graded linearly) are stable in
-    every measured case (nu = 1/3 and 0.37; 2 m layers: spectral radius; 5 m layer and a
-    reduced tunnel model with the paper's layers: noise-seeded 20,000-step runs at the soil's
-    own step and at the lining-governed one) and meet the 5 % criterion (docs/soil_pml.md).
-    """
-
-    enabled: bool = True
-    thickness: float = 5.0
-    power: float = 1.0
-    reflection: float = 0.5
-    reference_speed: str = "cs"
-    dashpots: bool = True
-    kind: str = "damping"
-    pml_reflection: float = 3e-2
-    pml_power: float = 2.0
-    pml_alpha_hz: float = 10.0
-    pml_stiffness_xi: float = 0.35
-    pml_stiffness_power: float = 1.0
-
-    def pml_spec(self):
-        """The :class:`vtts_jax.soil.pml.PMLSpec` of these settings."""
-        from vtts_jax.soil.pml import PMLSpec
-
-        return PMLSpec(
-            self.thickness, self.pml_reflection, self.pml_power, self.pml_alpha_hz,
-            self.pml_stiffness_xi, self.pml_stiffness_power,
-        )
-
-    def d_max_factor(self) -> float:
-        """``(p + 1) ln(1/R) / L`` [1/m]: d_max = this times the reference speed [1/s]."""
-        return (self.power + 1.0) * math.log(1.0 / self.reflection) / self.thickness
+from vtts_jax.soil.run_config import AbsorbingSpec
 
 
 @dataclass(frozen=True)

@@ -71,22 +71,22 @@ def _check_run_size(solver, n_steps: int, n_rec: int, run: dict[str, Any]) -> No
     t = run["time"]
     if n_steps > MAX_STEPS:
         raise ConfigError(
-            f"config key 'time.duration' = {t['duration']!r} needs {n_steps:.3g} steps of "
+            f"config key 'time.duration' = {t.duration!r} needs {n_steps:.3g} steps of "
             f"dt = {solver.dt:.3g} s: allowed at most {MAX_STEPS:.0e} (shorten the run)"
         )
-    item = 8 if t["dtype"] == "float64" else 4
+    item = 8 if t.dtype == "float64" else 4
     rec = 2 * n_rec * n_steps * 9 * item  # u, v, a of every receiver, kept and concatenated
     snaps = 0
     out = run["output"]
-    if out["snapshots"]:
+    if out.snapshots:
         n_surf = np.size(solver.mesh.node_sets.get("surface", [])) * solver.mesh.n_x_nodes
-        snaps = 2 * n_surf * 3 * item * (n_steps // out["snapshot_interval"] + 1)
+        snaps = 2 * n_surf * 3 * item * (n_steps // out.snapshot_interval + 1)
     limit = memory_limit_bytes()
     if rec + snaps > limit:
         raise ConfigError(
             f"the run would record about {(rec + snaps) / 1e9:.3g} GB ({n_rec} receivers"
             f"{', surface snapshots' if snaps else ''} over {n_steps} steps; time.duration = "
-            f"{t['duration']!r}): limit {limit / 1e9:.3g} GB, half of this machine's memory "
+            f"{t.duration!r}): limit {limit / 1e9:.3g} GB, half of this machine's memory "
             "(shorten the run, use fewer receivers or a larger output.snapshot_interval)"
         )
 
@@ -147,7 +147,7 @@ def run_soil(config_path: str | Path, out_dir: str | Path, progress: bool = True
         solver_options,
     )
     from vtts_jax.soil.simulate import SoilSolver
-    float64 = run["time"]["dtype"] == "float64"
+    float64 = run["time"].dtype == "float64"
     with jax.enable_x64(float64), run_folder(out_dir) as out:
         t_setup = time.perf_counter()
         mesh, materials, report = build_mesh(spec)
@@ -158,7 +158,7 @@ def run_soil(config_path: str | Path, out_dir: str | Path, progress: bool = True
             from vtts_jax.soil.train_loads import train_loads_from_config
 
             train = train_loads_from_config(
-                mesh, cfg["train_loads"], duration=run["time"]["duration"],
+                mesh, cfg["train_loads"], duration=run["time"].duration,
                 base_dir=Path(config_path).parent,
             )
             loads.append(train.load)
@@ -173,15 +173,15 @@ def run_soil(config_path: str | Path, out_dir: str | Path, progress: bool = True
             receiver_keys=keys,
             receiver_names=names,
             dtype=dtype,
-            snapshot_every=run["output"]["snapshot_interval"] if run["output"]["snapshots"] else 0,
+            snapshot_every=run["output"].snapshot_interval if run["output"].snapshots else 0,
             **solver_options(run),
         )
         setup_time = time.perf_counter() - t_setup
-        n_steps = solver.n_steps_for(run["time"]["duration"])
+        n_steps = solver.n_steps_for(run["time"].duration)
         _check_run_size(solver, n_steps, len(names), run)
         check_interrupt()
         alpha, beta = rayleigh_coefficients(
-            np.asarray(materials.damping_ratio), sv["rayleigh_f1_hz"], sv["rayleigh_f2_hz"]
+            np.asarray(materials.damping_ratio), sv.rayleigh_f1_hz, sv.rayleigh_f2_hz
         )
         resolved = resolved_geometry(spec)
         resolved.update(resolved_run(run))
@@ -213,7 +213,7 @@ def run_soil(config_path: str | Path, out_dir: str | Path, progress: bool = True
         res = solver.run(n_steps, out_dir=out, progress=progress)
         summ = _summary(res, names, report, setup_time, mesh)
         write_json(out / "summary.json", summ)
-        if run["output"]["figure"]:
+        if run["output"].figure:
             _figure(res, names, out / "receivers.png")
     if progress:
         peak = max((p["peak_velocity_norm"] for p in summ["receivers"]), default=0.0)

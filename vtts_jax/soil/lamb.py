@@ -609,7 +609,7 @@ def lamb_case(cfg: dict[str, Any]) -> LambCase:
     factor = 1.0
     if spec.domain["half_model"] and y == 0.0:
         factor *= 2.0
-    if run["solver"]["symmetry_x0"] and x == spec.domain["x_min"]:
+    if run["solver"].symmetry_x0 and x == spec.domain["x_min"]:
         factor *= 2.0
     src = Ricker(p["f0"], p["t0"], factor * p["amplitude"])
     return LambCase(hs, src, (float(x), float(y), float(z)), factor)
@@ -678,7 +678,7 @@ def solve_config(
         cfg.setdefault("mesh", {})["element_size"] = float(element_size)
     spec = parse_geometry(cfg)
     run = parse_run(cfg)
-    float64 = run["time"]["dtype"] == "float64"
+    float64 = run["time"].dtype == "float64"
     with jax.enable_x64(float64):
         mesh, materials, _ = build_mesh(spec)
         pts, names, keys = receiver_points(run)
@@ -687,7 +687,7 @@ def solve_config(
             receiver_names=names, dtype=jnp.float64 if float64 else jnp.float32,
             **solver_options(run),
         )
-        res = solver.run(solver.n_steps_for(run["time"]["duration"]), progress=progress)
+        res = solver.run(solver.n_steps_for(run["time"].duration), progress=progress)
     res.info["mesh"] = mesh
     res.info["names"] = names
     return res

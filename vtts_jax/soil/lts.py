@@ -156,11 +156,10 @@ def levels_for_dt(
 
 def choose_levels(
     mesh: ExtrudedMesh, omega_q: np.ndarray, beta_q: np.ndarray, cfl: float, dt_single: float,
-    max_substeps: int = MAX_SUBSTEPS,
+    max_substeps: int = MAX_SUBSTEPS, min_gain: float = MIN_GAIN,
 ) -> LTSLevels | None:
     """The two-level split with the lowest predicted cost per simulated second, or None when
-    no split beats the single-rate step ``dt_single`` (at the same ``cfl``) by
-    :data:`MIN_GAIN`.
+    no split beats the single-rate step ``dt_single`` (at the same ``cfl``) by ``min_gain``.
 
     For p substeps the coarse step is ``min_q max(cfl Δt_q(1), Δt_q(p sqrt κ_p))``
     (:func:`quad_stable_steps`: each quad is either coarse, with the CFL margin, or fine, with
@@ -178,7 +177,7 @@ def choose_levels(
             continue
         if best is None or lv.predicted_gain > best.predicted_gain:
             best = lv
-    if best is None or best.predicted_gain < MIN_GAIN:
+    if best is None or best.predicted_gain < min_gain:
         return None
     return best
 

@@ -82,7 +82,8 @@ def split_block_parts(coords: np.ndarray, dx: float) -> dict[str, np.ndarray]:
 
 @dataclass(frozen=True)
 class PMLSpec:
-    """PML settings (the ``[absorbing]`` keys ``thickness``, ``pml_*``).
+    """PML settings (the ``[absorbing]`` keys ``thickness``, ``pml_*``; their defaults are
+    :class:`~vtts_jax.soil.run_config.AbsorbingSpec`'s, whose ``pml_spec()`` builds this).
 
     Attributes:
         thickness: layer thickness L [m].
@@ -96,12 +97,12 @@ class PMLSpec:
         stiffness_power: grading power q of beta over the depth s (0: constant in the layer).
     """
 
-    thickness: float = 5.0
-    reflection: float = 1e-3
-    power: float = 2.0
-    alpha_hz: float = 0.0
-    stiffness_xi: float = 0.0
-    stiffness_power: float = 0.0
+    thickness: float
+    reflection: float
+    power: float
+    alpha_hz: float
+    stiffness_xi: float
+    stiffness_power: float
 
     @property
     def alpha(self) -> float:

@@ -31,82 +31,147 @@ the dotted key, the value and the allowed range; nothing is compiled before it r
 from __future__ import annotations
 
 import copy
+import math
 from collections.abc import Mapping
-from typing import TYPE_CHECKING, Any
+from dataclasses import dataclass
+from typing import Any, ClassVar
 
 import numpy as np
 
 from vtts_jax.config import (
     ConfigError,
     check_keys,
-    merge_defaults,
     require_choice,
     require_int_range,
-    require_positive,
     require_range,
 )
+from vtts_jax.config_schema import ConfigTable, option
 from vtts_jax.soil.mesh_types import ExtrudedMesh
 
-if TYPE_CHECKING:
-    from vtts_jax.soil.absorbing import AbsorbingSpec
-
 # The parsers here import no JAX (vtts checks a config before JAX is imported); what builds
-# solver objects (absorbing_spec, make_time_function, build_loads) imports them when called.
+# solver objects (make_time_function, build_loads) imports them when called.
 
 #: The tables this module owns.
 RUN_TABLES: tuple[str, ...] = (
     "absorbing", "time", "solver", "loads", "train_loads", "receivers", "output",
 )
 
-ABSORBING_DEFAULTS: dict[str, Any] = {
-    "enabled": True,
-    "thickness": 5.0,  # [m] the paper's 5 m infinite-element layer
-    "power": 1.0,  # linear grading (measured best of 0.5, 1, 2, 3: docs/soil_solver.md)
-    "reflection": 0.5,  # target round-trip reflection of the damping alone (dashpots do more)
-    "reference_speed": "cs",
-    "dashpots": True,
-    # "pml" (stabilised, within 5 % of a twice-larger model; the paper configs set it) is not the
-    # library default: over twice the time per step, and its stability is measured only for
-    # nu <= 0.37 and 1 m elements (docs/soil_pml.md, "Known limits"); the damping layer is stable
-    # for any soil
-    "kind": "damping",
-    # theoretical R of the continuous PML (d0 from Cp); stronger layers grow with nu ~ 0.37
-    # (docs/soil_pml.md, "Stability constants")
-    "pml_reflection": 3e-2,
-    "pml_power": 2.0,
-    # CFS frequency, alpha = 2 pi f: with pml_stiffness_xi it removes the discrete PML's growing
-    # modes (alpha: the low-frequency one at edges, beta K: the grid-scale one)
-    "pml_alpha_hz": 10.0,
-    "pml_stiffness_xi": 0.35,  # beta K in the layer: damping ratio at omega_h = 2 Cp / h
-    "pml_stiffness_power": 1.0,  # beta graded linearly through the layer (its jump reflects)
-}
-TIME_DEFAULTS: dict[str, Any] = {
-    "duration": 0.5,  # [s]
-    "dt": "auto",  # [s] or "auto"
-    "cfl": 0.9,
-    "chunk_steps": 200,
-    "dtype": "float32",
-}
-SOLVER_DEFAULTS: dict[str, Any] = {
-    "formulation": "incompatible",
-    "rayleigh_f1_hz": 5.0,
-    "rayleigh_f2_hz": 40.0,
-    "beta_mode": "auto",
-    "stiffness_damping": "auto",
-    "stiffness_xi_max": 0.25,
-    "symmetry_x0": False,
-    "fixed_bottom": False,
-    # LTS where it is predicted faster, except the response stage's Green's functions
-    # (docs/soil_lts.md, "Where it is the default")
-    "time_stepping": "auto",
-}
-OUTPUT_DEFAULTS: dict[str, Any] = {
-    "snapshots": False,
-    "snapshot_interval": 50,  # [steps]
-    "figure": True,
-}
+#: Longest run accepted [s] (a typo guard: a train passage is a few seconds).
+MAX_DURATION = 600.0
 #: solver.time_stepping's choices (:class:`~vtts_jax.soil.simulate.SoilSolver`)
 TIME_STEPPING = ("auto", "lts", "single")
+
+
+@dataclass(frozen=True)
+class AbsorbingSpec(ConfigTable):
+    """Settings of the absorbing boundary (the ``[absorbing]`` config table).
+
+    Attributes:
+        enabled: False for a model with free (or fixed) outer faces.
+        thickness: layer thickness L [m] (default 5 m, the paper's infinite-element layer).
+        power: grading power p of ``d(s) = d_max (s/L)^p`` (kind "damping"; linear, the best
+            of 0.5, 1, 2, 3 measured in docs/soil_solver.md).
+        reflection: target theoretical normal-incidence reflection R of the damping layer
+            alone (kind "damping"; the dashpots do more).
+        reference_speed: "cs" or "cp": the wave speed c in ``d_max = (p+1) c ln(1/R) / L``
+            (kind "damping").
+        dashpots: add Lysmer--Kuhlemeyer dashpots on the outer faces.
+        kind: "damping" (graded damping, :mod:`vtts_jax.soil.absorbing`) or "pml"
+            (stretched-coordinate PML, :mod:`vtts_jax.soil.pml`). The PML is within 5 % of a
+            twice-larger model and the paper configs set it, but it costs over twice the time
+            per step and its stability is measured only for nu <= 0.37 and 1 m elements
+            (docs/soil_pml.md, "Known limits"); the damping layer is stable for any soil.
+        pml_reflection: theoretical reflection R of the continuous PML,
+            ``d_0 = (n + 1) Cp ln(1/R) / (2 L)`` (stronger layers grow with nu ~ 0.37,
+            docs/soil_pml.md, "Stability constants").
+        pml_power: grading power n of ``d(s) = d_0 (s/L)^n``.
+        pml_alpha_hz: CFS frequency f_a [Hz], ``alpha = 2 pi f_a`` (0: classical PML); with
+            pml_stiffness_xi it removes the discrete PML's growing modes (alpha the
+            low-frequency one at edges, beta K the grid-scale one).
+        pml_stiffness_xi: stabilising Rayleigh ``beta K`` in the PML elements, as the damping
+            ratio at each element's grid frequency ``2 Cp / h``: ``beta_e = xi h / Cp`` [s].
+        pml_stiffness_power: grading power of that beta over the depth (0: constant; linear by
+            default, since its jump at the layer's face reflects).
+
+    The PML defaults (R = 3e-2, alpha 10 Hz, xi 0.35 with beta graded linearly) are stable in
+    every measured case (nu = 1/3 and 0.37; 2 m layers: spectral radius; 5 m layer and a
+    reduced tunnel model with the paper's layers: noise-seeded 20,000-step runs at the soil's
+    own step and at the lining-governed one) and meet the 5 % criterion (docs/soil_pml.md).
+    """
+
+    TABLE: ClassVar[str] = "absorbing"
+    enabled: bool = option(True)
+    thickness: float = option(5.0, unit="m", positive=True)
+    power: float = option(1.0, lo=0.0, hi=8.0)
+    reflection: float = option(0.5, lo=0.0, hi=1.0, lo_open=True, hi_open=True)
+    reference_speed: str = option("cs", choices=("cs", "cp"))
+    dashpots: bool = option(True)
+    kind: str = option("damping", choices=("damping", "pml"))
+    pml_reflection: float = option(3e-2, lo=0.0, hi=1.0, lo_open=True, hi_open=True)
+    pml_power: float = option(2.0, lo=0.0, hi=8.0)
+    pml_alpha_hz: float = option(10.0, unit="Hz", lo=0.0, hi=1000.0)
+    pml_stiffness_xi: float = option(0.35, lo=0.0, hi=2.0)
+    pml_stiffness_power: float = option(1.0, lo=0.0, hi=8.0)
+
+    def pml_spec(self):
+        """The :class:`vtts_jax.soil.pml.PMLSpec` of these settings."""
+        from vtts_jax.soil.pml import PMLSpec
+
+        return PMLSpec(
+            self.thickness, self.pml_reflection, self.pml_power, self.pml_alpha_hz,
+            self.pml_stiffness_xi, self.pml_stiffness_power,
+        )
+
+    def d_max_factor(self) -> float:
+        """``(p + 1) ln(1/R) / L`` [1/m]: d_max = this times the reference speed [1/s]."""
+        return (self.power + 1.0) * math.log(1.0 / self.reflection) / self.thickness
+
+
+@dataclass(frozen=True)
+class TimeTable(ConfigTable):
+    """``[time]``: the run's length and step."""
+
+    TABLE: ClassVar[str] = "time"
+    duration: float = option(0.5, unit="s", lo=0.0, hi=MAX_DURATION, lo_open=True)
+    #: [s] or "auto": cfl x the stable step (the LTS coarse step where LTS runs)
+    dt: float | str = option("auto", unit="s", auto="auto", lo=0.0, hi="duration",
+                             lo_open=True)
+    #: fraction of the stable step that dt = "auto" takes
+    cfl: float = option(0.9, lo=0.0, hi=1.0, lo_open=True)
+    #: most steps per compiled chunk (progress, interrupt and streaming granularity)
+    chunk_steps: int = option(200, lo=1, hi=100000)
+    dtype: str = option("float32", choices=("float32", "float64"))
+
+
+@dataclass(frozen=True)
+class SolverTable(ConfigTable):
+    """``[solver]``: element formulation, Rayleigh damping, constraints, time stepping
+    (the :class:`~vtts_jax.soil.simulate.SoilSolver` arguments of the same names)."""
+
+    TABLE: ClassVar[str] = "solver"
+    formulation: str = option("incompatible", choices=("incompatible", "full"))
+    rayleigh_f1_hz: float = option(5.0, unit="Hz", positive=True)
+    rayleigh_f2_hz: float = option(40.0, unit="Hz", lo="rayleigh_f1_hz", lo_open=True)
+    beta_mode: str = option("auto", choices=("auto", "uniform", "per_element"))
+    stiffness_damping: str = option("auto", choices=("auto", "all", "none"))
+    stiffness_xi_max: float = option(0.25, positive=True)
+    symmetry_x0: bool = option(False)
+    fixed_bottom: bool = option(False)
+    #: LTS where it is predicted faster, except the response stage's Green's functions
+    #: (docs/soil_lts.md, "Where it is the default")
+    time_stepping: str = option("auto", choices=TIME_STEPPING)
+
+
+@dataclass(frozen=True)
+class OutputTable(ConfigTable):
+    """``[output]`` of ``vtts soil``."""
+
+    TABLE: ClassVar[str] = "output"
+    snapshots: bool = option(False)  # the surface displacement field
+    snapshot_interval: int = option(50, unit="steps", lo=1, hi=100000)
+    figure: bool = option(True)  # PNG of the receiver histories
+
+
 TIME_FUNCTIONS = ("ricker", "smoothed_step", "sampled")
 _TF_KEYS = ("time_function", "amplitude", "f0", "t0", "rise_time", "times", "values")
 POINT_LOAD_KEYS = ("position", "component") + _TF_KEYS
@@ -114,18 +179,10 @@ MOVING_LOAD_KEYS = ("x0", "y", "z", "speed", "speed_kmh", "component") + _TF_KEY
 RECEIVER_KEYS = ("name", "x", "y", "z")
 RECEIVER_LINE_KEYS = ("start", "stop", "n", "prefix", "points")
 
-#: Longest run accepted [s] (a typo guard: a train passage is a few seconds).
-MAX_DURATION = 600.0
 #: Largest load amplitude accepted [N] (a typo guard: a metro axle load is ~1.4e5 N).
 MAX_AMPLITUDE = 1e9
 #: Highest Ricker frequency accepted [Hz] (ground vibration: < 100 Hz; the mesh resolves less).
 MAX_F0_HZ = 1000.0
-
-
-def _bool(key: str, value: Any) -> bool:
-    if not isinstance(value, bool):
-        raise ConfigError(f"config key {key!r} must be true or false, got {value!r}")
-    return value
 
 
 def _vec3(key: str, value: Any) -> list[float]:
@@ -199,70 +256,9 @@ def make_time_function(tf: Mapping[str, Any]):
 
 def parse_run(cfg: Mapping[str, Any]) -> dict[str, Any]:
     """Validate the run tables of ``cfg`` and fill their defaults (plain Python values, SI)."""
-    absorbing = merge_defaults(cfg.get("absorbing", {}), ABSORBING_DEFAULTS, "absorbing")
-    absorbing["enabled"] = _bool("absorbing.enabled", absorbing["enabled"])
-    absorbing["thickness"] = require_positive("absorbing.thickness", absorbing["thickness"])
-    absorbing["power"] = require_range("absorbing.power", absorbing["power"], 0.0, 8.0)
-    absorbing["reflection"] = require_range(
-        "absorbing.reflection", absorbing["reflection"], 0.0, 1.0, lo_open=True, hi_open=True
-    )
-    absorbing["reference_speed"] = require_choice(
-        "absorbing.reference_speed", absorbing["reference_speed"], ("cs", "cp")
-    )
-    absorbing["dashpots"] = _bool("absorbing.dashpots", absorbing["dashpots"])
-    absorbing["kind"] = require_choice("absorbing.kind", absorbing["kind"], ("damping", "pml"))
-    absorbing["pml_reflection"] = require_range(
-        "absorbing.pml_reflection", absorbing["pml_reflection"], 0.0, 1.0, lo_open=True,
-        hi_open=True,
-    )
-    absorbing["pml_power"] = require_range("absorbing.pml_power", absorbing["pml_power"], 0.0, 8.0)
-    absorbing["pml_alpha_hz"] = require_range(
-        "absorbing.pml_alpha_hz", absorbing["pml_alpha_hz"], 0.0, 1000.0
-    )
-    absorbing["pml_stiffness_xi"] = require_range(
-        "absorbing.pml_stiffness_xi", absorbing["pml_stiffness_xi"], 0.0, 2.0
-    )
-    absorbing["pml_stiffness_power"] = require_range(
-        "absorbing.pml_stiffness_power", absorbing["pml_stiffness_power"], 0.0, 8.0
-    )
-
-    time_ = merge_defaults(cfg.get("time", {}), TIME_DEFAULTS, "time")
-    time_["duration"] = require_range(
-        "time.duration", time_["duration"], 0.0, MAX_DURATION, lo_open=True
-    )
-    if time_["dt"] != "auto":
-        if isinstance(time_["dt"], str):
-            raise ConfigError(
-                f"config key 'time.dt' = {time_['dt']!r}: give a number [s] or 'auto'"
-            )
-        time_["dt"] = require_range("time.dt", time_["dt"], 0.0, time_["duration"], lo_open=True)
-    time_["cfl"] = require_range("time.cfl", time_["cfl"], 0.0, 1.0, lo_open=True)
-    time_["chunk_steps"] = require_int_range("time.chunk_steps", time_["chunk_steps"], 1, 100000)
-    time_["dtype"] = require_choice("time.dtype", time_["dtype"], ("float32", "float64"))
-
-    solver = merge_defaults(cfg.get("solver", {}), SOLVER_DEFAULTS, "solver")
-    solver["formulation"] = require_choice(
-        "solver.formulation", solver["formulation"], ("incompatible", "full")
-    )
-    f1 = require_positive("solver.rayleigh_f1_hz", solver["rayleigh_f1_hz"])
-    solver["rayleigh_f1_hz"] = f1
-    solver["rayleigh_f2_hz"] = require_range(
-        "solver.rayleigh_f2_hz", solver["rayleigh_f2_hz"], f1, None, lo_open=True
-    )
-    solver["beta_mode"] = require_choice(
-        "solver.beta_mode", solver["beta_mode"], ("auto", "uniform", "per_element")
-    )
-    solver["stiffness_damping"] = require_choice(
-        "solver.stiffness_damping", solver["stiffness_damping"], ("auto", "all", "none")
-    )
-    solver["stiffness_xi_max"] = require_positive(
-        "solver.stiffness_xi_max", solver["stiffness_xi_max"]
-    )
-    solver["symmetry_x0"] = _bool("solver.symmetry_x0", solver["symmetry_x0"])
-    solver["fixed_bottom"] = _bool("solver.fixed_bottom", solver["fixed_bottom"])
-    solver["time_stepping"] = require_choice(
-        "solver.time_stepping", solver["time_stepping"], TIME_STEPPING
-    )
+    absorbing = AbsorbingSpec.parse(cfg.get("absorbing"))
+    time_ = TimeTable.parse(cfg.get("time"))
+    solver = SolverTable.parse(cfg.get("solver"))
 
     loads_raw = cfg.get("loads", {})
     if not isinstance(loads_raw, Mapping):
@@ -306,12 +302,7 @@ def parse_run(cfg: Mapping[str, Any]) -> dict[str, Any]:
 
         train = parse_train_loads(cfg["train_loads"])
 
-    output = merge_defaults(cfg.get("output", {}), OUTPUT_DEFAULTS, "output")
-    output["snapshots"] = _bool("output.snapshots", output["snapshots"])
-    output["snapshot_interval"] = require_int_range(
-        "output.snapshot_interval", output["snapshot_interval"], 1, 100000
-    )
-    output["figure"] = _bool("output.figure", output["figure"])
+    output = OutputTable.parse(cfg.get("output"))
     return {
         "absorbing": absorbing,
         "time": time_,
@@ -368,35 +359,21 @@ def solver_options(run: Mapping[str, Any]) -> dict[str, Any]:
     """The :class:`~vtts_jax.soil.simulate.SoilSolver` keyword arguments that a parsed run's
     ``[time]``, ``[solver]`` and ``[absorbing]`` tables set (dtype is the caller's, since it
     needs ``jax.enable_x64``)."""
-    sv = run["solver"]
+    sv, t = run["solver"], run["time"]
     return {
-        "dt": run["time"]["dt"],
-        "cfl": run["time"]["cfl"],
-        "absorbing": absorbing_spec(run),
-        "rayleigh_hz": (sv["rayleigh_f1_hz"], sv["rayleigh_f2_hz"]),
-        "symmetry_x0": sv["symmetry_x0"],
-        "fixed_bottom": sv["fixed_bottom"],
-        "formulation": sv["formulation"],
-        "beta_mode": sv["beta_mode"],
-        "stiffness_damping": sv["stiffness_damping"],
-        "stiffness_xi_max": sv["stiffness_xi_max"],
-        "time_stepping": sv["time_stepping"],
-        "chunk_steps": run["time"]["chunk_steps"],
+        "dt": t.dt,
+        "cfl": t.cfl,
+        "absorbing": run["absorbing"],
+        "rayleigh_hz": (sv.rayleigh_f1_hz, sv.rayleigh_f2_hz),
+        "symmetry_x0": sv.symmetry_x0,
+        "fixed_bottom": sv.fixed_bottom,
+        "formulation": sv.formulation,
+        "beta_mode": sv.beta_mode,
+        "stiffness_damping": sv.stiffness_damping,
+        "stiffness_xi_max": sv.stiffness_xi_max,
+        "time_stepping": sv.time_stepping,
+        "chunk_steps": t.chunk_steps,
     }
-
-
-def absorbing_spec(run: Mapping[str, Any]) -> AbsorbingSpec:
-    """The :class:`~vtts_jax.soil.absorbing.AbsorbingSpec` of a parsed run's [absorbing]."""
-    from vtts_jax.soil.absorbing import AbsorbingSpec
-
-    a = run["absorbing"]
-    return AbsorbingSpec(
-        enabled=a["enabled"], thickness=a["thickness"], power=a["power"],
-        reflection=a["reflection"], reference_speed=a["reference_speed"], dashpots=a["dashpots"],
-        kind=a["kind"], pml_reflection=a["pml_reflection"], pml_power=a["pml_power"],
-        pml_alpha_hz=a["pml_alpha_hz"], pml_stiffness_xi=a["pml_stiffness_xi"],
-        pml_stiffness_power=a["pml_stiffness_power"],
-    )
 
 
 def build_loads(mesh: ExtrudedMesh, run: Mapping[str, Any]) -> list:
@@ -427,6 +404,8 @@ def receiver_points(run: Mapping[str, Any]) -> tuple[np.ndarray, list[str], list
 def resolved_run(run: Mapping[str, Any]) -> dict[str, Any]:
     """The run tables with every default filled, for config.resolved.json."""
     out = copy.deepcopy(dict(run))
+    for name in ("absorbing", "time", "solver", "output"):
+        out[name] = run[name].resolved()
     if out.get("train_loads") is None:
         out.pop("train_loads", None)
     out["receivers"] = [{k: r[k] for k in RECEIVER_KEYS} for r in run["receivers"]]

@@ -49,7 +49,14 @@ from vtts_jax.soil.explicit import (
     zero_state,
 )
 from vtts_jax.soil.loads import Load, LoadSet
-from vtts_jax.soil.lts import MAX_SUBSTEPS, LTSFilter, LTSLevels, choose_levels, levels_for_dt
+from vtts_jax.soil.lts import (
+    MAX_SUBSTEPS,
+    MIN_GAIN,
+    LTSFilter,
+    LTSLevels,
+    choose_levels,
+    levels_for_dt,
+)
 from vtts_jax.soil.materials import MaterialTable, rayleigh_coefficients
 from vtts_jax.soil.mesh_types import ExtrudedMesh
 from vtts_jax.soil.operator import lumped_mass, make_internal_force, section_stiffness
@@ -326,14 +333,20 @@ class SoilSolver:
             mesh, ke, mass, beta_dt, rho_q=rho_q
         )
         self.lts_levels: LTSLevels | None = None
+        #: the best split's predicted speed-up over single rate (None: not looked for, or no
+        #: split exists); below :data:`~vtts_jax.soil.lts.MIN_GAIN` the run is single rate
+        self.lts_predicted_gain: float | None = None
         if isinstance(dt, str):
             if dt != "auto":
                 raise ConfigError(f"config key 'time.dt' = {dt!r}: give a number [s] or 'auto'")
             self.dt = cfl * self.dt_stable
             if time_stepping != "single":
-                self.lts_levels = choose_levels(mesh, omega_q, beta_dt, cfl, cfl * self.dt_stable)
-                if self.lts_levels is not None:
-                    self.dt = self.lts_levels.dt
+                best = choose_levels(mesh, omega_q, beta_dt, cfl, cfl * self.dt_stable,
+                                     min_gain=0.0)
+                self.lts_predicted_gain = None if best is None else best.predicted_gain
+                if best is not None and best.predicted_gain >= MIN_GAIN:
+                    self.lts_levels = best
+                    self.dt = best.dt
             if dt_divides is not None:
                 # the largest step below the auto one that fits a whole number of times
                 p = int(np.ceil(float(dt_divides) / self.dt - 1e-9))
@@ -404,6 +417,8 @@ class SoilSolver:
             info = self.lts_levels.resolved()
         else:
             info = {"scheme": "single", "dt": self.dt, "elements": self.mesh.n_elements}
+            if self.lts_predicted_gain is not None:
+                info["lts_predicted_speedup"] = self.lts_predicted_gain
         info["requested"] = self.time_stepping
         return info
 

@@ -13,6 +13,9 @@ Defaults and where they come from (see docs/track.md for the full statement):
 - Rail: 60 kg/m (CHN60, GB 2585-2007): I = 3.217e-5 m^4, A = 7.745e-3 m^2; steel of Table 4.
 - Fasteners: 0.6 m spacing, 60 MN/m and 50 kN*s/m per fastener per rail: typical metro values
   (not published in the paper).
+
+The values are written once, in :data:`vtts_jax.track.config.DEFAULTS` (the config tables'
+defaults, JAX-free); the pytrees' defaults here are read from it.
 """
 
 from __future__ import annotations
@@ -22,7 +25,10 @@ from typing import Any
 import equinox as eqx
 import jax.numpy as jnp
 
+from vtts_jax.track.config import DEFAULTS
 from vtts_jax.track.irregularity import IrregularityParams
+
+_VEHICLE, _TRACK, _SIM = DEFAULTS["vehicle"], DEFAULTS["track"], DEFAULTS["simulation"]
 
 
 class VehicleParams(eqx.Module):
@@ -39,19 +45,19 @@ class VehicleParams(eqx.Module):
         bogie_centre_spacing, fixed_wheelbase, car_length, wheel_radius [m] (static).
     """
 
-    car_body_mass: Any = 39540.0
-    car_body_pitch_inertia: Any = 1328e3
-    bogie_mass: Any = 3520.0
-    bogie_pitch_inertia: Any = 1760.0
-    wheelset_mass: Any = 1539.0
-    primary_stiffness: Any = 1.7e6
-    primary_damping: Any = 10e3
-    secondary_stiffness: Any = 0.45e6
-    secondary_damping: Any = 60e3
-    bogie_centre_spacing: float = eqx.field(static=True, default=12.6)
-    fixed_wheelbase: float = eqx.field(static=True, default=2.2)
-    car_length: float = eqx.field(static=True, default=19.0)
-    wheel_radius: float = eqx.field(static=True, default=0.42)
+    car_body_mass: Any = _VEHICLE["car_body_mass"]
+    car_body_pitch_inertia: Any = _VEHICLE["car_body_pitch_inertia"]
+    bogie_mass: Any = _VEHICLE["bogie_mass"]
+    bogie_pitch_inertia: Any = _VEHICLE["bogie_pitch_inertia"]
+    wheelset_mass: Any = _VEHICLE["wheelset_mass"]
+    primary_stiffness: Any = _VEHICLE["primary_stiffness"]
+    primary_damping: Any = _VEHICLE["primary_damping"]
+    secondary_stiffness: Any = _VEHICLE["secondary_stiffness"]
+    secondary_damping: Any = _VEHICLE["secondary_damping"]
+    bogie_centre_spacing: float = eqx.field(static=True, default=_VEHICLE["bogie_centre_spacing"])
+    fixed_wheelbase: float = eqx.field(static=True, default=_VEHICLE["fixed_wheelbase"])
+    car_length: float = eqx.field(static=True, default=_VEHICLE["car_length"])
+    wheel_radius: float = eqx.field(static=True, default=_VEHICLE["wheel_radius"])
 
 
 class TrackParams(eqx.Module):
@@ -63,14 +69,14 @@ class TrackParams(eqx.Module):
         fastener_spacing [m] and elements_per_span (beam elements per fastener span) static.
     """
 
-    youngs_modulus: Any = 210e9
-    density: Any = 7830.0
-    area: Any = 7.745e-3
-    second_moment: Any = 3.217e-5
-    fastener_stiffness: Any = 60e6
-    fastener_damping: Any = 50e3
-    fastener_spacing: float = eqx.field(static=True, default=0.6)
-    elements_per_span: int = eqx.field(static=True, default=1)
+    youngs_modulus: Any = _TRACK["youngs_modulus"]
+    density: Any = _TRACK["density"]
+    area: Any = _TRACK["area"]
+    second_moment: Any = _TRACK["second_moment"]
+    fastener_stiffness: Any = _TRACK["fastener_stiffness"]
+    fastener_damping: Any = _TRACK["fastener_damping"]
+    fastener_spacing: float = eqx.field(static=True, default=_TRACK["fastener_spacing"])
+    elements_per_span: int = eqx.field(static=True, default=_TRACK["elements_per_span"])
 
 
 class Settings(eqx.Module):
@@ -93,23 +99,23 @@ class Settings(eqx.Module):
         profile_dx: irregularity grid spacing [m]. record_fasteners: keep fastener forces.
     """
 
-    n_cars: int = eqx.field(static=True, default=6)
-    dt: float = eqx.field(static=True, default=5e-4)
-    duration: float = eqx.field(static=True, default=10.0)
-    output_interval: float = eqx.field(static=True, default=1e-3)
-    method: str = eqx.field(static=True, default="newmark")
-    contact: str = eqx.field(static=True, default="linear")
+    n_cars: int = eqx.field(static=True, default=DEFAULTS["train"]["n_cars"])
+    dt: float = eqx.field(static=True, default=_SIM["dt"])
+    duration: float = eqx.field(static=True, default=_SIM["duration"])
+    output_interval: float = eqx.field(static=True, default=_SIM["output_interval"])
+    method: str = eqx.field(static=True, default=_SIM["method"])
+    contact: str = eqx.field(static=True, default=DEFAULTS["contact"]["model"])
     rail_mass: str = eqx.field(static=True, default="consistent")
-    margin: float = eqx.field(static=True, default=30.0)
+    margin: float = eqx.field(static=True, default=_SIM["margin"])
     max_speed: float = eqx.field(static=True, default=80.0 / 3.6)
-    stats_start: float = eqx.field(static=True, default=1.0)
-    gravity: float = eqx.field(static=True, default=9.81)
+    stats_start: float = eqx.field(static=True, default=_SIM["stats_start"])
+    gravity: float = eqx.field(static=True, default=_SIM["gravity"])
     inverse_halfband: int = eqx.field(static=True, default=0)
     static_patch_nodes: int = eqx.field(static=True, default=0)
-    newton_iterations: int = eqx.field(static=True, default=4)
+    newton_iterations: int = eqx.field(static=True, default=_SIM["newton_iterations"])
     jacobi_iterations: int = eqx.field(static=True, default=0)
-    profile_dx: float = eqx.field(static=True, default=0.05)
-    record_fasteners: bool = eqx.field(static=True, default=True)
+    profile_dx: float = eqx.field(static=True, default=_SIM["profile_dx"])
+    record_fasteners: bool = eqx.field(static=True, default=_SIM["record_fasteners"])
 
 
 class TrackModel(eqx.Module):
