@@ -79,17 +79,17 @@ def main(argv: list[str] | None = None) -> dict:
 
     from vtts_jax.config import load_toml
     from vtts_jax.io import write_json
-    from vtts_jax.soil.geometry_config import parse_geometry
-    from vtts_jax.soil.loads import PointLoad, Ricker
-    from vtts_jax.soil.mesh import build_mesh
-    from vtts_jax.soil.operator import make_internal_force
+    from vtts_jax.soil.fem.operator import make_internal_force
+    from vtts_jax.soil.mesh.build import build_mesh
+    from vtts_jax.soil.mesh.config import parse_geometry
     from vtts_jax.soil.run_config import (
         build_loads,
         parse_run,
         receiver_points,
         solver_options,
     )
-    from vtts_jax.soil.simulate import SoilSolver
+    from vtts_jax.soil.solver.simulate import SoilSolver
+    from vtts_jax.soil.sources.loads import PointLoad, Ricker
 
     t0 = time.perf_counter()
     preset_config, preset_h, config_run = MESH_PRESETS[args.mesh]
@@ -123,7 +123,7 @@ def main(argv: list[str] | None = None) -> dict:
         kw["internal_force"] = make_internal_force(mesh, dtype=jnp.float32, layout=args.layout)
     if args.no_operator:
         kw["internal_force"] = lambda u, ke, v=None, beta_q=None: jnp.zeros_like(u)
-    from vtts_jax.soil.explicit import make_chunk
+    from vtts_jax.soil.solver.explicit import make_chunk
 
     modes = ("single", "lts") if args.time_stepping == "both" else (args.time_stepping,)
     runs = {}

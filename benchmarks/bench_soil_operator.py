@@ -41,8 +41,8 @@ def build_mesh(kind: str, small: bool):
         import warnings
 
         from vtts_jax.config import load_toml
-        from vtts_jax.soil.geometry_config import parse_geometry
-        from vtts_jax.soil.mesh import build_mesh as build
+        from vtts_jax.soil.mesh.build import build_mesh as build
+        from vtts_jax.soil.mesh.config import parse_geometry
 
         cfg = load_toml(ROOT / "configs" / "paper" / "h13.toml")
         if small:
@@ -55,7 +55,7 @@ def build_mesh(kind: str, small: bool):
             mesh, mats, _ = build(parse_geometry(cfg))
         lam, mu = (np.asarray(a) for a in mats.lame())
         return mesh, lam[mesh.section_material], mu[mesh.section_material]
-    from vtts_jax.soil.mesh_types import ExtrudedMesh, structured_section
+    from vtts_jax.soil.mesh.types import ExtrudedMesh, structured_section
 
     n = (10, 30, 20) if small else (100, 100, 70)
     y = np.linspace(-n[1] / 2, n[1] / 2, n[1] + 1)
@@ -77,7 +77,7 @@ def run_case(args) -> dict:
     import jax.numpy as jnp
     import numpy as np
 
-    from vtts_jax.soil import operator as op
+    from vtts_jax.soil.fem import operator as op
 
     t0 = time.perf_counter()
     mesh, lam_q, mu_q = build_mesh(args.mesh, args.small)
@@ -141,7 +141,7 @@ def run_ablation(args) -> dict:
     import jax.numpy as jnp
     import numpy as np
 
-    from vtts_jax.soil import operator as op
+    from vtts_jax.soil.fem import operator as op
 
     mesh, lam_q, mu_q = build_mesh(args.mesh, args.small)
     ke = op.section_stiffness(mesh, jnp.asarray(lam_q, jnp.float32), jnp.asarray(mu_q, jnp.float32))
@@ -209,7 +209,7 @@ def run_stable_dt(args) -> dict:
     import jax.numpy as jnp
     import numpy as np
 
-    from vtts_jax.soil import operator as op
+    from vtts_jax.soil.fem import operator as op
 
     mesh, lam_q, mu_q = build_mesh(args.mesh, args.small)
     rho_q = _densities(args)
@@ -243,8 +243,8 @@ def _densities(args):
         import warnings
 
         from vtts_jax.config import load_toml
-        from vtts_jax.soil.geometry_config import parse_geometry
-        from vtts_jax.soil.mesh import build_mesh as build
+        from vtts_jax.soil.mesh.build import build_mesh as build
+        from vtts_jax.soil.mesh.config import parse_geometry
 
         cfg = load_toml(ROOT / "configs" / "paper" / "h13.toml")
         if args.small:

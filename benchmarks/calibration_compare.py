@@ -24,7 +24,7 @@ sys.path.insert(0, str(ROOT))
 from vtts_jax.calibrate.data import read_frf_csv  # noqa: E402
 from vtts_jax.calibrate.misfit import error_db, phase_error_deg  # noqa: E402
 from vtts_jax.io import save_figure, write_json  # noqa: E402
-from vtts_jax.soil.materials import rayleigh_coefficients, rayleigh_damping_ratio  # noqa: E402
+from vtts_jax.soil.fem.materials import rayleigh_coefficients, rayleigh_damping_ratio  # noqa: E402
 
 DATA = Path("/work/shared/benchmark/mfs_case_frf.csv")
 if not DATA.exists():

@@ -2,7 +2,7 @@
 
 Runs the verification config at several element sizes, compares every receiver's vertical and
 radial surface displacement with Pekeris's closed form convolved with the same Ricker force
-(vtts_jax.soil.lamb), prints a table, writes JSON and a figure:
+(vtts_jax.verification.lamb), prints a table, writes JSON and a figure:
 
     python benchmarks/lamb_study.py                       # h = 0.5, 0.4, 0.25 m
     python benchmarks/lamb_study.py --sizes 0.5 0.4 0.25 0.2 --out out/lamb_study \
@@ -26,7 +26,7 @@ import numpy as np
 
 from vtts_jax.config import load_toml
 from vtts_jax.io import save_figure, write_json
-from vtts_jax.soil import lamb
+from vtts_jax.verification import lamb
 
 ROOT = Path(__file__).resolve().parents[1]
 

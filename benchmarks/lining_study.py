@@ -37,10 +37,10 @@ DURATION = 0.3  # [s]
 
 def reduced_case(h: float, n_lining: int):
     """The reduced paper case with ``n_lining`` lining elements: (result, mesh, solver)."""
-    from vtts_jax.soil.geometry_config import parse_geometry
-    from vtts_jax.soil.loads import PointLoad, Ricker
-    from vtts_jax.soil.mesh import build_mesh
-    from vtts_jax.soil.simulate import SoilSolver
+    from vtts_jax.soil.mesh.build import build_mesh
+    from vtts_jax.soil.mesh.config import parse_geometry
+    from vtts_jax.soil.solver.simulate import SoilSolver
+    from vtts_jax.soil.sources.loads import PointLoad, Ricker
 
     cfg = {
         "domain": {"kind": "tunnel", "length_x": 30.0, "width_y": 40.0, "depth": 30.0,
@@ -108,12 +108,12 @@ def _quad_info(mesh, q, d, p, edges, ang) -> dict:
 
 def stable_dt_study(counts: list[int]) -> dict:
     from vtts_jax.config import load_toml
-    from vtts_jax.soil.geometry_config import GEOMETRY_TABLES, parse_geometry
-    from vtts_jax.soil.materials import rayleigh_coefficients
-    from vtts_jax.soil.mesh import build_mesh
-    from vtts_jax.soil.operator import element_omega_max
-    from vtts_jax.soil.quad import corner_angles, edge_lengths
-    from vtts_jax.soil.simulate import SoilSolver
+    from vtts_jax.soil.fem.materials import rayleigh_coefficients
+    from vtts_jax.soil.fem.operator import element_omega_max
+    from vtts_jax.soil.mesh.build import build_mesh
+    from vtts_jax.soil.mesh.config import GEOMETRY_TABLES, parse_geometry
+    from vtts_jax.soil.mesh.quad import corner_angles, edge_lengths
+    from vtts_jax.soil.solver.simulate import SoilSolver
 
     cfg = load_toml(ROOT / "configs" / "paper" / "h13.toml")
     out = {}

@@ -36,10 +36,10 @@ def choice(path: Path) -> dict:
     import jax.numpy as jnp
 
     from vtts_jax.config import load_toml
-    from vtts_jax.soil.geometry_config import parse_geometry
-    from vtts_jax.soil.mesh import build_mesh
+    from vtts_jax.soil.mesh.build import build_mesh
+    from vtts_jax.soil.mesh.config import parse_geometry
     from vtts_jax.soil.run_config import parse_run, solver_options
-    from vtts_jax.soil.simulate import SoilSolver
+    from vtts_jax.soil.solver.simulate import SoilSolver
 
     cfg = load_toml(path)
     soil = {k: v for k, v in cfg.items() if k in SOIL_TABLES}

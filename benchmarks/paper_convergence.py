@@ -1,9 +1,9 @@
 """The paper's convergence study (Liang et al. 2026, Section 2.3, Figs. 4-5), reduced scale.
 
 A 6-car type-B train at 60 km/h on AAR class 6 track (``vtts_jax.track``) gives the fastener
-forces; they load the H = 13 m tunnel in Table 3's layers (``vtts_jax.soil.train_loads``, both
-rails, half model); the vertical acceleration at point A (ground surface above the tunnel
-centre line at mid-length) is recorded for
+forces; they load the H = 13 m tunnel in Table 3's layers
+(``vtts_jax.soil.sources.train_loads``, both rails, half model); the vertical acceleration at
+point A (ground surface above the tunnel centre line at mid-length) is recorded for
 
 * element sizes 1.5 / 1.0 / 0.5 m at the auto (stable) dt (the paper's Fig. 4), and
 * dt = auto, auto/2, auto/4 at 1.0 m (its Fig. 5),
@@ -78,7 +78,7 @@ def track_forces(cfg: dict) -> dict:
 
 
 def geometry_cfg(cfg: dict, h: float, fmax: float) -> dict:
-    from vtts_jax.soil.geometry_config import GEOMETRY_TABLES
+    from vtts_jax.soil.mesh.config import GEOMETRY_TABLES
 
     g = {k: copy.deepcopy(cfg[k]) for k in GEOMETRY_TABLES + ("absorbing",) if k in cfg}
     g["mesh"]["element_size"] = h
@@ -98,11 +98,11 @@ def run_case(cfg: dict, forces: dict, h: float, fmax: float, dt_factor: float,
 def _run_case(cfg, forces, h, fmax, dt_factor, duration, x_offset, t_track0, float64):
     import jax.numpy as jnp
 
-    from vtts_jax.soil.geometry_config import parse_geometry
-    from vtts_jax.soil.mesh import build_mesh
+    from vtts_jax.soil.mesh.build import build_mesh
+    from vtts_jax.soil.mesh.config import parse_geometry
     from vtts_jax.soil.run_config import parse_run, solver_options
-    from vtts_jax.soil.simulate import SoilSolver
-    from vtts_jax.soil.train_loads import fastener_loads
+    from vtts_jax.soil.solver.simulate import SoilSolver
+    from vtts_jax.soil.sources.train_loads import fastener_loads
 
     study = cfg["study"]
     run = parse_run({k: cfg[k] for k in ("absorbing", "time", "solver") if k in cfg})

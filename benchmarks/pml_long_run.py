@@ -34,10 +34,10 @@ def main(argv: list[str] | None = None) -> dict:
 
     from vtts_jax.config import load_toml
     from vtts_jax.io import write_json
-    from vtts_jax.soil.geometry_config import parse_geometry
-    from vtts_jax.soil.mesh import build_mesh
+    from vtts_jax.soil.mesh.build import build_mesh
+    from vtts_jax.soil.mesh.config import parse_geometry
     from vtts_jax.soil.run_config import parse_run
-    from vtts_jax.soil.simulate import SoilSolver
+    from vtts_jax.soil.solver.simulate import SoilSolver
 
     cfg = load_toml(args.config)
     cfg["absorbing"] = {**cfg.get("absorbing", {}), "kind": "pml"}

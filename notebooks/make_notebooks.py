@@ -110,7 +110,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from vtts_jax.soil.cli import run_soil
-from vtts_jax.soil.mesh import mesh_from_config, plot_section
+from vtts_jax.soil.mesh.build import mesh_from_config, plot_section
 
 config = Path("..") / "configs" / "quickstart_soil.toml"
 if not config.exists():  # run from the repository root

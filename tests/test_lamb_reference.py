@@ -1,4 +1,5 @@
-"""Tests of the Lamb's-problem reference (vtts_jax/soil/lamb.py) against independent evaluations.
+"""Tests of the Lamb's-problem reference (vtts_jax/verification/lamb.py) against independent
+evaluations.
 
 Independent references used here (scipy is a test-only dependency):
 - scipy's Carlson integrals for the package's own R_F / R_J / R_C;
@@ -19,7 +20,7 @@ import pytest
 from scipy import integrate, special
 
 from vtts_jax.config import ConfigError
-from vtts_jax.soil import lamb
+from vtts_jax.verification import lamb
 
 SQ3 = math.sqrt(3.0)
 

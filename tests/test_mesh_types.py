@@ -1,6 +1,6 @@
 import numpy as np
 
-from vtts_jax.soil.mesh_types import box_mesh
+from vtts_jax.soil.mesh.types import box_mesh
 
 
 def test_box_mesh_sizes_and_orientation():

@@ -95,11 +95,11 @@ def test_newmark_step_coarser_than_converged_warns_by_how_much():
 
 
 def test_soil_nan_stops_the_run_naming_time_and_place():
-    from vtts_jax.soil.absorbing import AbsorbingSpec
-    from vtts_jax.soil.loads import PointLoad, Ricker
-    from vtts_jax.soil.materials import MaterialTable
-    from vtts_jax.soil.mesh_types import box_mesh
-    from vtts_jax.soil.simulate import SoilSolver
+    from vtts_jax.soil.boundary.absorbing import AbsorbingSpec
+    from vtts_jax.soil.fem.materials import MaterialTable
+    from vtts_jax.soil.mesh.types import box_mesh
+    from vtts_jax.soil.solver.simulate import SoilSolver
+    from vtts_jax.soil.sources.loads import PointLoad, Ricker
 
     mesh = box_mesh(4.0, 4.0, 3.0, 1.0)
     mat = MaterialTable.from_dicts({"soil": {"density": 1800.0, "youngs_modulus": 100e6,

@@ -118,7 +118,7 @@ def test_bad_output_paths_refused_before_any_work(tmp_path):
         assert rc == 2 and msg in err and "--out" in err, (cmd, out, err)
         no_crash(err)
     assert existing.read_text() == "keep me"
-    assert MESH_SUFFIXES == __import__("vtts_jax.soil.mesh_io", fromlist=["x"]).SUFFIXES
+    assert MESH_SUFFIXES == __import__("vtts_jax.soil.mesh.io", fromlist=["x"]).SUFFIXES
 
 
 def test_config_errors_come_back_before_jax_is_imported(tmp_path):

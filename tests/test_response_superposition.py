@@ -19,9 +19,9 @@ from vtts_jax.response.greens import (
 )
 from vtts_jax.response.model import SoilModel
 from vtts_jax.response.passage import PassageLayout, TrackForces, superpose_passage
-from vtts_jax.soil.absorbing import AbsorbingSpec
-from vtts_jax.soil.materials import MaterialTable
-from vtts_jax.soil.mesh_types import box_mesh
+from vtts_jax.soil.boundary.absorbing import AbsorbingSpec
+from vtts_jax.soil.fem.materials import MaterialTable
+from vtts_jax.soil.mesh.types import box_mesh
 
 T = 2e-3  # [s] sample interval of the forces (two soil steps each: see the assertion below)
 SOIL = {"density": 1900.0, "youngs_modulus": 200e6, "poisson_ratio": 0.3, "damping_ratio": 0.02}

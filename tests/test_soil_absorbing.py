@@ -6,15 +6,15 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from vtts_jax.soil.absorbing import (
+from vtts_jax.soil.boundary.absorbing import (
     AbsorbingSpec,
     absorbing_damping,
     absorbing_faces,
     absorbing_geometry,
 )
-from vtts_jax.soil.materials import MaterialTable
-from vtts_jax.soil.mesh_types import ExtrudedMesh, box_mesh
-from vtts_jax.soil.operator import lumped_mass
+from vtts_jax.soil.fem.materials import MaterialTable
+from vtts_jax.soil.fem.operator import lumped_mass
+from vtts_jax.soil.mesh.types import ExtrudedMesh, box_mesh
 
 RHO, CP, CS = 1900.0, 500.0, 250.0
 
@@ -90,8 +90,8 @@ def test_graded_profile_and_d_max():
 
 
 def test_absorbing_boundary_removes_the_energy_of_a_pulse():
-    from vtts_jax.soil.explicit import State
-    from vtts_jax.soil.simulate import SoilSolver
+    from vtts_jax.soil.solver.explicit import State
+    from vtts_jax.soil.solver.simulate import SoilSolver
 
     mesh = box_mesh(10.0, 10.0, 6.0, 1.0)
     mat = MaterialTable.from_velocities(("soil",), [CP], [CS], [RHO], [0.0])
@@ -130,8 +130,8 @@ def _quarter(L):
 
 
 def _quarter_run(L, spec, t_end, rec, dt, f0=20.0):
-    from vtts_jax.soil.loads import PointLoad, Ricker
-    from vtts_jax.soil.simulate import SoilSolver
+    from vtts_jax.soil.solver.simulate import SoilSolver
+    from vtts_jax.soil.sources.loads import PointLoad, Ricker
 
     mesh = _quarter(L)
     mat = MaterialTable.from_velocities(("soil",), [400.0], [200.0], [RHO], [0.0])

@@ -4,11 +4,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from vtts_jax.soil.absorbing import AbsorbingSpec
-from vtts_jax.soil.explicit import State, discrete_energy
-from vtts_jax.soil.materials import MaterialTable
-from vtts_jax.soil.mesh_types import box_mesh
-from vtts_jax.soil.simulate import SoilSolver
+from vtts_jax.soil.boundary.absorbing import AbsorbingSpec
+from vtts_jax.soil.fem.materials import MaterialTable
+from vtts_jax.soil.mesh.types import box_mesh
+from vtts_jax.soil.solver.explicit import State, discrete_energy
+from vtts_jax.soil.solver.simulate import SoilSolver
 
 
 def _energy_history(n_steps, dt_factor=0.9):

@@ -8,13 +8,13 @@ import numpy as np
 import pytest
 
 from vtts_jax.config import ConfigError
-from vtts_jax.soil.absorbing import AbsorbingSpec
-from vtts_jax.soil.explicit import State
-from vtts_jax.soil.loads import PointLoad, Ricker
-from vtts_jax.soil.materials import MaterialTable, rayleigh_coefficients
-from vtts_jax.soil.mesh_types import ExtrudedMesh, box_mesh
-from vtts_jax.soil.operator import power_iteration_omega_max
-from vtts_jax.soil.simulate import SoilSolver
+from vtts_jax.soil.boundary.absorbing import AbsorbingSpec
+from vtts_jax.soil.fem.materials import MaterialTable, rayleigh_coefficients
+from vtts_jax.soil.fem.operator import power_iteration_omega_max
+from vtts_jax.soil.mesh.types import ExtrudedMesh, box_mesh
+from vtts_jax.soil.solver.explicit import State
+from vtts_jax.soil.solver.simulate import SoilSolver
+from vtts_jax.soil.sources.loads import PointLoad, Ricker
 
 NO_ABS = AbsorbingSpec(enabled=False)
 
@@ -64,7 +64,7 @@ def test_damped_stable_step_matches_the_modal_formula():
 def _blow_up_ratio(solver, sys, dt_run, n_steps, seed=0):
     """max |u| after n_steps / max |u| at the start, free vibration from a random state."""
     u0 = jax.random.normal(jax.random.PRNGKey(seed), solver.mesh.field_shape) * 1e-6
-    from vtts_jax.soil.explicit import make_step
+    from vtts_jax.soil.solver.explicit import make_step
 
     step = make_step(solver.internal_force, dt_run, None, None)
 

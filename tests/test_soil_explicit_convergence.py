@@ -15,10 +15,10 @@ LAYERS = [(0.0, 8.0, "soil_0_8m"), (8.0, 12.0, "soil_8_12m"), (12.0, 16.0, "soil
 
 
 def paper_case(h, dt_factor=1.0, duration=0.3):
-    from vtts_jax.soil.geometry_config import parse_geometry
-    from vtts_jax.soil.loads import PointLoad, Ricker
-    from vtts_jax.soil.mesh import build_mesh
-    from vtts_jax.soil.simulate import SoilSolver
+    from vtts_jax.soil.mesh.build import build_mesh
+    from vtts_jax.soil.mesh.config import parse_geometry
+    from vtts_jax.soil.solver.simulate import SoilSolver
+    from vtts_jax.soil.sources.loads import PointLoad, Ricker
 
     cfg = {
         "domain": {"kind": "tunnel", "length_x": 30.0, "width_y": 40.0, "depth": 30.0,

@@ -7,10 +7,10 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from vtts_jax.soil.absorbing import AbsorbingSpec
-from vtts_jax.soil.loads import PointLoad, Ricker
-from vtts_jax.soil.materials import MaterialTable
-from vtts_jax.soil.mesh_types import ExtrudedMesh, structured_section
+from vtts_jax.soil.boundary.absorbing import AbsorbingSpec
+from vtts_jax.soil.fem.materials import MaterialTable
+from vtts_jax.soil.mesh.types import ExtrudedMesh, structured_section
+from vtts_jax.soil.sources.loads import PointLoad, Ricker
 
 
 def two_layer_mesh():
@@ -22,7 +22,7 @@ def two_layer_mesh():
 
 
 def setup(dtype=jnp.float64):
-    from vtts_jax.soil.simulate import SoilSolver
+    from vtts_jax.soil.solver.simulate import SoilSolver
 
     mesh = two_layer_mesh()
     mat = MaterialTable.from_dicts(

@@ -75,9 +75,9 @@ def fe_ring(n_around, n_thick, formulation="incompatible"):
     import jax
     import jax.numpy as jnp
 
-    from vtts_jax.soil.mesh import ring_nodes, ring_quads
-    from vtts_jax.soil.mesh_types import ExtrudedMesh
-    from vtts_jax.soil.operator import section_stiffness
+    from vtts_jax.soil.fem.operator import section_stiffness
+    from vtts_jax.soil.mesh.build import ring_nodes, ring_quads
+    from vtts_jax.soil.mesh.types import ExtrudedMesh
 
     theta = 2 * np.pi * np.arange(n_around) / n_around
     nodes = ring_nodes((0.0, 0.0), RI, RO, theta, n_thick).reshape(-1, 2)

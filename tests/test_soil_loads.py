@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 from test_soil_receivers import distorted_mesh
 
-from vtts_jax.soil.loads import (
+from vtts_jax.soil.mesh.types import box_mesh
+from vtts_jax.soil.sources.loads import (
     LoadSet,
     MovingLoad,
     NodalSeries,
@@ -16,7 +17,6 @@ from vtts_jax.soil.loads import (
     SmoothedStep,
     nodal_force_field,
 )
-from vtts_jax.soil.mesh_types import box_mesh
 
 
 @pytest.mark.parametrize("component", [0, 1, 2])

@@ -1,4 +1,5 @@
-"""Local time stepping (vtts_jax.soil.lts): against the single-rate solver and against physics.
+"""Local time stepping (vtts_jax.soil.solver.lts): against the single-rate solver and against
+physics.
 
 The models are reduced tunnel models with the paper's layers, lining and base (the elements that
 set the single-rate step); docs/soil_lts.md has the derivation these tests check.
@@ -16,19 +17,19 @@ import numpy as np
 import pytest
 
 from vtts_jax.config import ConfigError
-from vtts_jax.soil.absorbing import AbsorbingSpec
-from vtts_jax.soil.explicit import State
-from vtts_jax.soil.loads import PointLoad, Ricker
-from vtts_jax.soil.lts import chebyshev_parameters, quad_stable_steps
-from vtts_jax.soil.simulate import SoilSolver
+from vtts_jax.soil.boundary.absorbing import AbsorbingSpec
+from vtts_jax.soil.solver.explicit import State
+from vtts_jax.soil.solver.lts import chebyshev_parameters, quad_stable_steps
+from vtts_jax.soil.solver.simulate import SoilSolver
+from vtts_jax.soil.sources.loads import PointLoad, Ricker
 
 LAYERS = [(0.0, 8.0, "soil_0_8m"), (8.0, 12.0, "soil_8_12m"), (12.0, 16.0, "soil_12_16m"),
           (16.0, 26.0, "soil_16_36m")]
 
 
 def _tunnel(length_x: float, absorbing: float = 5.0):
-    from vtts_jax.soil.geometry_config import parse_geometry
-    from vtts_jax.soil.mesh import build_mesh
+    from vtts_jax.soil.mesh.build import build_mesh
+    from vtts_jax.soil.mesh.config import parse_geometry
 
     cfg = {"domain": {"kind": "tunnel", "length_x": length_x, "width_y": 28.0, "depth": 26.0,
                       "half_model": True},
@@ -234,8 +235,8 @@ def test_lts_is_stable_over_50000_coarse_steps_with_the_pml_and_a_control_above_
     # boundary dt^2 lambda = 4) grows from the same noise
     bare = SoilSolver(mesh, mat, absorbing=AbsorbingSpec(kind="pml"), dtype=jnp.float32,
                       cfl=0.9, time_stepping="lts")
-    from vtts_jax.soil.explicit import make_step
-    from vtts_jax.soil.lts import LTSFilter
+    from vtts_jax.soil.solver.explicit import make_step
+    from vtts_jax.soil.solver.lts import LTSFilter
 
     bare.lts = LTSFilter(mesh, bare.lts_levels, bare.lts_beta_q, jnp.float32, cfl=1.0)
     bare._step = make_step(bare.internal_force, bare.dt, None, None, pml=bare.pml, lts=bare.lts)
@@ -257,8 +258,8 @@ def test_a_dt_above_the_single_rate_step_is_taken_with_substeps_or_refused(short
 
 
 def test_a_homogeneous_half_space_stays_single_rate():
-    from vtts_jax.soil.materials import MaterialTable
-    from vtts_jax.soil.mesh_types import box_mesh
+    from vtts_jax.soil.fem.materials import MaterialTable
+    from vtts_jax.soil.mesh.types import box_mesh
 
     mesh = box_mesh(6.0, 6.0, 6.0, 1.0)
     mat = MaterialTable.from_velocities(("soil",), [500.0], [250.0], [1900.0], [0.02])

@@ -3,7 +3,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from vtts_jax.soil.materials import (
+from vtts_jax.soil.fem.materials import (
     MATERIAL_KEYS,
     PAPER_MATERIALS,
     MaterialTable,

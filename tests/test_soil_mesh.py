@@ -8,13 +8,13 @@ import numpy as np
 import pytest
 
 from vtts_jax.config import ConfigError
-from vtts_jax.soil.geometry_config import (
+from vtts_jax.soil.fem.materials import MATERIAL_KEYS, PAPER_MATERIALS
+from vtts_jax.soil.mesh.build import build_mesh
+from vtts_jax.soil.mesh.config import (
     GEOMETRY_TABLES,
     parse_geometry,
     resolved_geometry,
 )
-from vtts_jax.soil.materials import MATERIAL_KEYS, PAPER_MATERIALS
-from vtts_jax.soil.mesh import build_mesh
 
 
 def small_tunnel_cfg(**tables):
@@ -574,7 +574,7 @@ def test_patch_test_on_the_tunnel_mesh(formulation="incompatible"):
     import jax
     import jax.numpy as jnp
 
-    from vtts_jax.soil.operator import make_internal_force, section_stiffness
+    from vtts_jax.soil.fem.operator import make_internal_force, section_stiffness
 
     mesh, _, _ = build(small_tunnel_cfg(domain={"length_x": 3.0}, absorbing={"thickness": 1.0}))
     with jax.enable_x64(True):
@@ -638,8 +638,8 @@ def test_step_length_is_the_operator_element_bound():
     import jax
     import jax.numpy as jnp
 
-    from vtts_jax.soil.mesh import STEP_LENGTH_POISSON, step_length
-    from vtts_jax.soil.operator import element_omega_max, lumped_mass, section_stiffness
+    from vtts_jax.soil.fem.operator import element_omega_max, lumped_mass, section_stiffness
+    from vtts_jax.soil.mesh.build import STEP_LENGTH_POISSON, step_length
 
     mesh, _, _ = build(small_tunnel_cfg(domain={"length_x": 2.0}, absorbing={"thickness": 0.5}))
     e, nu, rho = 1.0e9, STEP_LENGTH_POISSON, 2000.0
@@ -663,7 +663,7 @@ def test_base_cells_do_not_set_the_step_with_one_lining_element(depth, h, ratio)
     # (h13: 6.42e-5 s against the lining's 7.96e-5 s). At 1 m every base cell now allows a longer
     # step than the thinnest lining cell; at 0.8 m (h9) the base still governs, by < 10 %
     # (it was 24 % before: 5.9e-5 against 7.7e-5 s)
-    from vtts_jax.soil.mesh import step_length
+    from vtts_jax.soil.mesh.build import step_length
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")

@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 
 from vtts_jax.config import ConfigError
-from vtts_jax.soil.geometry_config import parse_geometry, resolved_geometry
-from vtts_jax.soil.mesh import build_mesh, mesh_from_config
-from vtts_jax.soil.mesh_io import read_xdmf, sidecar_path, write_mesh
-from vtts_jax.soil.mesh_types import box_mesh
+from vtts_jax.soil.mesh.build import build_mesh, mesh_from_config
+from vtts_jax.soil.mesh.config import parse_geometry, resolved_geometry
+from vtts_jax.soil.mesh.io import read_xdmf, sidecar_path, write_mesh
+from vtts_jax.soil.mesh.types import box_mesh
 
 
 def small_tunnel_mesh(half=False):
@@ -220,7 +220,7 @@ def test_built_in_section_round_trips_through_a_section_file(tmp_path, suffix):
     # the tunnel section written to a file and read back as a user's section gives the same
     # mesh: nodes, quads, materials and node sets (gmsh physical names map themselves)
     mesh, table, _ = small_tunnel_mesh()
-    from vtts_jax.soil.mesh_io import write_section
+    from vtts_jax.soil.mesh.io import write_section
 
     path = write_section(mesh, tmp_path / f"section{suffix}")
     cfg = {"domain": {"length_x": 4.0}, "absorbing": {"thickness": 1.5},

@@ -7,9 +7,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from vtts_jax.soil import hex8
-from vtts_jax.soil import operator as op
-from vtts_jax.soil.mesh_types import ExtrudedMesh, box_mesh, structured_section
+from vtts_jax.soil.fem import hex8
+from vtts_jax.soil.fem import operator as op
+from vtts_jax.soil.mesh.types import ExtrudedMesh, box_mesh, structured_section
 
 FORMS = ("full", "incompatible")
 

@@ -9,8 +9,8 @@ import pytest
 
 from tests.test_soil_operator import distorted_mesh, material_lame
 from tests.test_soil_operator_grid import lame_q, mixed_mesh
-from vtts_jax.soil import operator as op
-from vtts_jax.soil import operator_grid as og
+from vtts_jax.soil.fem import operator as op
+from vtts_jax.soil.fem import operator_grid as og
 
 
 def _kernels(layout):

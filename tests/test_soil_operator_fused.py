@@ -6,7 +6,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from tests.test_soil_operator import apply_dense, dense_k, distorted_mesh, material_lame
-from vtts_jax.soil import operator as op
+from vtts_jax.soil.fem import operator as op
 
 
 def test_fused_beta_term_equals_dense_sum_of_scaled_element_matrices():

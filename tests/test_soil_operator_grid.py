@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 from tests.test_soil_operator import apply_dense, dense_k, lame
-from vtts_jax.soil import operator as op
-from vtts_jax.soil import operator_grid as og
-from vtts_jax.soil.mesh_types import ExtrudedMesh, structured_section
+from vtts_jax.soil.fem import operator as op
+from vtts_jax.soil.fem import operator_grid as og
+from vtts_jax.soil.mesh.types import ExtrudedMesh, structured_section
 
 FORMS = ("full", "incompatible")
 
@@ -107,8 +107,8 @@ def test_grid_layout_float32_matches_naive_on_a_tunnel_section():
     import warnings
 
     from tests.test_soil_mesh import small_tunnel_cfg
-    from vtts_jax.soil.geometry_config import parse_geometry
-    from vtts_jax.soil.mesh import build_mesh
+    from vtts_jax.soil.mesh.build import build_mesh
+    from vtts_jax.soil.mesh.config import parse_geometry
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")

@@ -1,4 +1,4 @@
-"""The PML (vtts_jax/soil/pml.py): split blocks, zero correction where d = 0, plane-wave
+"""The PML (vtts_jax/soil/boundary/pml.py): split blocks, zero correction where d = 0, plane-wave
 reflection in a column against the continuous theory, long-run stability, gradient."""
 
 import jax
@@ -6,12 +6,12 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from vtts_jax.soil import hex8
-from vtts_jax.soil.explicit import State, SystemArrays, make_step
-from vtts_jax.soil.materials import MaterialTable
-from vtts_jax.soil.mesh_types import ExtrudedMesh, box_mesh
-from vtts_jax.soil.operator import lumped_mass, section_stiffness
-from vtts_jax.soil.pml import PML, PMLSpec, pml_arrays, pml_geometry, split_block_parts
+from vtts_jax.soil.boundary.pml import PML, PMLSpec, pml_arrays, pml_geometry, split_block_parts
+from vtts_jax.soil.fem import hex8
+from vtts_jax.soil.fem.materials import MaterialTable
+from vtts_jax.soil.fem.operator import lumped_mass, section_stiffness
+from vtts_jax.soil.mesh.types import ExtrudedMesh, box_mesh
+from vtts_jax.soil.solver.explicit import State, SystemArrays, make_step
 
 RHO, CP, CS = 1900.0, 400.0, 200.0
 LAM, MU = RHO * (CP**2 - 2 * CS**2), RHO * CS**2
@@ -38,7 +38,7 @@ def test_split_blocks_sum_to_the_full_stiffness_and_are_transposes():
 
 
 def test_groups_cover_the_layer_once_and_the_correction_vanishes_with_d():
-    from vtts_jax.soil.absorbing import absorbing_faces
+    from vtts_jax.soil.boundary.absorbing import absorbing_faces
 
     mesh = box_mesh(10.0, 10.0, 8.0, 1.0)
     spec = PMLSpec(thickness=3.0, reflection=1e-3, power=2.0, alpha_hz=0.0, stiffness_xi=0.0,
@@ -97,7 +97,7 @@ def _column(comp: int, spec: PMLSpec | None, n_steps: int, h: float = 0.5, lengt
         pml = PML(mesh, spec, geom)
         arr = pml_arrays(mesh, spec, geom, lam, mu, jnp.full(nq, CP), jnp.full(nq, RHO),
                          jnp.float64)
-    from vtts_jax.soil.operator import make_internal_force
+    from vtts_jax.soil.fem.operator import make_internal_force
 
     f = make_internal_force(mesh, jnp.float64)
     sys = SystemArrays(ke, None, jnp.zeros(()), mask / mass[None], jnp.zeros(mesh.field_shape),
@@ -159,9 +159,9 @@ def test_plane_wave_reflection_at_normal_incidence_matches_theory(comp):
 def test_gradient_through_the_pml_matches_central_differences():
     """jax.grad of a receiver misfit w.r.t. E and rho through SoilSolver.records with the PML
     (d0 from Cp, so the layer's coefficients depend on E, rho too): float64, 80 steps."""
-    from vtts_jax.soil.absorbing import AbsorbingSpec
-    from vtts_jax.soil.loads import PointLoad, Ricker
-    from vtts_jax.soil.simulate import SoilSolver
+    from vtts_jax.soil.boundary.absorbing import AbsorbingSpec
+    from vtts_jax.soil.solver.simulate import SoilSolver
+    from vtts_jax.soil.sources.loads import PointLoad, Ricker
 
     with jax.enable_x64(True):
         mesh = box_mesh(6.0, 6.0, 4.0, 1.0)

@@ -7,17 +7,17 @@ import numpy as np
 import pytest
 
 from vtts_jax.config import ConfigError
-from vtts_jax.soil.absorbing import AbsorbingSpec, absorbing_faces
-from vtts_jax.soil.materials import MaterialTable
-from vtts_jax.soil.mesh_types import ExtrudedMesh, box_mesh
-from vtts_jax.soil.pml import (
+from vtts_jax.soil.boundary.absorbing import AbsorbingSpec, absorbing_faces
+from vtts_jax.soil.boundary.pml import (
     STABLE_STRENGTH,
     min_stable_reflection,
     pml_arrays,
     pml_geometry,
     pml_strength,
 )
-from vtts_jax.soil.simulate import PML_STIFF_STEP_FRACTION, SoilSolver
+from vtts_jax.soil.fem.materials import MaterialTable
+from vtts_jax.soil.mesh.types import ExtrudedMesh, box_mesh
+from vtts_jax.soil.solver.simulate import PML_STIFF_STEP_FRACTION, SoilSolver
 
 SOIL = (500.0, 250.0, 1900.0)
 CONCRETE = (3600.0, 2200.0, 2500.0)

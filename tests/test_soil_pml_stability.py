@@ -13,12 +13,12 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from vtts_jax.soil.absorbing import AbsorbingSpec
-from vtts_jax.soil.materials import MaterialTable
-from vtts_jax.soil.mesh_types import ExtrudedMesh, box_mesh
+from vtts_jax.soil.boundary.absorbing import AbsorbingSpec
+from vtts_jax.soil.fem.materials import MaterialTable
+from vtts_jax.soil.mesh.types import ExtrudedMesh, box_mesh
 
 # the module (vtts_jax.soil exports a function of the same name)
-simulate = importlib.import_module("vtts_jax.soil.simulate")
+simulate = importlib.import_module("vtts_jax.soil.solver.simulate")
 RHO, CP, CS = 1900.0, 500.0, 250.0
 
 
@@ -144,8 +144,8 @@ def test_noise_decays_in_a_reduced_tunnel_model_with_the_pml():
     steps (docs/soil_pml.md, "Stiff inclusions")."""
     import warnings
 
-    from vtts_jax.soil.geometry_config import parse_geometry
-    from vtts_jax.soil.mesh import build_mesh
+    from vtts_jax.soil.mesh.build import build_mesh
+    from vtts_jax.soil.mesh.config import parse_geometry
 
     layers = [(0.0, 8.0, "soil_0_8m"), (8.0, 12.0, "soil_8_12m"), (12.0, 16.0, "soil_12_16m"),
               (16.0, 26.0, "soil_16_36m")]

@@ -1,12 +1,13 @@
-"""The section quad's geometry (vtts_jax/soil/quad.py) against closed forms."""
+"""The section quad's geometry (vtts_jax/soil/mesh/quad.py) against closed forms."""
 
 import math
 
 import numpy as np
 import pytest
 
-from vtts_jax.soil import hex8, quad
-from vtts_jax.soil.mesh_types import box_mesh
+from vtts_jax.soil.fem import hex8
+from vtts_jax.soil.mesh import quad
+from vtts_jax.soil.mesh.types import box_mesh
 
 ANGLE = math.radians(60.0)
 # counter-clockwise parallelogram: sides 2 (along y) and 1 at 60 degrees, area 2 sin 60

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from vtts_jax.config import ConfigError
-from vtts_jax.soil.mesh_types import ExtrudedMesh, box_mesh, structured_section
-from vtts_jax.soil.receivers import line_receivers, locate_points
+from vtts_jax.soil.mesh.receivers import line_receivers, locate_points
+from vtts_jax.soil.mesh.types import ExtrudedMesh, box_mesh, structured_section
 
 
 def distorted_mesh(seed=0, hole=False):

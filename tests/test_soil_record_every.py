@@ -5,11 +5,11 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from vtts_jax.soil.absorbing import AbsorbingSpec
-from vtts_jax.soil.loads import PointLoad, Ricker
-from vtts_jax.soil.materials import MaterialTable
-from vtts_jax.soil.mesh_types import box_mesh
-from vtts_jax.soil.simulate import SoilSolver
+from vtts_jax.soil.boundary.absorbing import AbsorbingSpec
+from vtts_jax.soil.fem.materials import MaterialTable
+from vtts_jax.soil.mesh.types import box_mesh
+from vtts_jax.soil.solver.simulate import SoilSolver
+from vtts_jax.soil.sources.loads import PointLoad, Ricker
 
 
 @pytest.fixture(scope="module")
@@ -60,7 +60,7 @@ def test_stop_when_ends_the_run_early(model):
 
 
 def test_balanced_chunks_waste_fewer_steps_than_a_group():
-    from vtts_jax.soil.explicit import balanced_chunk_steps
+    from vtts_jax.soil.solver.explicit import balanced_chunk_steps
 
     assert balanced_chunk_steps(256, 200) == 128
     assert balanced_chunk_steps(169, 200) == 169
@@ -108,7 +108,7 @@ def test_record_mean_is_the_box_mean_of_the_full_record(model):
         np.testing.assert_allclose(a, want, rtol=1e-12, atol=1e-14 * np.abs(b).max())
         assert np.abs(a).max() > 0
     # the filter itself: a record of every k-th sample of cos(2 pi n / k) is all ones, its mean 0
-    from vtts_jax.soil.explicit import trailing_means
+    from vtts_jax.soil.solver.explicit import trailing_means
 
     n = np.arange(8 * k)
     s = np.cos(2 * np.pi * n / k)[:, None]

@@ -6,13 +6,13 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from vtts_jax.soil.absorbing import AbsorbingSpec
-from vtts_jax.soil.loads import PointLoad, Ricker
-from vtts_jax.soil.materials import MaterialTable
-from vtts_jax.soil.mesh_types import box_mesh
-from vtts_jax.soil.receivers import locate_points
-from vtts_jax.soil.simulate import SoilSolver
-from vtts_jax.soil.solve import _solve, solve
+from vtts_jax.soil.boundary.absorbing import AbsorbingSpec
+from vtts_jax.soil.fem.materials import MaterialTable
+from vtts_jax.soil.mesh.receivers import locate_points
+from vtts_jax.soil.mesh.types import box_mesh
+from vtts_jax.soil.solver.simulate import SoilSolver
+from vtts_jax.soil.solver.solve import _solve, solve
+from vtts_jax.soil.sources.loads import PointLoad, Ricker
 
 N = 120
 

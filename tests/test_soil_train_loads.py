@@ -1,4 +1,4 @@
-"""Train fastener forces as soil loads (vtts_jax.soil.train_loads)."""
+"""Train fastener forces as soil loads (vtts_jax.soil.sources.train_loads)."""
 
 from __future__ import annotations
 
@@ -13,10 +13,10 @@ import pytest
 
 from vtts_jax.config import ConfigError
 from vtts_jax.io import write_npz
-from vtts_jax.soil.geometry_config import parse_geometry
-from vtts_jax.soil.loads import nodal_force_field
-from vtts_jax.soil.mesh import build_mesh
-from vtts_jax.soil.train_loads import (
+from vtts_jax.soil.mesh.build import build_mesh
+from vtts_jax.soil.mesh.config import parse_geometry
+from vtts_jax.soil.sources.loads import nodal_force_field
+from vtts_jax.soil.sources.train_loads import (
     STANDARD_HALF_GAUGE,
     fastener_loads,
     parse_train_loads,
@@ -121,7 +121,7 @@ def test_resampling_is_exact_for_a_linear_in_time_series():
 
 def test_float32_time_axis_and_a_short_soil_run():
     """A float32 track time axis passes; the loads run in the solver's scan (float32)."""
-    from vtts_jax.soil.simulate import SoilSolver
+    from vtts_jax.soil.solver.simulate import SoilSolver
 
     mesh = _mesh(True)
     t, ff, sx = _series(n_t=201)

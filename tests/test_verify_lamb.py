@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 
 from vtts_jax.config import ConfigError, load_toml
-from vtts_jax.soil import lamb
+from vtts_jax.verification import lamb
 
 CONFIG = Path(__file__).resolve().parents[1] / "configs" / "verification" / "lamb.toml"
 STUDY_SIZES = (0.5, 0.4, 0.25, 0.2)  # [m] benchmarks/lamb_study.py

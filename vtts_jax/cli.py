@@ -42,7 +42,7 @@ def _forces(args: argparse.Namespace) -> None:
     run_forces(args.config, args.out)
 
 
-#: The mesh formats of ``vtts mesh`` (= vtts_jax.soil.mesh_io.SUFFIXES, without importing JAX).
+#: The mesh formats of ``vtts mesh`` (= vtts_jax.soil.mesh.io.SUFFIXES, without importing JAX).
 MESH_SUFFIXES = (".vtu", ".xdmf")
 
 

@@ -85,7 +85,7 @@ def run_calibrate(config_path: str | Path, data_path: str | Path, out_dir: str |
 
     from vtts_jax.calibrate.fit import calibrate
     from vtts_jax.calibrate.model import FRFModel
-    from vtts_jax.soil.geometry_config import parse_geometry, resolved_geometry
+    from vtts_jax.soil.mesh.config import parse_geometry, resolved_geometry
     from vtts_jax.soil.run_config import parse_run, resolved_run
 
     config_path = Path(config_path)

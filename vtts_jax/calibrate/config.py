@@ -178,7 +178,7 @@ def check_setup(cfg: Mapping[str, Any], cal: Mapping[str, Any], data: FRFData,
 
     Returns the parameters, the data of the used points and the frequencies the model
     computes (the data's inside the model's band)."""
-    from vtts_jax.soil.geometry_config import parse_geometry
+    from vtts_jax.soil.mesh.config import parse_geometry
     from vtts_jax.soil.run_config import parse_run
 
     check_keys(cfg, SOIL_TABLES + ("calibration",))

@@ -1,7 +1,8 @@
 """A soil config as a differentiable FRF model: theta (physical parameters) -> H at the receivers.
 
 :class:`FRFModel` builds the mesh, the loads and the receivers of a soil config once, and the
-:class:`~vtts_jax.soil.simulate.SoilSolver` at the **stiffest corner of the parameter bounds**
+:class:`~vtts_jax.soil.solver.simulate.SoilSolver` at the **stiffest corner of the parameter
+bounds**
 (upper Cs, Cp, nu, xi): its stable time step (``cfl`` x the damped limit) and the elements that
 carry Rayleigh beta K are fixed there and hold for every iterate inside the bounds; nothing of the
 time step is re-derived inside the gradient. :meth:`FRFModel.predict` is then a pure function of
@@ -29,7 +30,7 @@ from vtts_jax.calibrate.config import SOIL_TABLES
 from vtts_jax.calibrate.frf import FRFTransform
 from vtts_jax.calibrate.transforms import Parameter, Transform
 from vtts_jax.config import ConfigError, check_keys
-from vtts_jax.soil.materials import MaterialTable, wave_speeds_from_dict
+from vtts_jax.soil.fem.materials import MaterialTable, wave_speeds_from_dict
 
 
 def cp_from_nu(cs, nu):
@@ -51,15 +52,15 @@ class FRFModel:
     def __init__(self, cfg: Mapping[str, Any], params: Sequence[Parameter], freqs: np.ndarray,
                  *, base_dir: str | Path | None = None, duration: float | None = None,
                  extra_tables: Sequence[str] = ("calibration",), progress: bool = False):
-        from vtts_jax.soil.geometry_config import parse_geometry
-        from vtts_jax.soil.mesh import build_mesh
+        from vtts_jax.soil.mesh.build import build_mesh
+        from vtts_jax.soil.mesh.config import parse_geometry
         from vtts_jax.soil.run_config import (
             build_loads,
             parse_run,
             receiver_points,
             solver_options,
         )
-        from vtts_jax.soil.simulate import SoilSolver
+        from vtts_jax.soil.solver.simulate import SoilSolver
 
         check_keys(cfg, SOIL_TABLES + tuple(extra_tables))
         soil_cfg = {k: v for k, v in cfg.items() if k in SOIL_TABLES}

@@ -39,7 +39,7 @@ def _check_tables(rc) -> None:
 
 
 def _resolved(prep) -> dict[str, Any]:
-    from vtts_jax.soil.geometry_config import resolved_geometry
+    from vtts_jax.soil.mesh.config import resolved_geometry
     from vtts_jax.soil.run_config import resolved_run
     from vtts_jax.track import config as tc
 

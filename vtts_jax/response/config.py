@@ -150,7 +150,7 @@ def parse_sweep(table: Mapping[str, Any] | None) -> dict[str, Any]:
 
 def parse_run_config(cfg: Mapping[str, Any], base_dir: str | Path = ".") -> RunConfig:
     """Split and validate a ``vtts run`` config (no JAX compilation)."""
-    from vtts_jax.soil.geometry_config import GEOMETRY_TABLES
+    from vtts_jax.soil.mesh.config import GEOMETRY_TABLES
 
     check_keys(cfg, TRACK_TABLES + GEOMETRY_TABLES + SOIL_RUN_TABLES + RESPONSE_TABLES)
     track_user = {k: copy.deepcopy(cfg[k]) for k in TRACK_TABLES if k in cfg}

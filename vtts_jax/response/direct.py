@@ -23,8 +23,8 @@ def direct_record(soil: SoilModel, forces: TrackForces, layout: PassageLayout, *
     import jax
     import jax.numpy as jnp
 
-    from vtts_jax.soil.simulate import SoilSolver
-    from vtts_jax.soil.train_loads import fastener_loads
+    from vtts_jax.soil.solver.simulate import SoilSolver
+    from vtts_jax.soil.sources.train_loads import fastener_loads
 
     mesh, setup = soil.mesh, soil.setup
     thick = soil.absorbing.thickness if soil.absorbing.enabled else 0.0

@@ -6,7 +6,7 @@ track class and irregularity seed (docs/response.md).
 
 **Which impulse.** The track model gives fastener forces sampled every ``T`` (its
 ``output_interval``); a direct FE run applies them interpolated linearly in time
-(:class:`~vtts_jax.soil.loads.NodalSeries`), i.e. as ``f(t) = sum_j F_j hat((t - j T) / T)``
+(:class:`~vtts_jax.soil.sources.loads.NodalSeries`), i.e. as ``f(t) = sum_j F_j hat((t - j T) / T)``
 with the hat function ``max(0, 1 - |s|)``. The Green's run therefore applies one such hat, a
 unit force (1 N upward on each rail, at the mid cross-section ``x_c``) rising from 0 at t = 0
 to 1 at t = T and back to 0 at 2T, with a soil step ``dt = T / p`` (p whole: ``dt_divides``).
@@ -25,13 +25,13 @@ response up there differs). The box mean's zeros sit at the multiples of 1 / T, 
 that alias to the lowest ones; it costs a delay of ~T / 2 and sinc(f T) in the band (-0.09 dB at
 80 Hz for T = 1 ms). The direct run records the same way, so the superposition stays exact.
 
-**Where.** The load goes where :func:`~vtts_jax.soil.train_loads.fastener_loads` puts a support
-at ``x_c``: on the ``track`` node set at ``y_c +- rail_half_gauge`` (both rails in a full model;
-the one rail at y > 0 in a half model, whose symmetry plane supplies the other). The receivers
-are every node plane inside the unabsorbed region (offsets ``dx`` from ``x_c``) times a list of
-(y, z) points (default: the surface from the tunnel axis every 2 m to the unabsorbed edge; the
-response is symmetric in y for the symmetric rail pair). Between planes the hex8 shape functions
-are linear in x, so a fastener between two planes is the weighted sum of the two.
+**Where.** The load goes where :func:`~vtts_jax.soil.sources.train_loads.fastener_loads` puts a
+support at ``x_c``: on the ``track`` node set at ``y_c +- rail_half_gauge`` (both rails in a
+full model; the one rail at y > 0 in a half model, whose symmetry plane supplies the other). The
+receivers are every node plane inside the unabsorbed region (offsets ``dx`` from ``x_c``) times
+a list of (y, z) points (default: the surface from the tunnel axis every 2 m to the unabsorbed
+edge; the response is symmetric in y for the symmetric rail pair). Between planes the hex8 shape
+functions are linear in x, so a fastener between two planes is the weighted sum of the two.
 
 **How long.** Until the mechanical energy left in the model (kinetic + strain, checked after
 every chunk) is below ``energy_tolerance`` of its maximum, capped at ``max_record`` [s]; the
@@ -108,7 +108,7 @@ class Greens:
 class GreensSetup:
     """What a Green's run needs besides the mesh and materials (all part of the cache key).
 
-    ``solver`` holds the :class:`~vtts_jax.soil.simulate.SoilSolver` keywords of the run's
+    ``solver`` holds the :class:`~vtts_jax.soil.solver.simulate.SoilSolver` keywords of the run's
     ``[solver]`` and ``[time]`` tables (cfl, formulation, Rayleigh frequencies, ...).
     """
 
@@ -167,8 +167,8 @@ def compute_greens(
     import jax
     import jax.numpy as jnp
 
-    from vtts_jax.soil.simulate import SoilSolver
-    from vtts_jax.soil.train_loads import fastener_loads
+    from vtts_jax.soil.solver.simulate import SoilSolver
+    from vtts_jax.soil.sources.train_loads import fastener_loads
 
     key = greens_key(mesh, materials, setup)
     T = float(setup.sample_interval)

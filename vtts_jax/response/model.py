@@ -36,7 +36,7 @@ class SoilModel:
 
 def parse_soil(rc: RunConfig) -> tuple[Any, dict[str, Any]]:
     """Validated geometry spec and run tables (no meshing)."""
-    from vtts_jax.soil.geometry_config import parse_geometry
+    from vtts_jax.soil.mesh.config import parse_geometry
     from vtts_jax.soil.run_config import parse_run
 
     spec = parse_geometry(rc.soil_cfg, base_dir=rc.base_dir)
@@ -48,7 +48,7 @@ def parse_soil(rc: RunConfig) -> tuple[Any, dict[str, Any]]:
 def build_soil(rc: RunConfig, sample_interval: float, rail_half_gauge: float = 0.7175,
                spec=None, run=None) -> SoilModel:
     """Mesh the config's soil model and fix its Green's-function setup."""
-    from vtts_jax.soil.mesh import build_mesh
+    from vtts_jax.soil.mesh.build import build_mesh
     from vtts_jax.soil.run_config import solver_options
 
     if spec is None:
@@ -68,7 +68,7 @@ def build_soil(rc: RunConfig, sample_interval: float, rail_half_gauge: float = 0
     line_y = y0 + np.arange(0.0, y_max - y0 + 1e-9, r["receiver_y_step"])
     extra = r["receivers"]
     if extra:
-        from vtts_jax.soil.receivers import locate_points
+        from vtts_jax.soil.mesh.receivers import locate_points
 
         # refused here, before any FE setup, naming the key (a point in the air, outside, ...)
         locate_points(mesh, np.array([[float(mesh.x_nodes[mesh.x_nodes.size // 2]), e["y"],

@@ -167,7 +167,7 @@ def read_track_forces(path, track_cfg: dict[str, Any], layout: PassageLayout,
     import json
     from pathlib import Path
 
-    from vtts_jax.soil.train_loads import read_forces
+    from vtts_jax.soil.sources.train_loads import read_forces
 
     f = read_forces(path, key)
     with np.load(path) as z:

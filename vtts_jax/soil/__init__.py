@@ -1,21 +1,29 @@
-"""The 3D FE tunnel--soil model: mesh, materials, matrix-free operator, explicit solver.
+"""The 3D FE tunnel--soil model, in the order the data flow through it (docs/architecture.md):
 
-Public API (re-exported from the modules below, each imported on first use, so that importing a
-config parser such as ``vtts_jax.soil.geometry_config`` does not import JAX):
+* ``mesh/``: geometry config, mesher, mesh types, quad geometry, mesh files, point location;
+* ``fem/``: materials, the hex8 element, the matrix-free operator;
+* ``boundary/``: damping layer and dashpots, PML;
+* ``sources/``: loads and time functions, a train's fastener loads;
+* ``solver/``: the explicit step, local time stepping, ``solve`` and the ``SoilSolver`` driver;
+* ``run_config``: the run tables (``[absorbing]``, ``[time]``, ``[solver]``, loads, receivers,
+  ``[output]``), ``cli``: ``vtts soil``.
 
-* geometry and materials: :class:`ExtrudedMesh`, :func:`box_mesh` (mesh_types),
-  :class:`MaterialTable`, :func:`rayleigh_coefficients` (materials);
-* the solver: :class:`SoilSolver`, :class:`SimulationResult` (simulate; its one-call helper
-  is ``vtts_jax.soil.simulate.simulate``, since the package attribute ``simulate`` is that
-  module), :class:`AbsorbingSpec` (absorbing), :func:`constraint_mask`,
-  :func:`discrete_energy` (explicit);
+Public API (re-exported from those modules, each imported on first use, so that importing a
+config parser such as ``vtts_jax.soil.mesh.config`` does not import JAX):
+
+* geometry and materials: :class:`ExtrudedMesh`, :func:`box_mesh` (mesh.types),
+  :class:`MaterialTable`, :func:`rayleigh_coefficients` (fem.materials);
+* the solver: :class:`SoilSolver`, :class:`SimulationResult` (solver.simulate),
+  :class:`AbsorbingSpec` (run_config), :func:`constraint_mask`, :func:`discrete_energy`
+  (solver.explicit);
 * loads and receivers: :class:`PointLoad`, :class:`MovingLoad`, :class:`NodalSeries`,
-  :class:`LoadSet`, :class:`Ricker`, :class:`SmoothedStep`, :class:`Sampled` (loads),
-  :func:`locate_points`, :func:`line_receivers` (receivers);
-* train loads from the track model: :func:`fastener_loads`, :class:`TrainLoads` (train_loads).
+  :class:`LoadSet`, :class:`Ricker`, :class:`SmoothedStep`, :class:`Sampled`
+  (sources.loads), :func:`locate_points`, :func:`line_receivers` (mesh.receivers);
+* train loads from the track model: :func:`fastener_loads`, :class:`TrainLoads`
+  (sources.train_loads).
 
 The command line (``vtts_jax.soil.cli``) and Lamb's closed-form reference
-(``vtts_jax.soil.lamb``) are not part of it: import those modules themselves.
+(``vtts_jax.verification.lamb``) are not part of it: import those modules themselves.
 """
 
 from __future__ import annotations
@@ -24,26 +32,26 @@ from vtts_jax.lazy import lazy_exports
 
 #: public name -> (module, attribute)
 _EXPORTS = {
-    "AbsorbingSpec": ("absorbing", "AbsorbingSpec"),
-    "ExtrudedMesh": ("mesh_types", "ExtrudedMesh"),
-    "box_mesh": ("mesh_types", "box_mesh"),
-    "MaterialTable": ("materials", "MaterialTable"),
-    "rayleigh_coefficients": ("materials", "rayleigh_coefficients"),
-    "SoilSolver": ("simulate", "SoilSolver"),
-    "SimulationResult": ("simulate", "SimulationResult"),
-    "constraint_mask": ("explicit", "constraint_mask"),
-    "discrete_energy": ("explicit", "discrete_energy"),
-    "LoadSet": ("loads", "LoadSet"),
-    "MovingLoad": ("loads", "MovingLoad"),
-    "NodalSeries": ("loads", "NodalSeries"),
-    "PointLoad": ("loads", "PointLoad"),
-    "Ricker": ("loads", "Ricker"),
-    "Sampled": ("loads", "Sampled"),
-    "SmoothedStep": ("loads", "SmoothedStep"),
-    "line_receivers": ("receivers", "line_receivers"),
-    "locate_points": ("receivers", "locate_points"),
-    "TrainLoads": ("train_loads", "TrainLoads"),
-    "fastener_loads": ("train_loads", "fastener_loads"),
+    "AbsorbingSpec": ("run_config", "AbsorbingSpec"),
+    "ExtrudedMesh": ("mesh.types", "ExtrudedMesh"),
+    "box_mesh": ("mesh.types", "box_mesh"),
+    "MaterialTable": ("fem.materials", "MaterialTable"),
+    "rayleigh_coefficients": ("fem.materials", "rayleigh_coefficients"),
+    "SoilSolver": ("solver.simulate", "SoilSolver"),
+    "SimulationResult": ("solver.simulate", "SimulationResult"),
+    "constraint_mask": ("solver.explicit", "constraint_mask"),
+    "discrete_energy": ("solver.explicit", "discrete_energy"),
+    "LoadSet": ("sources.loads", "LoadSet"),
+    "MovingLoad": ("sources.loads", "MovingLoad"),
+    "NodalSeries": ("sources.loads", "NodalSeries"),
+    "PointLoad": ("sources.loads", "PointLoad"),
+    "Ricker": ("sources.loads", "Ricker"),
+    "Sampled": ("sources.loads", "Sampled"),
+    "SmoothedStep": ("sources.loads", "SmoothedStep"),
+    "line_receivers": ("mesh.receivers", "line_receivers"),
+    "locate_points": ("mesh.receivers", "locate_points"),
+    "TrainLoads": ("sources.train_loads", "TrainLoads"),
+    "fastener_loads": ("sources.train_loads", "fastener_loads"),
 }
 
 __all__ = sorted(_EXPORTS)

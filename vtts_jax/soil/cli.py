@@ -1,7 +1,7 @@
 """``vtts mesh`` and ``vtts soil``: run a soil config from the command line.
 
 ``run_soil(config, out_dir)`` validates the whole config (geometry tables through
-:mod:`~vtts_jax.soil.geometry_config`, run tables through :mod:`~vtts_jax.soil.run_config`),
+:mod:`~vtts_jax.soil.mesh.config`, run tables through :mod:`~vtts_jax.soil.run_config`),
 meshes, runs the explicit solver in chunks (progress on stderr, receivers streamed to disk) and
 writes into ``out_dir``:
 
@@ -92,7 +92,7 @@ def _check_run_size(solver, n_steps: int, n_rec: int, run: dict[str, Any]) -> No
 
 
 def _load(config_path: str | Path) -> tuple[dict[str, Any], Any, dict[str, Any]]:
-    from vtts_jax.soil.geometry_config import GEOMETRY_TABLES, parse_geometry
+    from vtts_jax.soil.mesh.config import GEOMETRY_TABLES, parse_geometry
     from vtts_jax.soil.run_config import RUN_TABLES, parse_run
 
     cfg = load_toml(config_path)
@@ -104,12 +104,12 @@ def _load(config_path: str | Path) -> tuple[dict[str, Any], Any, dict[str, Any]]
 
 def run_mesh(config_path: str | Path, out_file: str | Path) -> Path:
     """Mesh a config's geometry and write it (VTU or XDMF by suffix) with material ids."""
-    from vtts_jax.soil.mesh_io import SUFFIXES, write_mesh  # JAX-free
+    from vtts_jax.soil.mesh.io import SUFFIXES, write_mesh  # JAX-free
 
     out_file = check_output_file(out_file, suffixes=SUFFIXES)
     _, spec, _ = _load(config_path)
     _check_mesh_size(spec)
-    from vtts_jax.soil.mesh import build_mesh
+    from vtts_jax.soil.mesh.build import build_mesh
     mesh, _, report = build_mesh(spec)
     check_interrupt()
     path = write_mesh(mesh, out_file, node_sets=True)
@@ -137,16 +137,16 @@ def run_soil(config_path: str | Path, out_dir: str | Path, progress: bool = True
     import jax
     import jax.numpy as jnp
 
-    from vtts_jax.soil.geometry_config import resolved_geometry
-    from vtts_jax.soil.materials import rayleigh_coefficients
-    from vtts_jax.soil.mesh import build_mesh
+    from vtts_jax.soil.fem.materials import rayleigh_coefficients
+    from vtts_jax.soil.mesh.build import build_mesh
+    from vtts_jax.soil.mesh.config import resolved_geometry
     from vtts_jax.soil.run_config import (
         build_loads,
         receiver_points,
         resolved_run,
         solver_options,
     )
-    from vtts_jax.soil.simulate import SoilSolver
+    from vtts_jax.soil.solver.simulate import SoilSolver
     float64 = run["time"].dtype == "float64"
     with jax.enable_x64(float64), run_folder(out_dir) as out:
         t_setup = time.perf_counter()
@@ -155,7 +155,7 @@ def run_soil(config_path: str | Path, out_dir: str | Path, progress: bool = True
         loads = build_loads(mesh, run)
         train_info = None
         if run["train_loads"] is not None:
-            from vtts_jax.soil.train_loads import train_loads_from_config
+            from vtts_jax.soil.sources.train_loads import train_loads_from_config
 
             train = train_loads_from_config(
                 mesh, cfg["train_loads"], duration=run["time"].duration,

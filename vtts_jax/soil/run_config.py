@@ -1,12 +1,12 @@
 """The run tables of a soil config: absorbing layer, time, solver, loads, receivers, output.
 
 The geometry tables (``[domain]``, ``[mesh]``, ``[tunnel]``, ``[[layers]]``, ``[materials.*]``)
-belong to :mod:`vtts_jax.soil.geometry_config`; this module owns
+belong to :mod:`vtts_jax.soil.mesh.config`; this module owns
 
 * ``[absorbing]``: enabled, thickness [m], power, reflection, reference_speed ("cs" | "cp"),
   dashpots, kind ("damping" | "pml"), pml_reflection, pml_power, pml_alpha_hz [Hz],
   pml_stiffness_xi, pml_stiffness_power -- see
-  :mod:`vtts_jax.soil.absorbing` and :mod:`vtts_jax.soil.pml`;
+  :mod:`vtts_jax.soil.boundary.absorbing` and :mod:`vtts_jax.soil.boundary.pml`;
 * ``[time]``: duration [s], dt [s] or "auto", cfl (fraction of the stable step used by "auto"),
   chunk_steps, dtype ("float32" | "float64");
 * ``[solver]``: formulation ("incompatible" | "full"), rayleigh_f1_hz, rayleigh_f2_hz,
@@ -18,7 +18,7 @@ belong to :mod:`vtts_jax.soil.geometry_config`; this module owns
 * ``[[loads.moving]]``: x0 [m], y [m], z [m], speed [m/s] or speed_kmh [km/h], component and a
   time function as above (the amplitude history of the moving force);
 * ``[train_loads]``: a train's fastener forces from ``vtts forces`` (``forces.npz``) as point
-  loads on the track level (:mod:`vtts_jax.soil.train_loads`, keys and checks there);
+  loads on the track level (:mod:`vtts_jax.soil.sources.train_loads`, keys and checks there);
 * ``[[receivers]]`` (name, x, y, z [m]) or ``[receivers]`` (a line: start, stop [m], n, prefix;
   optional extra ``points = [[x, y, z], ...]``);
 * ``[output]``: snapshots (surface displacement field on/off), snapshot_interval [steps],
@@ -46,7 +46,7 @@ from vtts_jax.config import (
     require_range,
 )
 from vtts_jax.config_schema import ConfigTable, option
-from vtts_jax.soil.mesh_types import ExtrudedMesh
+from vtts_jax.soil.mesh.types import ExtrudedMesh
 
 # The parsers here import no JAX (vtts checks a config before JAX is imported); what builds
 # solver objects (make_time_function, build_loads) imports them when called.
@@ -58,7 +58,7 @@ RUN_TABLES: tuple[str, ...] = (
 
 #: Longest run accepted [s] (a typo guard: a train passage is a few seconds).
 MAX_DURATION = 600.0
-#: solver.time_stepping's choices (:class:`~vtts_jax.soil.simulate.SoilSolver`)
+#: solver.time_stepping's choices (:class:`~vtts_jax.soil.solver.simulate.SoilSolver`)
 TIME_STEPPING = ("auto", "lts", "single")
 
 
@@ -76,9 +76,9 @@ class AbsorbingSpec(ConfigTable):
         reference_speed: "cs" or "cp": the wave speed c in ``d_max = (p+1) c ln(1/R) / L``
             (kind "damping").
         dashpots: add Lysmer--Kuhlemeyer dashpots on the outer faces.
-        kind: "damping" (graded damping, :mod:`vtts_jax.soil.absorbing`) or "pml"
-            (stretched-coordinate PML, :mod:`vtts_jax.soil.pml`). The PML is within 5 % of a
-            twice-larger model and the paper configs set it, but it costs over twice the time
+        kind: "damping" (graded damping, :mod:`vtts_jax.soil.boundary.absorbing`) or "pml"
+            (stretched-coordinate PML, :mod:`vtts_jax.soil.boundary.pml`). The PML is within 5 %
+            of a twice-larger model and the paper configs set it, but it costs over twice the time
             per step and its stability is measured only for nu <= 0.37 and 1 m elements
             (docs/soil_pml.md, "Known limits"); the damping layer is stable for any soil.
         pml_reflection: theoretical reflection R of the continuous PML,
@@ -114,8 +114,8 @@ class AbsorbingSpec(ConfigTable):
     pml_stiffness_power: float = option(1.0, lo=0.0, hi=8.0)
 
     def pml_spec(self):
-        """The :class:`vtts_jax.soil.pml.PMLSpec` of these settings."""
-        from vtts_jax.soil.pml import PMLSpec
+        """The :class:`vtts_jax.soil.boundary.pml.PMLSpec` of these settings."""
+        from vtts_jax.soil.boundary.pml import PMLSpec
 
         return PMLSpec(
             self.thickness, self.pml_reflection, self.pml_power, self.pml_alpha_hz,
@@ -146,7 +146,7 @@ class TimeTable(ConfigTable):
 @dataclass(frozen=True)
 class SolverTable(ConfigTable):
     """``[solver]``: element formulation, Rayleigh damping, constraints, time stepping
-    (the :class:`~vtts_jax.soil.simulate.SoilSolver` arguments of the same names)."""
+    (the :class:`~vtts_jax.soil.solver.simulate.SoilSolver` arguments of the same names)."""
 
     TABLE: ClassVar[str] = "solver"
     formulation: str = option("incompatible", choices=("incompatible", "full"))
@@ -243,8 +243,8 @@ def _time_function(key: str, t: Mapping[str, Any]) -> dict[str, Any]:
 
 
 def make_time_function(tf: Mapping[str, Any]):
-    """The :mod:`~vtts_jax.soil.loads` time function of a parsed time-function dict."""
-    from vtts_jax.soil.loads import Ricker, Sampled, SmoothedStep
+    """The :mod:`~vtts_jax.soil.sources.loads` time function of a parsed time-function dict."""
+    from vtts_jax.soil.sources.loads import Ricker, Sampled, SmoothedStep
 
     kind = tf["time_function"]
     if kind == "ricker":
@@ -298,7 +298,7 @@ def parse_run(cfg: Mapping[str, Any]) -> dict[str, Any]:
     receivers = _parse_receivers(cfg.get("receivers", []))
     train = None
     if "train_loads" in cfg:
-        from vtts_jax.soil.train_loads import parse_train_loads
+        from vtts_jax.soil.sources.train_loads import parse_train_loads
 
         train = parse_train_loads(cfg["train_loads"])
 
@@ -356,7 +356,7 @@ def _parse_receivers(raw: Any) -> list[dict[str, Any]]:
 
 
 def solver_options(run: Mapping[str, Any]) -> dict[str, Any]:
-    """The :class:`~vtts_jax.soil.simulate.SoilSolver` keyword arguments that a parsed run's
+    """The :class:`~vtts_jax.soil.solver.simulate.SoilSolver` keyword arguments that a parsed run's
     ``[time]``, ``[solver]`` and ``[absorbing]`` tables set (dtype is the caller's, since it
     needs ``jax.enable_x64``)."""
     sv, t = run["solver"], run["time"]
@@ -378,7 +378,7 @@ def solver_options(run: Mapping[str, Any]) -> dict[str, Any]:
 
 def build_loads(mesh: ExtrudedMesh, run: Mapping[str, Any]) -> list:
     """The loads of a parsed run on ``mesh``; a point outside the model is a ConfigError."""
-    from vtts_jax.soil.loads import MovingLoad, PointLoad
+    from vtts_jax.soil.sources.loads import MovingLoad, PointLoad
 
     loads = []
     for i, p in enumerate(run["loads"]["point"]):

@@ -44,9 +44,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from vtts_jax.soil.loads import Load
-from vtts_jax.soil.mesh_types import ExtrudedMesh
-from vtts_jax.soil.receivers import PointWeights
+from vtts_jax.soil.mesh.receivers import PointWeights
+from vtts_jax.soil.mesh.types import ExtrudedMesh
+from vtts_jax.soil.sources.loads import Load
 
 
 class SystemArrays(eqx.Module):
@@ -61,7 +61,8 @@ class SystemArrays(eqx.Module):
         damping: (3, n2, nxn) diagonal damping C_d [N s/m] (alpha M + layer + dashpots).
         mass: (n2, nxn) lumped nodal mass [kg].
         mask: (3, n2, nxn) 1 for a free dof, 0 for a fixed one.
-        pml: the PML's material-dependent arrays (:func:`vtts_jax.soil.pml.pml_arrays`) or None.
+        pml: the PML's material-dependent arrays
+            (:func:`vtts_jax.soil.boundary.pml.pml_arrays`) or None.
     """
 
     ke: jax.Array
@@ -76,7 +77,7 @@ class SystemArrays(eqx.Module):
 
 class State(eqx.Module):
     """Displacement u_n [m] and the velocity v_{n-1/2} [m/s], canonical layout (3, n2, nxn);
-    ``pml``: the PML memory variables at t_n (:meth:`vtts_jax.soil.pml.PML.zero_memory`) or
+    ``pml``: the PML memory variables at t_n (:meth:`vtts_jax.soil.boundary.pml.PML.zero_memory`) or
     None without a PML."""
 
     u: jax.Array
@@ -85,7 +86,8 @@ class State(eqx.Module):
 
 
 def zero_state(mesh: ExtrudedMesh, dtype=jnp.float32, pml=None) -> State:
-    """The state at rest; ``pml`` (a :class:`vtts_jax.soil.pml.PML`) adds its zero memory."""
+    """The state at rest; ``pml`` (a :class:`vtts_jax.soil.boundary.pml.PML`) adds its zero
+    memory."""
     z = jnp.zeros(mesh.field_shape, dtype)
     return State(z, z, None if pml is None else pml.zero_memory(dtype))
 
@@ -131,7 +133,7 @@ def damped_stable_time_step(
     module docstring) by bisection, with ``omega_max`` the operator's rigorous element bound.
     The diagonal damping is centred in the step and does not enter. Not traced.
     """
-    from vtts_jax.soil.operator import element_omega_max
+    from vtts_jax.soil.fem.operator import element_omega_max
 
     ke = np.asarray(ke, dtype=np.float64)
     mass = np.asarray(mass, dtype=np.float64)
@@ -183,13 +185,14 @@ def make_forced_step(
     """One central-difference step
     ``step(sys, loads, receivers, state, n) -> (state', (u_r, v_r, a_r))``.
 
-    ``n`` is the step index (t_n = n dt); ``loads`` (a :class:`~vtts_jax.soil.loads.Load`
-    pytree, or None) and ``receivers`` (a :class:`~vtts_jax.soil.receivers.PointWeights`, or
+    ``n`` is the step index (t_n = n dt); ``loads`` (a :class:`~vtts_jax.soil.sources.loads.Load`
+    pytree, or None) and ``receivers`` (a :class:`~vtts_jax.soil.mesh.receivers.PointWeights`, or
     None) are arguments, so a program traced from it takes another load or receiver set of the
     same shapes without recompiling. The records are the receivers' (P, 3) displacement,
     velocity and acceleration at t_n (empty tuple without receivers).
 
-    ``pml`` (a :class:`vtts_jax.soil.pml.PML`, arrays in ``sys.pml``, memory in ``state.pml``):
+    ``pml`` (a :class:`vtts_jax.soil.boundary.pml.PML`, arrays in ``sys.pml``, memory in
+    ``state.pml``):
     its element and memory forces are explicit at t_n; its diagonal damping ``m e1`` is centred
     (``(v_{n-1/2} + v_{n+1/2}) / 2``) and its diagonal stiffness ``m k1`` is averaged
     ``(u_{n+1} + 2 u_n + u_{n-1}) / 4`` (Newmark beta = 1/4), both solved per dof, so neither
@@ -198,7 +201,7 @@ def make_forced_step(
         v_{n+1/2} (1 + g + h) = v_{n-1/2} (1 - g + h) + dt/m (r_n - m k1 u_n),
         g = e1 dt / 2,  h = k1 dt^2 / 4.
 
-    ``lts`` (a :class:`vtts_jax.soil.lts.LTSFilter`, ``dt`` its coarse step): local time
+    ``lts`` (a :class:`vtts_jax.soil.solver.lts.LTSFilter`, ``dt`` its coarse step): local time
     stepping; the acceleration ``M^-1 r_n`` of every explicit force is replaced by its filtered
     ``G(M^-1 r_n)`` (p substeps on the fine level), the diagonal terms stay as above
     (docs/soil_lts.md).

@@ -39,9 +39,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from vtts_jax.soil import hex8
-from vtts_jax.soil.mesh_types import ExtrudedMesh, node_average, node_quad_table
-from vtts_jax.soil.quad import edge_lengths
+from vtts_jax.soil.fem import hex8
+from vtts_jax.soil.mesh.quad import edge_lengths
+from vtts_jax.soil.mesh.types import ExtrudedMesh, node_average, node_quad_table
 
 DIRS = ("x", "y", "z")
 _AX = {"x": 0, "y": 1, "z": 2}

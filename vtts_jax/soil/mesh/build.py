@@ -1,9 +1,10 @@
 """The cross-section mesher of the soil model: half-space and tunnel sections, extruded along x.
 
-:func:`build_mesh` turns a :class:`~vtts_jax.soil.geometry_config.GeometrySpec` into an
-:class:`~vtts_jax.soil.mesh_types.ExtrudedMesh`, its :class:`~vtts_jax.soil.materials.MaterialTable`
-and a :class:`MeshReport` (counts, element sizes against the Section 2.3 rule, element quality,
-how layer interfaces are represented, node sets).
+:func:`build_mesh` turns a :class:`~vtts_jax.soil.mesh.config.GeometrySpec` into an
+:class:`~vtts_jax.soil.mesh.types.ExtrudedMesh`, its
+:class:`~vtts_jax.soil.fem.materials.MaterialTable` and a :class:`MeshReport` (counts, element
+sizes against the Section 2.3 rule, element quality, how layer interfaces are represented, node
+sets).
 
 Section layout (docs/soil_mesh.md has figures and the numbers for the paper's model):
 
@@ -41,10 +42,11 @@ from typing import Any
 import numpy as np
 
 from vtts_jax.config import ConfigError
-from vtts_jax.soil import hex8, quad
-from vtts_jax.soil.geometry_config import GeometrySpec
-from vtts_jax.soil.materials import MaterialTable, wave_speeds_from_dict
-from vtts_jax.soil.mesh_types import ExtrudedMesh, structured_section
+from vtts_jax.soil.fem import hex8
+from vtts_jax.soil.fem.materials import MaterialTable, wave_speeds_from_dict
+from vtts_jax.soil.mesh import quad
+from vtts_jax.soil.mesh.config import GeometrySpec
+from vtts_jax.soil.mesh.types import ExtrudedMesh, structured_section
 
 _TOL = 1e-9
 
@@ -878,7 +880,7 @@ def mesh_from_config(path: str) -> tuple[ExtrudedMesh, MaterialTable, MeshReport
     from pathlib import Path
 
     from vtts_jax.config import load_toml
-    from vtts_jax.soil.geometry_config import parse_geometry
+    from vtts_jax.soil.mesh.config import parse_geometry
 
     cfg = load_toml(path)
     return build_mesh(parse_geometry(cfg, base_dir=Path(path).parent))
@@ -916,7 +918,7 @@ def main(argv: list[str] | None = None) -> int:
 
     from vtts_jax.io import save_figure, write_json
 
-    ap = argparse.ArgumentParser(prog="python -m vtts_jax.soil.mesh",
+    ap = argparse.ArgumentParser(prog="python -m vtts_jax.soil.mesh.build",
                                  description="Mesh a soil config and print the mesh report.")
     ap.add_argument("config")
     ap.add_argument("--json", help="write the report as JSON")

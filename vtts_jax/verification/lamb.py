@@ -576,7 +576,7 @@ def lamb_case(cfg: dict[str, Any]) -> LambCase:
     one material, no damping (``damping_ratio = 0``), one vertical point load on the surface
     (z = 0) with a Ricker time function.
     """
-    from vtts_jax.soil.geometry_config import parse_geometry
+    from vtts_jax.soil.mesh.config import parse_geometry
     from vtts_jax.soil.run_config import parse_run
 
     spec = parse_geometry(cfg)
@@ -660,7 +660,7 @@ def solve_config(
     """Run a loaded soil config through the Python API (optionally at another element size).
 
     Builds the mesh, loads and receivers as ``vtts soil`` does and returns the
-    :class:`~vtts_jax.soil.simulate.SimulationResult` (plus ``info['mesh']``). Used by the
+    :class:`~vtts_jax.soil.solver.simulate.SimulationResult` (plus ``info['mesh']``). Used by the
     Lamb verification test and benchmarks/lamb_study.py for the convergence study.
     """
     import copy
@@ -668,10 +668,10 @@ def solve_config(
     import jax
     import jax.numpy as jnp
 
-    from vtts_jax.soil.geometry_config import parse_geometry
-    from vtts_jax.soil.mesh import build_mesh
+    from vtts_jax.soil.mesh.build import build_mesh
+    from vtts_jax.soil.mesh.config import parse_geometry
     from vtts_jax.soil.run_config import build_loads, parse_run, receiver_points, solver_options
-    from vtts_jax.soil.simulate import SoilSolver
+    from vtts_jax.soil.solver.simulate import SoilSolver
 
     cfg = copy.deepcopy(cfg)
     if element_size is not None:

@@ -35,7 +35,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from vtts_jax.soil.mesh_types import ExtrudedMesh
+from vtts_jax.soil.mesh.types import ExtrudedMesh
 
 # canonical corner order of a box quad: (sign y, sign z) relative to its centre, counter-clockwise
 CORNER_SIGNS = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]])

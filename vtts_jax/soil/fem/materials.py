@@ -24,7 +24,7 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
-from vtts_jax.soil.material_params import (  # noqa: F401  (re-exported: one definition)
+from vtts_jax.soil.fem.material_params import (  # noqa: F401  (re-exported: one definition)
     MATERIAL_KEYS,
     PAPER_LAYERS,
     PAPER_MATERIALS,

@@ -16,8 +16,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from vtts_jax.soil import hex8, operator_grid
-from vtts_jax.soil.mesh_types import ExtrudedMesh
+from vtts_jax.soil.fem import hex8, operator_grid
+from vtts_jax.soil.mesh.types import ExtrudedMesh
 
 FORMULATIONS = ("full", "incompatible")
 

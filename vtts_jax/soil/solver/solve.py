@@ -4,14 +4,14 @@ The split follows the diffrax / equinox pattern:
 
 * a :class:`Problem` is what is fixed once the mesh, the boundary, the time step and the
   time-stepping scheme are: the step function (matrix-free operator, PML terms, local time
-  stepping) and the rest state. :class:`~vtts_jax.soil.simulate.SoilSolver` builds it in its
+  stepping) and the rest state. :class:`~vtts_jax.soil.solver.simulate.SoilSolver` builds it in its
   set-up (numpy: element matrices, stable step, PML caps, LTS levels) as ``solver.problem``;
-* the *system* (:class:`~vtts_jax.soil.explicit.SystemArrays`) is what the materials give:
+* the *system* (:class:`~vtts_jax.soil.solver.explicit.SystemArrays`) is what the materials give:
   ``solver.system(materials)``, differentiable;
-* the *forcing* (a :class:`~vtts_jax.soil.loads.Load` pytree, e.g. a
-  :class:`~vtts_jax.soil.loads.LoadSet`) and the output points ``saveat`` (a
-  :class:`~vtts_jax.soil.receivers.PointWeights`, from
-  :func:`~vtts_jax.soil.receivers.locate_points`) are arguments.
+* the *forcing* (a :class:`~vtts_jax.soil.sources.loads.Load` pytree, e.g. a
+  :class:`~vtts_jax.soil.sources.loads.LoadSet`) and the output points ``saveat`` (a
+  :class:`~vtts_jax.soil.mesh.receivers.PointWeights`, from
+  :func:`~vtts_jax.soil.mesh.receivers.locate_points`) are arguments.
 
 :func:`solve` is compiled once per problem, step count and chunking: another load or receiver set
 with the same shapes (and the same static fields: load kind, component) runs the same program.
@@ -30,9 +30,9 @@ import equinox as eqx
 import jax
 import numpy as np
 
-from vtts_jax.soil.explicit import State, SystemArrays, run_checkpointed
-from vtts_jax.soil.loads import Load
-from vtts_jax.soil.receivers import PointWeights
+from vtts_jax.soil.mesh.receivers import PointWeights
+from vtts_jax.soil.solver.explicit import State, SystemArrays, run_checkpointed
+from vtts_jax.soil.sources.loads import Load
 
 
 @dataclass(frozen=True, eq=False)
@@ -41,7 +41,7 @@ class Problem:
 
     Attributes:
         step: ``step(sys, forcing, saveat, state, n) -> (state', records)``
-            (:func:`~vtts_jax.soil.explicit.make_forced_step`).
+            (:func:`~vtts_jax.soil.solver.explicit.make_forced_step`).
         dt: the time step [s] (the coarse one with local time stepping).
         zero_state: () -> the state at rest (with the PML's zero memory).
     """

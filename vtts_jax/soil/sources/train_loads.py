@@ -46,8 +46,8 @@ from vtts_jax.config import (
     require_positive,
     require_range,
 )
-from vtts_jax.soil.loads import NodalSeries
-from vtts_jax.soil.mesh_types import ExtrudedMesh
+from vtts_jax.soil.mesh.types import ExtrudedMesh
+from vtts_jax.soil.sources.loads import NodalSeries
 
 #: Half of the 1435 mm standard gauge [m] (rail centre line to track centre line).
 STANDARD_HALF_GAUGE = 0.7175
@@ -68,7 +68,8 @@ class TrainLoads:
     """The soil loads of a train and how they were made.
 
     Attributes:
-        load: one :class:`~vtts_jax.soil.loads.NodalSeries` with every (support, rail) point.
+        load: one :class:`~vtts_jax.soil.sources.loads.NodalSeries` with every (support, rail)
+            point.
         points: (n_points, 3) [m] soil coordinates of the point forces (rail-major: all
             supports of the first rail, then the second's).
         support_index: (n_kept,) indices into the track model's supports that were kept.

@@ -37,17 +37,17 @@ from vtts_jax.config import (
     require_positive,
     require_range,
 )
-from vtts_jax.soil.material_params import (
+from vtts_jax.soil.fem.material_params import (
     MATERIAL_KEYS,
     PAPER_LAYERS,
     PAPER_MATERIALS,
     e_nu_from_velocities,
     wave_speeds_from_dict,
 )
-from vtts_jax.soil.quad import edge_lengths, signed_area2
+from vtts_jax.soil.mesh.quad import edge_lengths, signed_area2
 
 if TYPE_CHECKING:
-    from vtts_jax.soil.materials import MaterialTable
+    from vtts_jax.soil.fem.materials import MaterialTable
 
 #: The config tables that describe the geometry (the solver owns all other tables).
 GEOMETRY_TABLES: tuple[str, ...] = ("domain", "mesh", "tunnel", "layers", "materials")
@@ -157,7 +157,7 @@ class GeometrySpec:
 
     def material_table(self, dtype: Any = None) -> MaterialTable:
         """The used materials as a :class:`MaterialTable` (ids in ``material_names`` order)."""
-        from vtts_jax.soil.materials import MaterialTable
+        from vtts_jax.soil.fem.materials import MaterialTable
 
         return MaterialTable.from_dicts(self.materials, dtype=dtype)
 

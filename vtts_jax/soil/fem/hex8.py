@@ -21,8 +21,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from vtts_jax.soil import quad
-from vtts_jax.soil.mesh_types import ExtrudedMesh
+from vtts_jax.soil.mesh import quad
+from vtts_jax.soil.mesh.types import ExtrudedMesh
 
 # the section quad's own geometry (natural coordinates, Jacobian, areas) is in quad.py
 GAUSS_1D = quad.GAUSS_1D

@@ -1,11 +1,11 @@
 """The absorbing boundary: graded mass-proportional damping (``kind = "damping"``, default) or a
-stabilised CFS PML (``kind = "pml"``, :mod:`vtts_jax.soil.pml`; more accurate and set by the paper
-configs, but not the library default: it costs more than twice the damping layer's time per step
-on the paper model and its stability is measured for nu <= 0.37 only, docs/soil_pml.md, "Cost"
-and "Known limits"), plus Lysmer--Kuhlemeyer dashpots.
+stabilised CFS PML (``kind = "pml"``, :mod:`vtts_jax.soil.boundary.pml`; more accurate and set
+by the paper configs, but not the library default: it costs more than twice the damping layer's
+time per step on the paper model and its stability is measured for nu <= 0.37 only,
+docs/soil_pml.md, "Cost" and "Known limits"), plus Lysmer--Kuhlemeyer dashpots.
 
 This module holds the settings, the dashpots and the graded damping; with ``kind = "pml"`` the
-graded damping is off and the PML's stretching terms come from :mod:`vtts_jax.soil.pml`.
+graded damping is off and the PML's stretching terms come from :mod:`vtts_jax.soil.boundary.pml`.
 
 The layer lies inside the model box, on the four vertical sides and the bottom (not on the free
 surface, and not on a symmetry plane: y = 0 of a half model, x = x_min of a quarter model). Two
@@ -47,8 +47,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from vtts_jax.soil.mesh_types import ExtrudedMesh, node_average, node_quad_table
-from vtts_jax.soil.quad import shape_integrals
+from vtts_jax.soil.mesh.quad import shape_integrals
+from vtts_jax.soil.mesh.types import ExtrudedMesh, node_average, node_quad_table
 from vtts_jax.soil.run_config import AbsorbingSpec
 
 
@@ -177,7 +177,7 @@ def absorbing_damping(
     cs_q: jnp.ndarray,
 ) -> jnp.ndarray:
     """Diagonal damping of the absorbing boundary, (3, n2, nxn) [N s/m]: the dashpots, plus the
-    graded layer for ``kind = "damping"`` (a PML's terms are :mod:`vtts_jax.soil.pml`'s).
+    graded layer for ``kind = "damping"`` (a PML's terms are :mod:`vtts_jax.soil.boundary.pml`'s).
 
     ``mass`` (n2, nxn) lumped nodal mass [kg]; ``rho_q``, ``cp_q``, ``cs_q`` (nq,) per section
     quad [kg/m^3, m/s, m/s]. Differentiable in the material arrays.

@@ -28,8 +28,8 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
-from vtts_jax.soil.mesh_types import ExtrudedMesh
-from vtts_jax.soil.receivers import locate_points, section_weights
+from vtts_jax.soil.mesh.receivers import locate_points, section_weights
+from vtts_jax.soil.mesh.types import ExtrudedMesh
 
 COMPONENTS = ("x", "y", "z")
 

@@ -22,7 +22,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from vtts_jax.config import ConfigError
-from vtts_jax.soil.mesh_types import ExtrudedMesh
+from vtts_jax.soil.mesh.types import ExtrudedMesh
 
 # Reference corners of the bilinear quad in the counter-clockwise node order of the section.
 _R = np.array([-1.0, 1.0, 1.0, -1.0])

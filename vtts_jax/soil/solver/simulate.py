@@ -30,13 +30,27 @@ import numpy as np
 from vtts_jax.config import ConfigError, SimulationError
 from vtts_jax.io import write_npz
 from vtts_jax.progress import Progress
-from vtts_jax.soil.absorbing import (
+from vtts_jax.soil.boundary.absorbing import (
     AbsorbingSpec,
     absorbing_damping,
     absorbing_faces,
     absorbing_geometry,
 )
-from vtts_jax.soil.explicit import (
+from vtts_jax.soil.boundary.pml import (
+    PML,
+    STABLE_STRENGTH,
+    cap_beta,
+    min_stable_reflection,
+    pml_arrays,
+    pml_geometry,
+    pml_strength,
+)
+from vtts_jax.soil.fem.materials import MaterialTable, rayleigh_coefficients
+from vtts_jax.soil.fem.operator import lumped_mass, make_internal_force, section_stiffness
+from vtts_jax.soil.mesh.receivers import PointWeights, locate_points
+from vtts_jax.soil.mesh.types import ExtrudedMesh
+from vtts_jax.soil.run_config import TIME_STEPPING
+from vtts_jax.soil.solver.explicit import (
     State,
     SystemArrays,
     balanced_chunk_steps,
@@ -48,8 +62,7 @@ from vtts_jax.soil.explicit import (
     trailing_means,
     zero_state,
 )
-from vtts_jax.soil.loads import Load, LoadSet
-from vtts_jax.soil.lts import (
+from vtts_jax.soil.solver.lts import (
     MAX_SUBSTEPS,
     MIN_GAIN,
     LTSFilter,
@@ -57,21 +70,8 @@ from vtts_jax.soil.lts import (
     choose_levels,
     levels_for_dt,
 )
-from vtts_jax.soil.materials import MaterialTable, rayleigh_coefficients
-from vtts_jax.soil.mesh_types import ExtrudedMesh
-from vtts_jax.soil.operator import lumped_mass, make_internal_force, section_stiffness
-from vtts_jax.soil.pml import (
-    PML,
-    STABLE_STRENGTH,
-    cap_beta,
-    min_stable_reflection,
-    pml_arrays,
-    pml_geometry,
-    pml_strength,
-)
-from vtts_jax.soil.receivers import PointWeights, locate_points
-from vtts_jax.soil.run_config import TIME_STEPPING
-from vtts_jax.soil.solve import Problem, Solution, solve
+from vtts_jax.soil.solver.solve import Problem, Solution, solve
+from vtts_jax.soil.sources.loads import Load, LoadSet
 
 #: Default Rayleigh frequencies [Hz] (see docs/soil_solver.md for the choice).
 RAYLEIGH_HZ = (5.0, 40.0)
@@ -132,7 +132,8 @@ class SoilSolver:
     Args:
         mesh: the extruded mesh.
         materials: the material table (concrete values: they set the stable time step).
-        loads: a :class:`~vtts_jax.soil.loads.Load` or a sequence of them (built on ``mesh``).
+        loads: a :class:`~vtts_jax.soil.sources.loads.Load` or a sequence of them (built on
+            ``mesh``).
         receivers: (P, 3) points [m] (or None); ``receiver_keys`` name them in errors,
             ``receiver_names`` in the output files.
         dt: time step [s] or "auto" (= ``cfl`` x the stable step); a dt above the stable
@@ -153,21 +154,21 @@ class SoilSolver:
             step by ``sqrt(1 + xi^2) - xi``; the thin stiff lining would cut it ~5x). The
             others keep only alpha M. See docs/soil_solver.md.
         chunk_steps: the most steps per compiled chunk; a run of known length uses equal
-            chunks of at most this (:func:`~vtts_jax.soil.explicit.balanced_chunk_steps`).
+            chunks of at most this (:func:`~vtts_jax.soil.solver.explicit.balanced_chunk_steps`).
         snapshot_every: record u on the "surface" node set every this many steps (0: off).
         record_every: record the receivers at every this many steps only (t = k record_every
             dt); the steps in between are built without receivers and cost nothing extra.
             None: at every ``dt_divides`` interval (the whole number of steps in it).
         record_mean: with record_every = k > 1, each record is the mean of the k step samples
             in (t - k dt, t] instead of the sample at t: an anti-aliasing box filter
-            (:func:`~vtts_jax.soil.explicit.trailing_means`; every step is then sampled).
+            (:func:`~vtts_jax.soil.solver.explicit.trailing_means`; every step is then sampled).
         dt_divides: with dt = "auto", take the largest step below ``cfl`` x the stable one that
             divides this interval [s] a whole number of times (a force sampled at that
             interval then falls on steps: the response stage's exact superposition).
         time_stepping: "auto" (default) or "lts": local time stepping where it pays
-            (:mod:`vtts_jax.soil.lts`: the levels come from the element stable steps; ``dt``
+            (:mod:`vtts_jax.soil.solver.lts`: the levels come from the element stable steps; ``dt``
             is then the coarse step, ``lts_levels`` the split; where no split is predicted
-            :data:`~vtts_jax.soil.lts.MIN_GAIN` times faster the scheme stays single rate);
+            :data:`~vtts_jax.soil.solver.lts.MIN_GAIN` times faster the scheme stays single rate);
             "single": every element at the single-rate step. The two differ in the response
             stage only, whose Green's functions "auto" runs single rate
             (:mod:`vtts_jax.response.model`; docs/soil_lts.md, "Where it is the default").
@@ -281,7 +282,7 @@ class SoilSolver:
         ke = np.asarray(raw.ke, dtype=np.float64)
         mass = np.asarray(raw.mass, dtype=np.float64)
         rho_q = np.asarray(materials.density, dtype=np.float64)[mesh.section_material]
-        from vtts_jax.soil.operator import element_omega_max
+        from vtts_jax.soil.fem.operator import element_omega_max
 
         omega_q = element_omega_max(mesh, ke, mass, rho_q)
         _, beta_m = rayleigh_coefficients(
@@ -334,7 +335,7 @@ class SoilSolver:
         )
         self.lts_levels: LTSLevels | None = None
         #: the best split's predicted speed-up over single rate (None: not looked for, or no
-        #: split exists); below :data:`~vtts_jax.soil.lts.MIN_GAIN` the run is single rate
+        #: split exists); below :data:`~vtts_jax.soil.solver.lts.MIN_GAIN` the run is single rate
         self.lts_predicted_gain: float | None = None
         if isinstance(dt, str):
             if dt != "auto":
@@ -403,7 +404,7 @@ class SoilSolver:
         self.arrays = sys0
         self._forced_step = make_forced_step(self.internal_force, self.dt, pml=self.pml,
                                              lts=self.lts)
-        #: the static part of the model for :func:`vtts_jax.soil.solve.solve`
+        #: the static part of the model for :func:`vtts_jax.soil.solver.solve.solve`
         self.problem = Problem(step=self._forced_step, dt=self.dt, zero_state=self.zero_state)
         self._step = make_step(
             self.internal_force, self.dt, self.loads, self.receivers, pml=self.pml, lts=self.lts
@@ -412,7 +413,7 @@ class SoilSolver:
 
     def time_stepping_info(self) -> dict[str, Any]:
         """The scheme as run (``config.resolved.json``'s ``derived.time_stepping``): the LTS
-        levels (:meth:`~vtts_jax.soil.lts.LTSLevels.resolved`) or the single-rate step."""
+        levels (:meth:`~vtts_jax.soil.solver.lts.LTSLevels.resolved`) or the single-rate step."""
         if self.lts_levels is not None:
             info = self.lts_levels.resolved()
         else:
@@ -588,7 +589,7 @@ class SoilSolver:
         state: State | None = None,
     ) -> Solution:
         """Receiver histories (n_steps, P, 3) as a pure function of ``materials``: the
-        :func:`~vtts_jax.soil.solve.solve` of this set-up's problem, loads and receivers.
+        :func:`~vtts_jax.soil.solver.solve.solve` of this set-up's problem, loads and receivers.
 
         Differentiable (``jax.grad`` of a misfit of these w.r.t. the material table). The
         time step is the one fixed at setup. With several materials, beta is applied per

@@ -33,7 +33,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from vtts_jax.soil.mesh_types import ExtrudedMesh
+from vtts_jax.soil.mesh.types import ExtrudedMesh
 
 #: Most substeps per coarse step considered by :func:`choose_levels`.
 MAX_SUBSTEPS = 32
@@ -196,7 +196,7 @@ class LTSFilter:
     def __init__(
         self, mesh: ExtrudedMesh, levels: LTSLevels, beta_q: np.ndarray, dtype, cfl: float = 0.9
     ):
-        from vtts_jax.soil.operator import make_internal_force
+        from vtts_jax.soil.fem.operator import make_internal_force
 
         self.levels = levels
         quads = np.asarray(mesh.section_quads)
