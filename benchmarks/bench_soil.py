@@ -135,12 +135,12 @@ def main(argv: list[str] | None = None) -> dict:
         )
         t_setup = time.perf_counter() - t1
         rss_setup = peak_rss_gb()
-        chunk = jax.jit(make_chunk(solver._step, solver.chunk_steps))
+        chunk = jax.jit(make_chunk(solver.step, solver.chunk_steps))
         sys = solver._sys0
         state = solver.zero_state()
         t2 = time.perf_counter()
         if args.const_system:
-            plain = make_chunk(solver._step, solver.chunk_steps)
+            plain = make_chunk(solver.step, solver.chunk_steps)
             chunk_c = jax.jit(lambda state, n0, plain=plain, sys=sys: plain(sys, state, n0))
             compiled_c = chunk_c.lower(state, jnp.asarray(0, jnp.int32)).compile()
 

@@ -74,8 +74,8 @@ def main(argv: list[str] | None = None) -> dict:
     s_pml, s_damp = solver("pml"), solver("damping")
     ablated = WithoutElementForce(mesh, s_pml.pml.spec, s_pml.pml.geom)
     steps = {
-        "damping": (s_damp, s_damp._step),
-        "pml": (s_pml, s_pml._step),
+        "damping": (s_damp, s_damp.step),
+        "pml": (s_pml, s_pml.step),
         "pml_without_element_force": (
             s_pml, make_step(s_pml.internal_force, s_pml.dt, None, None, pml=ablated)
         ),

@@ -118,7 +118,7 @@ def test_absorbing_boundary_removes_the_energy_of_a_pulse():
         # sys as an argument, not a closure: closed-over arrays become constants that XLA
         # folds at compile time (slow)
         run = jax.jit(lambda sys, st, s=s: jax.lax.scan(
-            lambda c, n: (s._step(sys, c, n)[0], None), st, jnp.arange(250))[0])
+            lambda c, n: (s.step(sys, c, n)[0], None), st, jnp.arange(250))[0])
         energies[name] = energy(run(sys, st)) / e0  # after 0.15 s: ~4 crossings of the box by P
     assert energies["free"] > 0.9  # undamped, closed box: the energy stays
     assert energies["damping"] < 0.05, energies

@@ -32,7 +32,7 @@ def _energy_history(n_steps, dt_factor=0.9):
     @jax.jit
     def run(sys, state):  # sys as an argument: closed-over arrays would be folded as constants
         def body(s, n):
-            s_new, _ = solver._step(sys, s, n)
+            s_new, _ = solver.step(sys, s, n)
             e = discrete_energy(sys.mass, s.u, s.v, s_new.v, f(s.u, sys.ke))
             v_avg = 0.5 * (s.v + s_new.v)
             e_avg = 0.5 * jnp.sum(sys.mass[None] * v_avg**2) + 0.5 * jnp.sum(s.u * f(s.u, sys.ke))

@@ -132,7 +132,7 @@ def _lts_energy(mass, u, v_minus, v_plus, dt):
 
 
 def _energy_history(s, st, n_steps):
-    step, sa, dt = s._step, s.arrays, s.dt
+    step, sa, dt = s.step, s.arrays, s.dt
 
     @jax.jit
     def run(st):
@@ -177,7 +177,7 @@ def test_solver_energy_is_the_schemes_own_energy(short_tunnel):
                        dtype=jnp.float64, time_stepping="lts")
         u0 = 1e-6 * np.random.default_rng(5).standard_normal(mesh.field_shape)
         st = State(jnp.asarray(u0) * s.mask, jnp.zeros(mesh.field_shape), None)
-        new, _ = s._step(s.arrays, st, jnp.asarray(0, jnp.int32))
+        new, _ = s.step(s.arrays, st, jnp.asarray(0, jnp.int32))
         exact = float(_lts_energy(s.arrays.mass, st.u, st.v, new.v, s.dt))
         true_k = 0.5 * float(jnp.sum(st.u * s.internal_force(st.u, s.arrays.ke)))
         assert s.energy(st) == pytest.approx(exact, rel=1e-10)
@@ -234,12 +234,8 @@ def test_lts_is_stable_over_50000_coarse_steps_with_the_pml_and_a_control_above_
     # control: the plain LTS-LF polynomial (cfl = 1 in the substeps: fine modes reach the
     # boundary dt^2 lambda = 4) grows from the same noise
     bare = SoilSolver(mesh, mat, absorbing=AbsorbingSpec(kind="pml"), dtype=jnp.float32,
-                      cfl=0.9, time_stepping="lts")
-    from vtts_jax.soil.solver.explicit import make_step
-    from vtts_jax.soil.solver.lts import LTSFilter
-
-    bare.lts = LTSFilter(mesh, bare.lts_levels, bare.lts_beta_q, jnp.float32, cfl=1.0)
-    bare._step = make_step(bare.internal_force, bare.dt, None, None, pml=bare.pml, lts=bare.lts)
+                      cfl=0.9, time_stepping="lts", lts_substep_cfl=1.0)
+    assert bare.dt == s.dt  # the same levels and coarse step; only the polynomial differs
     e_bare = bare.noise_energy_history(20000, chunk=2000, seed=1)
     assert not np.all(np.isfinite(e_bare)) or e_bare[-1] > 1e3 * e_bare[0]
 

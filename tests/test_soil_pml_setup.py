@@ -94,7 +94,7 @@ def test_d0_in_a_stiff_inclusion_is_the_host_soils():
     assert all(g.slabs.size == 10 for g in geom.groups if g.active == ("x",))
 
 
-def test_beta_of_the_stiff_inclusion_is_bounded_so_the_step_is_shortened_only_so_far(monkeypatch):
+def test_beta_of_the_stiff_inclusion_is_bounded_so_the_step_is_shortened_only_so_far():
     mesh = _box_with_inclusion()
     mat = _materials()
     # no dashpots: then the concrete governs the step (with them the soil at the outer faces
@@ -102,7 +102,6 @@ def test_beta_of_the_stiff_inclusion_is_bounded_so_the_step_is_shortened_only_so
     bare = SoilSolver(mesh, mat, absorbing=AbsorbingSpec(kind="pml", pml_stiffness_xi=0.0,
                                                          dashpots=False))
     s = SoilSolver(mesh, mat, absorbing=AbsorbingSpec(kind="pml", dashpots=False))
-    uncapped = np.full(mesh.n_section_quads, np.inf)
     cap = s.pml_beta_cap
     stiff = mesh.section_material == 1
     assert np.all(np.isfinite(cap[stiff])) and np.all(np.isinf(cap[~stiff]))
@@ -113,6 +112,6 @@ def test_beta_of_the_stiff_inclusion_is_bounded_so_the_step_is_shortened_only_so
     assert np.all(beta[stiff] <= cap[stiff] * (1 + 1e-6))
     assert beta[~stiff].max() > 0
     # without the bound the concrete's beta would shorten the step
-    monkeypatch.setattr(SoilSolver, "_pml_beta_cap", lambda self, *a: uncapped)
-    free = SoilSolver(mesh, mat, absorbing=AbsorbingSpec(kind="pml", dashpots=False))
+    free = SoilSolver(mesh, mat, absorbing=AbsorbingSpec(kind="pml", dashpots=False),
+                      cap_pml_beta=False)
     assert free.dt_stable < 0.95 * s.dt_stable

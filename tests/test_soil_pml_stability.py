@@ -5,7 +5,6 @@ the PML on one face, two faces (an edge) and three faces (a corner); slow: noise
 energy must decay, and a control that grows.
 """
 
-import importlib
 
 import jax
 import jax.flatten_util
@@ -16,9 +15,8 @@ import pytest
 from vtts_jax.soil.boundary.absorbing import AbsorbingSpec
 from vtts_jax.soil.fem.materials import MaterialTable
 from vtts_jax.soil.mesh.types import ExtrudedMesh, box_mesh
+from vtts_jax.soil.solver.simulate import SoilSolver
 
-# the module (vtts_jax.soil exports a function of the same name)
-simulate = importlib.import_module("vtts_jax.soil.solver.simulate")
 RHO, CP, CS = 1900.0, 500.0, 250.0
 
 
@@ -28,12 +26,11 @@ def _quarter_box(n: float, size: float = 1.0) -> ExtrudedMesh:
                         b.material_names, symmetric_y0=True, node_sets=b.node_sets)
 
 
-def _solver(mesh, spec, faces, monkeypatch, dt, dtype):
+def _solver(mesh, spec, faces, dt, dtype):
     # only the PML's faces are restricted; the dashpots stay on x_max, y_max, z_min
-    real = simulate.pml_geometry
-    monkeypatch.setattr(simulate, "pml_geometry", lambda m, sp, f: real(m, sp, faces))
     mat = MaterialTable.from_velocities(("soil",), [CP], [CS], [RHO], [0.0])
-    return simulate.SoilSolver(mesh, mat, absorbing=spec, dt=dt, symmetry_x0=True, dtype=dtype)
+    return SoilSolver(mesh, mat, absorbing=spec, dt=dt, symmetry_x0=True, dtype=dtype,
+                      pml_faces=faces)
 
 
 def _spectral_radius(s) -> tuple[float, float]:
@@ -41,7 +38,7 @@ def _spectral_radius(s) -> tuple[float, float]:
     flat, unravel = jax.flatten_util.ravel_pytree(s.zero_state())
 
     def f(x):
-        return jax.flatten_util.ravel_pytree(s._step(s.arrays, unravel(x), jnp.asarray(0))[0])[0]
+        return jax.flatten_util.ravel_pytree(s.step(s.arrays, unravel(x), jnp.asarray(0))[0])[0]
 
     ev = np.linalg.eigvals(np.asarray(jax.jacfwd(f)(flat)))
     osc = np.abs(np.angle(ev)) > 1e-6
@@ -62,10 +59,10 @@ FACES = [
 
 
 @pytest.mark.parametrize("faces", FACES)
-def test_one_step_map_of_the_stabilised_pml_has_no_growing_mode(faces, monkeypatch):
+def test_one_step_map_of_the_stabilised_pml_has_no_growing_mode(faces):
     """3 m quarter box, 2 m layer: every eigenvalue of the step map within 1 + 1e-9."""
     with jax.enable_x64(True):
-        s = _solver(_quarter_box(3.0), SPEC, faces, monkeypatch, 3e-4, jnp.float64)
+        s = _solver(_quarter_box(3.0), SPEC, faces, 3e-4, jnp.float64)
         assert s.pml is not None and s.absorbing.pml_stiffness_xi > 0
         rho, rho_osc = _spectral_radius(s)
         assert rho <= 1.0 + 1e-9
@@ -74,16 +71,16 @@ def test_one_step_map_of_the_stabilised_pml_has_no_growing_mode(faces, monkeypat
 
 @pytest.mark.slow
 @pytest.mark.parametrize("faces", FACES)
-def test_the_bare_pml_grows_where_the_stabilised_one_does_not(faces, monkeypatch):
+def test_the_bare_pml_grows_where_the_stabilised_one_does_not(faces):
     """4 m quarter box, 2 m layer: measured bare growth ~38-41 /s at ~85 Hz (docs/soil_pml.md,
     "Spectral radius of the one-step map")."""
     with jax.enable_x64(True):
         mesh = _quarter_box(4.0)
-        assert _spectral_radius(_solver(mesh, SPEC, faces, monkeypatch, 3e-4, jnp.float64))[0] \
+        assert _spectral_radius(_solver(mesh, SPEC, faces, 3e-4, jnp.float64))[0] \
             <= 1.0 + 1e-9
         bare = AbsorbingSpec(kind="pml", thickness=2.0, pml_reflection=0.063,
                              pml_alpha_hz=0.0, pml_stiffness_xi=0.0)
-        s0 = _solver(mesh, bare, faces, monkeypatch, 3e-4, jnp.float64)
+        s0 = _solver(mesh, bare, faces, 3e-4, jnp.float64)
         assert _spectral_radius(s0)[0] > 1.0 + 1e-3
 
 
@@ -98,7 +95,7 @@ def _noise_run(cp, cs, dt, steps, seed=1, spec=None):
     noise-seeded (:func:`_noise_energies`), energy every 1000 steps."""
     mesh = _quarter_box(14.0)
     mat = MaterialTable.from_velocities(("soil",), [cp], [cs], [RHO], [0.0])
-    s = simulate.SoilSolver(mesh, mat, absorbing=spec or AbsorbingSpec(kind="pml"), dt=dt,
+    s = SoilSolver(mesh, mat, absorbing=spec or AbsorbingSpec(kind="pml"), dt=dt,
                             symmetry_x0=True, dtype=jnp.float32)
     return _noise_energies(s, steps, 1000, seed)
 
@@ -159,7 +156,7 @@ def test_noise_decays_in_a_reduced_tunnel_model_with_the_pml():
         mesh, mat, _ = build_mesh(parse_geometry(cfg))
     # single rate: the PML at the lining-governed step this test is about (local time
     # stepping's own long run is in tests/test_soil_lts.py)
-    s = simulate.SoilSolver(mesh, mat, absorbing=AbsorbingSpec(kind="pml"), dtype=jnp.float32,
+    s = SoilSolver(mesh, mat, absorbing=AbsorbingSpec(kind="pml"), dtype=jnp.float32,
                             time_stepping="single")
     assert np.isfinite(s.pml_beta_cap).sum() > 0  # the concrete's beta is bounded
     assert _decays(_noise_energies(s, 20000, 2000, seed=1), 10)

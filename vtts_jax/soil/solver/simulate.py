@@ -172,6 +172,15 @@ class SoilSolver:
             "single": every element at the single-rate step. The two differ in the response
             stage only, whose Green's functions "auto" runs single rate
             (:mod:`vtts_jax.response.model`; docs/soil_lts.md, "Where it is the default").
+        pml_faces: the absorbing faces that carry the PML (default: all of them, as
+            :func:`~vtts_jax.soil.boundary.absorbing.absorbing_faces`); the dashpots stay on
+            every absorbing face. For studies of the layer (docs/soil_pml.md, "Spectral radius of
+            the one-step map").
+        cap_pml_beta: bound the PML's stabilising beta in the stiff concrete
+            (:meth:`_pml_beta_cap`; default True); False shows what the bound saves in dt.
+        lts_substep_cfl: the margin of the stabilised substep polynomial (default: ``cfl``);
+            1.0 is the plain LTS-LF of Diaz & Grote, whose fine modes reach the stability
+            boundary (docs/soil_lts.md, "Stabilised polynomial").
     """
 
     def __init__(
@@ -201,6 +210,9 @@ class SoilSolver:
         dt_divides: float | None = None,
         internal_force: Callable | None = None,
         time_stepping: str = "auto",
+        pml_faces: Sequence[str] | None = None,
+        cap_pml_beta: bool = True,
+        lts_substep_cfl: float | None = None,
     ):
         self.mesh = mesh
         self.dtype = jnp.dtype(jnp.float32 if dtype is None else dtype)
@@ -238,9 +250,8 @@ class SoilSolver:
         self.pml: PML | None = None
         if self.absorbing.enabled and self.absorbing.kind == "pml":
             pspec = self.absorbing.pml_spec()
-            self.pml = PML(
-                mesh, pspec, pml_geometry(mesh, pspec, absorbing_faces(mesh, symmetry_x0))
-            )
+            faces = absorbing_faces(mesh, symmetry_x0) if pml_faces is None else tuple(pml_faces)
+            self.pml = PML(mesh, pspec, pml_geometry(mesh, pspec, faces))
             strength = pml_strength(mesh, pspec, self.pml.geom)
             if strength > STABLE_STRENGTH:
                 r_min = min_stable_reflection(mesh, pspec, self.pml.geom)
@@ -316,8 +327,9 @@ class SoilSolver:
             sys0 = eqx.tree_at(lambda s: s.beta_q, raw, keep_q * raw.beta_q)
 
         if self.pml is not None and self.pml.spec.stiffness_xi > 0:
-            self.pml_beta_cap = self._pml_beta_cap(
-                mesh, ke, mass, beta_q, rho_q, omega_q
+            self.pml_beta_cap = (
+                self._pml_beta_cap(mesh, ke, mass, beta_q, rho_q, omega_q) if cap_pml_beta
+                else np.full(mesh.n_section_quads, np.inf)
             )
             sys0 = eqx.tree_at(
                 lambda s: s.pml["groups"], sys0,
@@ -384,7 +396,8 @@ class SoilSolver:
         #: (nq,) beta [s] per section quad that the stable steps account for (Rayleigh + PML)
         self.lts_beta_q = beta_dt
         if self.lts_levels is not None and self.lts_levels.p > 1:
-            self.lts = LTSFilter(mesh, self.lts_levels, beta_dt, self.dtype, cfl)
+            self.lts = LTSFilter(mesh, self.lts_levels, beta_dt, self.dtype,
+                                 cfl if lts_substep_cfl is None else float(lts_substep_cfl))
         else:
             self.lts_levels = None
         if record_every is None:
@@ -406,7 +419,9 @@ class SoilSolver:
                                              lts=self.lts)
         #: the static part of the model for :func:`vtts_jax.soil.solver.solve.solve`
         self.problem = Problem(step=self._forced_step, dt=self.dt, zero_state=self.zero_state)
-        self._step = make_step(
+        #: ``step(system, state, n) -> (state, records)``: one step of this model with its own
+        #: loads and receivers (the building block of :meth:`run`'s chunks)
+        self.step = make_step(
             self.internal_force, self.dt, self.loads, self.receivers, pml=self.pml, lts=self.lts
         )
         self._compiled: dict[Any, Any] = {}
@@ -567,7 +582,7 @@ class SoilSolver:
         state = State(jnp.asarray(u0, self.dtype) * self.mask,
                       jnp.zeros(mesh.field_shape, self.dtype), self.zero_state().pml)
         e0 = self.energy(state)
-        run = jax.jit(make_chunk(self._step, chunk))
+        run = jax.jit(make_chunk(self.step, chunk))
         ratios = []
         for i in range(steps // chunk):
             state = run(self.arrays, state, jnp.asarray(i * chunk, jnp.int32))[0]
