@@ -77,7 +77,7 @@ def main(argv: list[str] | None = None) -> dict:
         "damping": (s_damp, s_damp.step),
         "pml": (s_pml, s_pml.step),
         "pml_without_element_force": (
-            s_pml, make_step(s_pml.internal_force, s_pml.dt, None, None, pml=ablated)
+            s_pml, make_step(s_pml.internal_force, s_pml.dt, None, None, boundary=ablated)
         ),
     }
     n = args.steps

@@ -113,7 +113,7 @@ def _column(comp: int, spec: PMLSpec | None, n_steps: int, h: float = 0.5, lengt
     v0[comp] = (2 * c * xs / w**2 * np.exp(-((xs / w) ** 2)))[None, :]
     u0, v0 = jnp.asarray(u0) * mask, jnp.asarray(v0) * mask
     st = State(u0, v0, None if pml is None else pml.zero_memory(jnp.float64))
-    step = make_step(f, dt, None, None, pml=pml)
+    step = make_step(f, dt, None, None, boundary=pml)
     ir = int(np.argmin(np.abs(x - 20.0)))
 
     @jax.jit

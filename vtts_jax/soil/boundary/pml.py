@@ -39,6 +39,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from vtts_jax.soil.boundary.base import AbstractBoundary
 from vtts_jax.soil.fem import hex8
 from vtts_jax.soil.mesh.quad import edge_lengths
 from vtts_jax.soil.mesh.types import ExtrudedMesh, node_average, node_quad_table
@@ -477,12 +478,31 @@ def _mv(m: jax.Array, x: jax.Array) -> jax.Array:
     return jnp.einsum("qab,qbi->qai", m, x)
 
 
-class PML:
-    """The PML terms of the explicit step for one mesh (static layout; arrays passed in)."""
+class PML(AbstractBoundary):
+    """The PML terms of the explicit step for one mesh (static layout; arrays passed in): an
+    :class:`~vtts_jax.soil.boundary.base.AbstractBoundary` with explicit terms."""
+
+    explicit_terms = True
 
     def __init__(self, mesh: ExtrudedMesh, spec: PMLSpec, geom: PMLGeometry):
         self.mesh, self.spec, self.geom = mesh, spec, geom
         self.order = max(geom.order, 1)
+
+    def subtract_forces(self, arrays: dict, memory: dict, r: jax.Array, u: jax.Array,
+                        v: jax.Array, mass: jax.Array) -> jax.Array:
+        """``r`` less the element, memory and diagonal-stiffness forces ``m k1 u_n`` at t_n."""
+        r = r - self.force(arrays, memory, v) - self.nodal_force(arrays, memory, mass)
+        return r - (mass * arrays["k1"])[None] * u
+
+    def diagonal(self, arrays: dict, dt) -> tuple[jax.Array, jax.Array]:
+        """(e1 dt / 2, k1 dt^2 / 4) per node, (1, n2, nxn): the centred damping and the
+        averaged stiffness of the stretching."""
+        return (0.5 * dt * arrays["e1"])[None], (0.25 * dt * dt * arrays["k1"])[None]
+
+    def update_memory(self, arrays: dict, memory: dict, u: jax.Array, u_new: jax.Array,
+                      dt: float) -> dict:
+        """:meth:`update`."""
+        return self.update(arrays, memory, u, u_new, dt)
 
     def beta_per_quad(self, arrays: dict, n_quads: int) -> np.ndarray:
         """(nq,) largest stabilising beta [s] of each section quad over its PML slabs (numpy,

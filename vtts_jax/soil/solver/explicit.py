@@ -44,6 +44,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from vtts_jax.soil.boundary.base import AbstractBoundary, DiagonalBoundary
 from vtts_jax.soil.mesh.receivers import PointWeights
 from vtts_jax.soil.mesh.types import ExtrudedMesh
 from vtts_jax.soil.sources.loads import Load
@@ -85,11 +86,12 @@ class State(eqx.Module):
     pml: Any = None
 
 
-def zero_state(mesh: ExtrudedMesh, dtype=jnp.float32, pml=None) -> State:
-    """The state at rest; ``pml`` (a :class:`vtts_jax.soil.boundary.pml.PML`) adds its zero
-    memory."""
+def zero_state(mesh: ExtrudedMesh, dtype=jnp.float32,
+               boundary: AbstractBoundary | None = None) -> State:
+    """The state at rest, with the zero memory of ``boundary`` (none for the default
+    :class:`~vtts_jax.soil.boundary.base.DiagonalBoundary`)."""
     z = jnp.zeros(mesh.field_shape, dtype)
-    return State(z, z, None if pml is None else pml.zero_memory(dtype))
+    return State(z, z, None if boundary is None else boundary.zero_memory(dtype))
 
 
 def constraint_mask(
@@ -161,13 +163,13 @@ def make_step(
     dt: float,
     loads: Load | None,
     receivers: PointWeights | None,
-    pml=None,
+    boundary: AbstractBoundary | None = None,
     lts=None,
 ) -> Callable[[SystemArrays, State, jax.Array], tuple[State, tuple]]:
     """:func:`make_forced_step` with ``loads`` and ``receivers`` fixed:
     ``step(sys, state, n) -> (state', (u_r, v_r, a_r))`` (they become constants of a program
     that traces it)."""
-    forced = make_forced_step(internal_force, dt, pml=pml, lts=lts)
+    forced = make_forced_step(internal_force, dt, boundary=boundary, lts=lts)
 
     def step(sys: SystemArrays, state: State, n):
         return forced(sys, loads, receivers, state, n)
@@ -178,7 +180,7 @@ def make_step(
 def make_forced_step(
     internal_force: Callable[[jax.Array, jax.Array], jax.Array],
     dt: float,
-    pml=None,
+    boundary: AbstractBoundary | None = None,
     lts=None,
 ) -> Callable[[SystemArrays, Load | None, PointWeights | None, State, jax.Array],
               tuple[State, tuple]]:
@@ -191,12 +193,13 @@ def make_forced_step(
     same shapes without recompiling. The records are the receivers' (P, 3) displacement,
     velocity and acceleration at t_n (empty tuple without receivers).
 
-    ``pml`` (a :class:`vtts_jax.soil.boundary.pml.PML`, arrays in ``sys.pml``, memory in
-    ``state.pml``):
-    its element and memory forces are explicit at t_n; its diagonal damping ``m e1`` is centred
-    (``(v_{n-1/2} + v_{n+1/2}) / 2``) and its diagonal stiffness ``m k1`` is averaged
-    ``(u_{n+1} + 2 u_n + u_{n-1}) / 4`` (Newmark beta = 1/4), both solved per dof, so neither
-    shortens the stable step (docs/soil_pml.md, "Time stepping"):
+    ``boundary`` (:class:`~vtts_jax.soil.boundary.base.AbstractBoundary`; default
+    :class:`~vtts_jax.soil.boundary.base.DiagonalBoundary`, all in ``sys.damping``): a boundary
+    with explicit terms, the :class:`~vtts_jax.soil.boundary.pml.PML` (arrays in ``sys.pml``,
+    memory in ``state.pml``), has its element and memory forces explicit at t_n, its diagonal
+    damping ``m e1`` centred (``(v_{n-1/2} + v_{n+1/2}) / 2``) and its diagonal stiffness
+    ``m k1`` averaged ``(u_{n+1} + 2 u_n + u_{n-1}) / 4`` (Newmark beta = 1/4), both solved per
+    dof, so neither shortens the stable step (docs/soil_pml.md, "Time stepping"):
 
         v_{n+1/2} (1 + g + h) = v_{n-1/2} (1 - g + h) + dt/m (r_n - m k1 u_n),
         g = e1 dt / 2,  h = k1 dt^2 / 4.
@@ -206,6 +209,8 @@ def make_forced_step(
     ``G(M^-1 r_n)`` (p substeps on the fine level), the diagonal terms stay as above
     (docs/soil_lts.md).
     """
+    boundary = DiagonalBoundary() if boundary is None else boundary
+    explicit_terms = boundary.explicit_terms
 
     def step(sys: SystemArrays, loads: Load | None, receivers: PointWeights | None,
              state: State, n):
@@ -222,13 +227,7 @@ def make_forced_step(
         gd = (0.5 * h) * sys.damping * sys.inv_mass
         if loads is not None:
             idx, vals = loads.nodal(t)
-        if pml is None and lts is not None:
-            if loads is not None:
-                r = r.reshape(-1).at[idx].add(vals.astype(dtype)).reshape(r.shape)
-            acc = lts(sys.inv_mass * r, sys.ke, sys.inv_mass)
-            v_new = ((1.0 - gd) * v + h * acc) / (1.0 + gd)
-            mem_new = state.pml
-        elif pml is None:
+        if not explicit_terms and lts is None:
             # the few loaded dofs are added to v_new in place: adding them to r first would make
             # XLA write and read the whole residual once more per step
             v_new = ((1.0 - gd) * v + h * sys.inv_mass * r) / (1.0 + gd)
@@ -238,22 +237,22 @@ def make_forced_step(
                 v_new = v_new.at[idx].add(
                     h * sys.inv_mass.reshape(-1)[idx] * vals.astype(dtype) / (1.0 + gi))
                 v_new = v_new.reshape(v.shape)
-            mem_new = state.pml
         else:
             if loads is not None:
                 r = r.reshape(-1).at[idx].add(vals.astype(dtype)).reshape(r.shape)
-            pa = sys.pml
-            r = r - pml.force(pa, state.pml, v) - pml.nodal_force(pa, state.pml, sys.mass)
-            r = r - (sys.mass * pa["k1"])[None] * u
-            g = (0.5 * h * pa["e1"])[None] + gd
-            kk = (0.25 * h * h * pa["k1"])[None]
+            if explicit_terms:
+                r = boundary.subtract_forces(sys.pml, state.pml, r, u, v, sys.mass)
             acc = sys.inv_mass * r
             if lts is not None:
                 acc = lts(acc, sys.ke, sys.inv_mass)
-            v_new = ((1.0 - g + kk) * v + h * acc) / (1.0 + g + kk)
+            if explicit_terms:
+                gb, kk = boundary.diagonal(sys.pml, h)
+                g = gb + gd
+                v_new = ((1.0 - g + kk) * v + h * acc) / (1.0 + g + kk)
+            else:
+                v_new = ((1.0 - gd) * v + h * acc) / (1.0 + gd)
         u_new = u + h * v_new
-        if pml is not None:
-            mem_new = pml.update(pa, state.pml, u, u_new, dt)
+        mem_new = boundary.update_memory(sys.pml, state.pml, u, u_new, dt)
         if receivers is None:
             rec = ()
         else:

@@ -36,6 +36,7 @@ from vtts_jax.soil.boundary.absorbing import (
     absorbing_faces,
     absorbing_geometry,
 )
+from vtts_jax.soil.boundary.base import AbstractBoundary, DiagonalBoundary
 from vtts_jax.soil.boundary.pml import (
     PML,
     STABLE_STRENGTH,
@@ -415,14 +416,17 @@ class SoilSolver:
         self._sys0 = sys0
         #: the SystemArrays of ``materials`` as set up (what :meth:`run` uses by default)
         self.arrays = sys0
-        self._forced_step = make_forced_step(self.internal_force, self.dt, pml=self.pml,
+        #: the boundary's terms of the step (:mod:`vtts_jax.soil.boundary.base`)
+        self.boundary: AbstractBoundary = self.pml if self.pml is not None else DiagonalBoundary()
+        self._forced_step = make_forced_step(self.internal_force, self.dt, boundary=self.boundary,
                                              lts=self.lts)
         #: the static part of the model for :func:`vtts_jax.soil.solver.solve.solve`
         self.problem = Problem(step=self._forced_step, dt=self.dt, zero_state=self.zero_state)
         #: ``step(system, state, n) -> (state, records)``: one step of this model with its own
         #: loads and receivers (the building block of :meth:`run`'s chunks)
         self.step = make_step(
-            self.internal_force, self.dt, self.loads, self.receivers, pml=self.pml, lts=self.lts
+            self.internal_force, self.dt, self.loads, self.receivers, boundary=self.boundary,
+            lts=self.lts
         )
         self._compiled: dict[Any, Any] = {}
 
@@ -539,7 +543,7 @@ class SoilSolver:
 
     def zero_state(self) -> State:
         """The state at rest (with zero PML memory when the PML is on)."""
-        return zero_state(self.mesh, self.dtype, self.pml)
+        return zero_state(self.mesh, self.dtype, self.boundary)
 
     def energy(self, state: State | None = None) -> float:
         """Kinetic + strain energy [J] of ``state`` (default: the state after the last run).

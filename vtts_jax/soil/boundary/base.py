@@ -1,0 +1,60 @@
+"""What a boundary adds to the explicit step, as one small class hierarchy.
+
+Every boundary's diagonal damping (the damping layer's graded ``d m``, the Lysmer dashpots,
+Rayleigh ``alpha M``) is in ``SystemArrays.damping`` and centred in the step
+(:mod:`vtts_jax.soil.solver.explicit`); a boundary class says what comes on top:
+
+* :class:`DiagonalBoundary`: free faces, or the damping layer with dashpots: nothing on top, so
+  the step takes its fast path (the few loaded dofs added in place);
+* :class:`~vtts_jax.soil.boundary.pml.PML`: explicit element and memory forces at t_n, a
+  centred diagonal damping ``m e1`` and an averaged diagonal stiffness ``m k1``
+  (docs/soil_pml.md, "Time stepping"), and memory variables carried in ``State.pml``.
+
+The instances are static (numpy geometry and settings); the material-dependent arrays are
+``SystemArrays.pml`` and the memory ``State.pml``, so the step stays a pure function of them.
+"""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+import jax
+
+
+class AbstractBoundary:
+    """The boundary terms of the explicit step beyond the centred diagonal damping.
+
+    ``explicit_terms`` False: the boundary adds nothing (:meth:`subtract_forces` and
+    :meth:`diagonal` are not called). Otherwise, per step with ``arrays`` (``SystemArrays.pml``)
+    and ``memory`` (``State.pml``) at t_n:
+    ``r <- subtract_forces(arrays, memory, r, u, v, mass)``, then the update
+    ``v_{n+1/2} (1 + g + kk) = v_{n-1/2} (1 - g + kk) + dt a`` with
+    ``(g_b, kk) = diagonal(arrays, dt)`` and ``g = g_b + g_damping``, and finally
+    ``memory' = update_memory(arrays, memory, u_n, u_{n+1}, dt)``.
+    """
+
+    explicit_terms: ClassVar[bool] = False
+
+    def zero_memory(self, dtype) -> Any:
+        """The memory at rest (None: the boundary has none)."""
+        return None
+
+    def subtract_forces(self, arrays: Any, memory: Any, r: jax.Array, u: jax.Array,
+                        v: jax.Array, mass: jax.Array) -> jax.Array:
+        """``r`` [N] (3, n2, nxn) less the boundary's explicit forces at t_n."""
+        return r
+
+    def diagonal(self, arrays: Any, dt) -> tuple[Any, Any]:
+        """(g_b, kk): the extra centred damping ``e dt / 2`` and the averaged diagonal
+        stiffness ``k dt^2 / 4`` per dof (broadcast to (3, n2, nxn)), dimensionless."""
+        return 0.0, 0.0
+
+    def update_memory(self, arrays: Any, memory: Any, u: jax.Array, u_new: jax.Array,
+                      dt: float) -> Any:
+        """The memory at t_{n+1} from u_n and u_{n+1}."""
+        return memory
+
+
+class DiagonalBoundary(AbstractBoundary):
+    """Free (or fixed) faces, or the damping layer with dashpots: all of it is the diagonal
+    damping in ``SystemArrays.damping``."""
