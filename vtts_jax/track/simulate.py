@@ -228,6 +228,24 @@ class Carry(NamedTuple):
     pxi: Any  # fraction in the profile cell
 
 
+class Excitation(NamedTuple):
+    """What drives one run: the train's speed and the rail's irregularity under it."""
+
+    speed: Any  # () [m/s]
+    x_profile: Any  # (n_p,) [m] grid of the irregularity profile
+    z_profile: Any  # (n_p,) [m] the profile (AAR spectrum of the run's class and key)
+    wheel_x0: Any  # (n_w,) [m] wheel positions at t = 0
+
+
+class Start(NamedTuple):
+    """A run's operators, excitation, initial (static) state and its forces at t = 0."""
+
+    ops: Any  # Operators
+    excitation: Excitation
+    carry: Carry
+    out0: tuple  # (wheel forces (n_w,), fastener forces (n_s,)) [N] at t = 0
+
+
 def _fastener_forces(geo, ops, ur, vr):
     sd = 2 * geo.mesh.support_nodes
     return -(ops.kf * ur[sd] + ops.cf * vr[sd])
@@ -336,7 +354,8 @@ def jacobi_contraction(model: TrackModel) -> float:
     return float(np.max((np.abs(m).sum(axis=2) - dg) / dg))
 
 
-def _newmark_step(model, geo, ops, speed, xp, zp, wx0, c: Carry):
+def _newmark_step(model, geo, ops, exc: Excitation, c: Carry):
+    speed, zp = exc.speed, exc.z_profile
     s = model.settings
     mesh = geo.mesh
     nc = s.n_cars
@@ -371,6 +390,26 @@ def _newmark_step(model, geo, ops, speed, xp, zp, wx0, c: Carry):
     return _stats_update(c, f, ops.p0, geo.stats_start_step), f
 
 
+class TrackIntegrator:
+    """A time integrator of the coupled vehicle-track system:
+    ``step(model, geo, ops, excitation, carry) -> (carry', wheel forces (n_w,) [N])``, one
+    step of ``settings.dt``; :data:`INTEGRATORS` maps ``simulation.method`` to it."""
+
+    name: str = ""
+
+    @staticmethod
+    def step(model, geo, ops, exc: Excitation, c: Carry):
+        raise NotImplementedError
+
+
+class Newmark(TrackIntegrator):
+    """Newmark beta = 1/4, gamma = 1/2 with the contact forces solved exactly in the coupled
+    step (the paper's Eqs. 2-8; module docstring)."""
+
+    name = "newmark"
+    step = staticmethod(_newmark_step)
+
+
 def _zhai_forces(model, geo, ops, zp, ce, cxi, pe, pxi, uv, ur):
     nn, d = _contact_shape(geo.mesh, ce, cxi)
     eta = _profile_value(zp, pe, pxi)
@@ -388,7 +427,8 @@ def _zhai_accel(model, geo, ops, f, nn, d, uv, vv, ur, vr):
     return av, ar
 
 
-def _zhai_step(model, geo, ops, speed, xp, zp, wx0, c: Carry):
+def _zhai_step(model, geo, ops, exc: Excitation, c: Carry):
+    speed, zp = exc.speed, exc.z_profile
     dt = model.settings.dt
     dt2 = dt * dt
     uv1 = c.uv + c.vv * dt + ((0.5 + ZHAI_PSI) * c.av - ZHAI_PSI * c.avp) * dt2
@@ -404,8 +444,20 @@ def _zhai_step(model, geo, ops, speed, xp, zp, wx0, c: Carry):
     return _stats_update(c, f, ops.p0, geo.stats_start_step), f
 
 
-def prepare(model: TrackModel, speed, track_class, key):
-    """Geometry, operators, the profile and the initial (static) state of one run."""
+class Zhai(TrackIntegrator):
+    """Zhai's explicit two-step method (lumped rail mass), contact forces from the predicted
+    displacements."""
+
+    name = "zhai"
+    step = staticmethod(_zhai_step)
+
+
+#: ``simulation.method`` -> its integrator
+INTEGRATORS: dict[str, TrackIntegrator] = {c.name: c() for c in (Newmark, Zhai)}
+
+
+def prepare(model: TrackModel, speed, track_class, key) -> tuple[Geometry, Start]:
+    """Geometry and the :class:`Start` of one run (operators, excitation, static state)."""
     geo = geometry(model)
     ops = operators(model, geo)
     dtype = ops.kb.dtype
@@ -442,19 +494,18 @@ def prepare(model: TrackModel, speed, track_class, key):
         ce=ce0, cxi=cxi0, pe=pe0, pxi=pxi0,
     )
     out0 = (f0, _fastener_forces(geo, ops, ur0, zr))
-    aux = (speed, xp, zp, wx0)
-    return geo, ops, aux, carry, out0, xp
+    return geo, Start(ops, Excitation(speed, xp, zp, wx0), carry, out0)
 
 
-def advance(model: TrackModel, geo: Geometry, ops: Operators, aux, carry: Carry, n_out: int):
+def advance(model: TrackModel, geo: Geometry, ops: Operators, exc: Excitation, carry: Carry,
+            n_out: int):
     """Run ``n_out`` output intervals; returns (carry, wheel forces (n_out, n_w), fastener
     forces (n_out, n_s) or None)."""
-    speed, xp, zp, wx0 = aux
-    step_fn = _newmark_step if model.settings.method == "newmark" else _zhai_step
+    step = INTEGRATORS[model.settings.method].step
     record = model.settings.record_fasteners
 
     def inner(c, _):
-        return step_fn(model, geo, ops, speed, xp, zp, wx0, c)
+        return step(model, geo, ops, exc, c)
 
     @jax.checkpoint
     def outer_body(c):
@@ -488,12 +539,15 @@ def simulate(model: TrackModel, speed, track_class, key) -> dict:
     ``irregularity_z`` [m]; ``static_wheel_load`` [N]; per-wheel statistics over
     t >= stats_start: ``max``, ``min``, ``mean``, ``std`` [N] (n_w,).
     """
-    geo, ops, aux, carry, out0, xp = prepare(model, speed, track_class, key)
-    carry, fw, ff = advance(model, geo, ops, aux, carry, geo.n_out)
-    return finish(model, geo, ops, aux, carry, out0, xp, [fw], [ff])
+    geo, start = prepare(model, speed, track_class, key)
+    carry, fw, ff = advance(model, geo, start.ops, start.excitation, start.carry, geo.n_out)
+    return finish(model, geo, start, carry, [fw], [ff])
 
 
-def finish(model, geo, ops, aux, carry, out0, xp, fws, ffs):
+def finish(model: TrackModel, geo: Geometry, start: Start, carry: Carry, fws, ffs) -> dict:
+    """The output dict of :func:`simulate` from the start, the final carry and the forces of
+    every piece the run was advanced in (``fws``, ``ffs``: lists of (n, n_w), (n, n_s))."""
+    ops, out0 = start.ops, start.out0
     st = summarize(carry)
     dtype = ops.kb.dtype
     n_t = 1 + sum(f.shape[0] for f in fws)
@@ -503,8 +557,8 @@ def finish(model, geo, ops, aux, carry, out0, xp, fws, ffs):
         "t": t,
         "wheel_force": wheel,
         "support_x": jnp.asarray(geo.mesh.support_x, dtype),
-        "irregularity_x": xp,
-        "irregularity_z": aux[2],
+        "irregularity_x": start.excitation.x_profile,
+        "irregularity_z": start.excitation.z_profile,
         "static_wheel_load": ops.p0,
         "max": st["max"],
         "min": st["min"],
@@ -674,16 +728,17 @@ def simulate_chunked(model: TrackModel, speed, track_class, key, n_chunks: int =
     n_out = geo.n_out
     sizes = [n_out // n_chunks + (1 if i < n_out % n_chunks else 0) for i in range(n_chunks)]
     sizes = [s for s in sizes if s > 0]
-    _, ops, aux, carry, out0, xp = prep(model, speed, track_class, key)
+    _, start = prep(model, speed, track_class, key)
+    carry = start.carry
 
     @eqx.filter_jit
-    def adv(model, ops, aux, carry, n):
-        return advance(model, geo, ops, aux, carry, n)
+    def adv(model, ops, exc, carry, n):
+        return advance(model, geo, ops, exc, carry, n)
 
     fws, ffs = [], []
     done = 0
     for n in sizes:
-        carry, fw, ff = adv(model, ops, aux, carry, n)
+        carry, fw, ff = adv(model, start.ops, start.excitation, carry, n)
         fw.block_until_ready()
         fws.append(fw)
         ffs.append(ff)
@@ -691,7 +746,7 @@ def simulate_chunked(model: TrackModel, speed, track_class, key, n_chunks: int =
         done += n
         if progress is not None:
             progress.update(n)
-    return finish(model, geo, ops, aux, carry, out0, xp, fws, ffs)
+    return finish(model, geo, start, carry, fws, ffs)
 
 
 def _check_chunk(model: TrackModel, fw, done: int) -> None:
