@@ -76,7 +76,7 @@ def fe_ring(n_around, n_thick, formulation="incompatible"):
     import jax.numpy as jnp
 
     from vtts_jax.soil.fem.operator import section_stiffness
-    from vtts_jax.soil.mesh.build import ring_nodes, ring_quads
+    from vtts_jax.soil.mesh.tunnel import ring_nodes, ring_quads
     from vtts_jax.soil.mesh.types import ExtrudedMesh
 
     theta = 2 * np.pi * np.arange(n_around) / n_around

@@ -639,7 +639,7 @@ def test_step_length_is_the_operator_element_bound():
     import jax.numpy as jnp
 
     from vtts_jax.soil.fem.operator import element_omega_max, lumped_mass, section_stiffness
-    from vtts_jax.soil.mesh.build import STEP_LENGTH_POISSON, step_length
+    from vtts_jax.soil.mesh.tunnel import STEP_LENGTH_POISSON, step_length
 
     mesh, _, _ = build(small_tunnel_cfg(domain={"length_x": 2.0}, absorbing={"thickness": 0.5}))
     e, nu, rho = 1.0e9, STEP_LENGTH_POISSON, 2000.0
@@ -663,7 +663,7 @@ def test_base_cells_do_not_set_the_step_with_one_lining_element(depth, h, ratio)
     # (h13: 6.42e-5 s against the lining's 7.96e-5 s). At 1 m every base cell now allows a longer
     # step than the thinnest lining cell; at 0.8 m (h9) the base still governs, by < 10 %
     # (it was 24 % before: 5.9e-5 against 7.7e-5 s)
-    from vtts_jax.soil.mesh.build import step_length
+    from vtts_jax.soil.mesh.tunnel import step_length
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
