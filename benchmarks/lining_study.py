@@ -6,7 +6,7 @@ Two parts (docs/verification_lining.md):
   model) for lining_elements = 1 and 2: the damped step as ``SoilSolver`` computes it,
   the undamped element bound, the governing quads (material, edges, angles, aspect ratio) and how
   many quads lie within 1.5x / 2x of the limit, per material.
-* default: the paper's case reduced as in tests/test_soil_explicit_convergence.py (Table 3
+* default: the paper's case reduced as in tests/soil/test_soil_explicit_convergence.py (Table 3
   layers truncated at 30 m, tunnel at H = 13 m, 30 m long, 40 m wide half model, 30 m deep,
   default absorbing layer, Rayleigh xi = 0.02 at 5/40 Hz, vertical Ricker force f0 = 10 Hz,
   5 kN on the half model, on the track at mid-length), run with lining_elements = 1, 2, 3 on the

@@ -10,7 +10,7 @@ prototype through the low-pass to band-pass transform), with its -3 dB points at
     |H_b(f)|^2 = 1 / (1 + ((W - 1/W) / (G^(1/6) - G^(-1/6)))^6),   W = f / f_m
 
 applied exactly at every DFT frequency of a zero-padded record as a zero-phase gain. It meets the
-IEC 61260-1:2014 class-1 acceptance limits (tests/test_metrics_bands.py checks them at the
+IEC 61260-1:2014 class-1 acceptance limits (tests/metrics/test_metrics_bands.py checks them at the
 normative frequencies). A zero-phase filter does not change band energy; it only makes the band
 signal symmetric in time, so a 1 s maximum is not delayed as a meter's would be.
 

@@ -12,9 +12,9 @@ unit force (1 N upward on each rail, at the mid cross-section ``x_c``) rising fr
 to 1 at t = T and back to 0 at 2T, with a soil step ``dt = T / p`` (p whole: ``dt_divides``).
 Every shifted hat then starts on a step, and because the explicit scheme is itself a linear
 time-invariant recursion, ``u(k T) = sum_j F_j G_{k-j}`` reproduces the direct run to rounding
-(tests/test_response_superposition.py): no deconvolution, no band limit other than the track
-model's own sampling. ``G_k`` is the Green's run's record at ``(k + 1) T`` (lag k T after the
-hat's peak; the record at t = 0 is exactly zero).
+(tests/response/test_response_superposition.py): no deconvolution, no band limit other than the
+track model's own sampling. ``G_k`` is the Green's run's record at ``(k + 1) T`` (lag k T after
+the hat's peak; the record at t = 0 is exactly zero).
 
 **Which record.** Each record at ``t_k = k T`` is the mean of the p soil steps in
 ``(t_k - T, t_k]`` (``record_mean``), not the sample at ``t_k``: next to the loaded rails (the

@@ -273,7 +273,7 @@ def step_response_dimensionless(tau: Any, consts: LambConstants) -> tuple[np.nda
     as tau -> gamma from above, both as (distance)^(-1/2); at tau = gamma exactly this returns
     -inf / +inf. For tau > gamma the elliptic part of g_r does not vanish (it decays as
     1/tau^2): the Rayleigh-pole term alone is not the solution there (checked against a
-    Cagniard-de Hoop quadrature in tests/test_lamb_reference.py).
+    Cagniard-de Hoop quadrature in tests/verification/test_lamb_reference.py).
     """
     tau = np.asarray(tau, dtype=float)
     x1, x2, x3 = consts.roots
@@ -504,8 +504,8 @@ def convolved_response(
     ``t - b`` for the source's breakpoints b; every piece gets ``n_gauss`` Gauss-Legendre nodes
     through the end-clustering map of :func:`_smoothstep_nodes`. The inverse square-root
     singularities at t_R (both components) sit at piece ends, where the map makes the integrand
-    smooth; the convergence in ``n_gauss`` is tested (tests/test_lamb_reference.py): at 48 nodes
-    the relative error is below 1e-9.
+    smooth; the convergence in ``n_gauss`` is tested (tests/verification/test_lamb_reference.py):
+    at 48 nodes the relative error is below 1e-9.
 
     ``source`` needs ``value(t)``, ``derivative(t)``, ``support`` and ``breakpoints`` (see
     :class:`Ricker`, :class:`SmoothRamp`). Sign convention as :func:`step_response`.

@@ -553,7 +553,7 @@ class SoilSolver:
         time stepping the strain energy is that of the operator the scheme integrates,
         ``K_p = -M G(-M^-1 K)`` (docs/soil_lts.md, "Energy"): the true K would weigh the fine
         level's grid-scale modes, which the filter slows to the coarse step, by their true
-        stiffness (for a noise field about twice the scheme's energy; tests/test_soil_lts.py).
+        stiffness (for a noise field about twice the scheme's energy; tests/soil/test_soil_lts.py).
         """
         state = self.last_state if state is None else state
         if not hasattr(self, "_energy_fn"):

@@ -250,7 +250,7 @@ def test_paper_model_vtu(tmp_path):
     # the full 100 x 100 x 70 m model of configs/paper/h13.toml through the file writer
     from pathlib import Path
 
-    cfg = Path(__file__).resolve().parents[1] / "configs" / "paper" / "h13.toml"
+    cfg = Path(__file__).resolve().parents[2] / "configs" / "paper" / "h13.toml"
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         mesh, table, report = mesh_from_config(str(cfg))

@@ -15,7 +15,7 @@ import pytest
 from vtts_jax.cli import MESH_SUFFIXES, main
 from vtts_jax.io import STATUS_FILE
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 ENV = {**os.environ, "PYTHONPATH": str(ROOT)}
 
 FORCES_SMALL = """
@@ -125,7 +125,7 @@ def test_config_errors_come_back_before_jax_is_imported(tmp_path):
     """A bad value in a soil, track or calibration table is reported by vtts soil, mesh,
     forces, run, sweep and calibrate without importing JAX (the 1.5 s that import costs is the
     whole wait otherwise)."""
-    root = Path(__file__).resolve().parents[1]
+    root = Path(__file__).resolve().parents[2]
     soil = (root / "configs" / "verification" / "lamb.toml").read_text()
     run = (root / "configs" / "quickstart.toml").read_text()
     (tmp_path / "soil.toml").write_text(soil.replace("element_size = 0.25", "element_size = -1.0"))

@@ -4,7 +4,7 @@ The paper's layers (Table 3) and tunnel (H = 13 m, radii 2.7 / 3.0 m, Table 4), 
 40 m wide (half model), 30 m deep box with the 5 m absorbing layer; a vertical Ricker force
 (f0 = 10 Hz) on the track at mid-length; point A on the surface above the tunnel. Element size
 1.5 / 1.0 / 0.75 m at the automatic step, and 1.0 m at half that step. Recorded in
-docs/soil_solver.md; run with ``pytest -m slow tests/test_soil_explicit_convergence.py -s``.
+docs/soil_solver.md; run with ``pytest -m slow tests/soil/test_soil_explicit_convergence.py -s``.
 """
 
 import numpy as np

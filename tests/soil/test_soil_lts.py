@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import warnings
 
 import jax
 import jax.numpy as jnp
@@ -23,29 +22,11 @@ from vtts_jax.soil.solver.lts import chebyshev_parameters, quad_stable_steps
 from vtts_jax.soil.solver.simulate import SoilSolver
 from vtts_jax.soil.sources.loads import PointLoad, Ricker
 
-LAYERS = [(0.0, 8.0, "soil_0_8m"), (8.0, 12.0, "soil_8_12m"), (12.0, 16.0, "soil_12_16m"),
-          (16.0, 26.0, "soil_16_36m")]
-
-
-def _tunnel(length_x: float, absorbing: float = 5.0):
-    from vtts_jax.soil.mesh.build import build_mesh
-    from vtts_jax.soil.mesh.config import parse_geometry
-
-    cfg = {"domain": {"kind": "tunnel", "length_x": length_x, "width_y": 28.0, "depth": 26.0,
-                      "half_model": True},
-           "mesh": {"element_size": 1.0, "fmax_hz": 25.0, "lining_elements": 1},
-           "absorbing": {"thickness": absorbing},
-           "tunnel": {"centre_depth": 13.0},
-           "layers": [{"top": a, "bottom": b, "material": m} for a, b, m in LAYERS]}
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # the reduced mesh breaks the 40 Hz size rule: warned
-        return build_mesh(parse_geometry(cfg))[:2]
-
 
 @pytest.fixture(scope="module")
-def short_tunnel():
+def short_tunnel(reduced_tunnel):
     """4 m long, no absorbing layer (the energy tests)."""
-    return _tunnel(4.0, absorbing=0.0)
+    return reduced_tunnel(4.0, absorbing=0.0)
 
 
 def _undamped(mat):
@@ -185,10 +166,10 @@ def test_solver_energy_is_the_schemes_own_energy(short_tunnel):
 
 
 @pytest.fixture(scope="module")
-def reduced_paper_runs():
+def reduced_paper_runs(reduced_tunnel):
     """The reduced paper case (14 m long half model, PML, 20 Hz Ricker on the track), float64:
     single rate, LTS at its own step and LTS at half of it."""
-    mesh, mat = _tunnel(14.0)
+    mesh, mat = reduced_tunnel(14.0)
     track = mesh.section_nodes[mesh.node_sets["track"]]
     load = PointLoad(mesh, (7.0, 0.0, float(track[:, 1].max())), "z", Ricker(-1e4, 20.0))
     rec = np.array([[7.0, y, 0.0] for y in (0.0, 4.0, 8.0, 12.0)])
@@ -225,8 +206,9 @@ def test_receivers_follow_the_single_rate_solver_and_converge_with_the_coarse_st
 
 
 @pytest.mark.slow
-def test_lts_is_stable_over_50000_coarse_steps_with_the_pml_and_a_control_above_grows():
-    mesh, mat = _tunnel(14.0)
+def test_lts_is_stable_over_50000_coarse_steps_with_the_pml_and_a_control_above_grows(
+        reduced_tunnel):
+    mesh, mat = reduced_tunnel(14.0)
     s = SoilSolver(mesh, mat, absorbing=AbsorbingSpec(kind="pml"), dtype=jnp.float32,
                    time_stepping="lts")
     e = s.noise_energy_history(50000, chunk=5000, seed=1)

@@ -22,7 +22,7 @@ import pytest
 from vtts_jax.config import ConfigError, load_toml
 from vtts_jax.verification import lamb
 
-CONFIG = Path(__file__).resolve().parents[1] / "configs" / "verification" / "lamb.toml"
+CONFIG = Path(__file__).resolve().parents[2] / "configs" / "verification" / "lamb.toml"
 STUDY_SIZES = (0.5, 0.4, 0.25, 0.2)  # [m] benchmarks/lamb_study.py
 SHIPPED_TOL = 0.05
 #: the coarse run's tolerance: measured errors at h = 0.5 m are 0.08 to 0.146 (dispersion: the

@@ -7,56 +7,12 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from tests.soil.meshes import apply_dense, dense_k, distorted_mesh, lame, material_lame
 from vtts_jax.soil.fem import hex8
 from vtts_jax.soil.fem import operator as op
 from vtts_jax.soil.mesh.types import ExtrudedMesh, box_mesh, structured_section
 
 FORMS = ("full", "incompatible")
-
-
-def lame(e, nu):
-    return e * nu / ((1 + nu) * (1 - 2 * nu)), e / (2 * (1 + nu))
-
-
-def distorted_mesh(ny=3, nz=3, nx=3, seed=0, amp=0.25, n_mat=2):
-    """A small box section with randomly moved interior nodes and mixed materials."""
-    rng = np.random.default_rng(seed)
-    nodes, quads, mat = structured_section(
-        np.linspace(-1.5, 1.5, ny + 1), np.linspace(-3, 0, nz + 1)
-    )
-    y, z = nodes[:, 0], nodes[:, 1]
-    interior = (np.abs(y) < 1.5 - 1e-9) & (z > -3 + 1e-9) & (z < -1e-9)
-    nodes = nodes.copy()
-    nodes[interior] += amp * rng.uniform(-1, 1, size=(interior.sum(), 2))
-    mat = rng.integers(0, n_mat, size=mat.shape)
-    return ExtrudedMesh(
-        section_nodes=nodes,
-        section_quads=quads,
-        section_material=mat,
-        x_nodes=np.linspace(0.0, 0.8 * nx, nx + 1),
-        material_names=tuple(f"m{i}" for i in range(n_mat)),
-    )
-
-
-def material_lame(mesh, e=(1e8, 3e9), nu=(0.3, 0.2)):
-    lam, mu = lame(np.asarray(e), np.asarray(nu))
-    return lam[mesh.section_material], mu[mesh.section_material]
-
-
-def dense_k(mesh, ke):
-    """Assemble the global stiffness (3 n_nodes)^2 from mesh.hexahedra(); dof = 3*node + c."""
-    ke = np.asarray(ke, dtype=np.float64)
-    hexes = mesh.hexahedra()
-    nq = mesh.n_section_quads
-    k = np.zeros((3 * mesh.n_nodes, 3 * mesh.n_nodes))
-    for e, h in enumerate(hexes):
-        dofs = (3 * h[:, None] + np.arange(3)[None, :]).ravel()
-        k[np.ix_(dofs, dofs)] += ke[e % nq]
-    return k
-
-
-def apply_dense(mesh, k, u_field):
-    return mesh.flat_to_field((k @ mesh.field_to_flat(u_field).ravel()).reshape(-1, 3))
 
 
 # ---------------------------------------------------------------------------------------------

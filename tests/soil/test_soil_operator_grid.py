@@ -6,40 +6,18 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from tests.test_soil_operator import apply_dense, dense_k, lame
+from tests.soil.meshes import (
+    apply_dense,
+    dense_k,
+    distorted_mesh,
+    lame_q,
+    mixed_mesh,
+    small_tunnel_cfg,
+)
 from vtts_jax.soil.fem import operator as op
 from vtts_jax.soil.fem import operator_grid as og
-from vtts_jax.soil.mesh.types import ExtrudedMesh, structured_section
 
 FORMS = ("full", "incompatible")
-
-
-def mixed_mesh(seed=0, n_mat=3, rotate_start=True, half=False):
-    """A non-uniform tensor grid of rectangles (graded y and z spacing) with a patch of moved
-    nodes in the middle (non-box quads), three materials, and quads whose node lists start at
-    different corners (the grid layout must find each quad's corner order itself)."""
-    rng = np.random.default_rng(seed)
-    y_edges = np.array([0.0, 0.7, 1.5, 2.0, 2.4, 3.3]) if half else np.array(
-        [-2.5, -1.6, -0.9, -0.4, 0.0, 0.5, 1.2, 2.5]
-    )
-    z_edges = np.array([-4.0, -2.8, -2.0, -1.1, -0.5, 0.0])
-    nodes, quads, mat = structured_section(y_edges, z_edges)
-    nodes = nodes.copy()
-    # move two interior nodes: the 8 quads around them are no longer boxes
-    ny = len(y_edges)
-    for iy, iz in ((2, 2), (3, 3)):
-        nodes[iz * ny + iy] += rng.uniform(-0.15, 0.15, size=2)
-    if rotate_start:
-        shift = rng.integers(0, 4, size=len(quads))
-        quads = np.stack([np.roll(q, -s) for q, s in zip(quads, shift, strict=True)])
-    mat = rng.integers(0, n_mat, size=mat.shape).ravel()
-    return ExtrudedMesh(nodes, quads, mat, np.linspace(0.0, 2.4, 4),
-                        tuple(f"m{i}" for i in range(n_mat)), symmetric_y0=half)
-
-
-def lame_q(mesh):
-    lam, mu = lame(np.array([1e8, 3e9, 4e8]), np.array([0.3, 0.2, 0.45]))
-    return jnp.asarray(lam[mesh.section_material]), jnp.asarray(mu[mesh.section_material])
 
 
 def test_box_grid_found_and_partitions_the_quads():
@@ -59,7 +37,6 @@ def test_box_grid_found_and_partitions_the_quads():
 
 
 def test_no_grid_for_a_fully_distorted_section():
-    from tests.test_soil_operator import distorted_mesh
 
     assert og.find_box_grid(distorted_mesh(amp=0.3)) is None
 
@@ -106,7 +83,6 @@ def test_grid_layout_float32_matches_naive_on_a_tunnel_section():
     """The built-in mesher's section (O-grid around a lined tunnel in a layered box)."""
     import warnings
 
-    from tests.test_soil_mesh import small_tunnel_cfg
     from vtts_jax.soil.mesh.build import build_mesh
     from vtts_jax.soil.mesh.config import parse_geometry
 

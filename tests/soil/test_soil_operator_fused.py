@@ -5,7 +5,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from tests.test_soil_operator import apply_dense, dense_k, distorted_mesh, material_lame
+from tests.soil.meshes import apply_dense, dense_k, distorted_mesh, material_lame
 from vtts_jax.soil.fem import operator as op
 
 

@@ -132,31 +132,17 @@ def test_the_earlier_stabilisation_grows_at_poisson_ratio_037():
 
 
 @pytest.mark.slow
-def test_noise_decays_in_a_reduced_tunnel_model_with_the_pml():
+def test_noise_decays_in_a_reduced_tunnel_model_with_the_pml(reduced_tunnel):
     """The paper's layers (nu 0.30-0.37) to 26 m, the tunnel at H = 13 m with its lining and base
     crossing both x-end layers, 14 m long, 28 m wide half model, 1 m elements, the PML on every
     absorbing face, its own (lining-governed) step, 20,000 steps (~1.1 s). With d_0 from the
     concrete's own Cp this grew 1e15-fold in 0.05 s; with too little beta in the concrete
     (PML_STIFF_STEP_FRACTION 0.95 or 1.0) it grows; measured at 0.85: 4.9e-4 -> 3.5e-5 per 2000
     steps (docs/soil_pml.md, "Stiff inclusions")."""
-    import warnings
-
-    from vtts_jax.soil.mesh.build import build_mesh
-    from vtts_jax.soil.mesh.config import parse_geometry
-
-    layers = [(0.0, 8.0, "soil_0_8m"), (8.0, 12.0, "soil_8_12m"), (12.0, 16.0, "soil_12_16m"),
-              (16.0, 26.0, "soil_16_36m")]
-    cfg = {"domain": {"kind": "tunnel", "length_x": 14.0, "width_y": 28.0, "depth": 26.0,
-                      "half_model": True},
-           "mesh": {"element_size": 1.0, "fmax_hz": 25.0, "lining_elements": 1},
-           "tunnel": {"centre_depth": 13.0},
-           "layers": [{"top": a, "bottom": b, "material": m} for a, b, m in layers]}
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # the reduced mesh breaks the 40 Hz size rule: warned
-        mesh, mat, _ = build_mesh(parse_geometry(cfg))
+    mesh, mat = reduced_tunnel(14.0)
     # single rate: the PML at the lining-governed step this test is about (local time
-    # stepping's own long run is in tests/test_soil_lts.py)
+    # stepping's own long run is in tests/soil/test_soil_lts.py)
     s = SoilSolver(mesh, mat, absorbing=AbsorbingSpec(kind="pml"), dtype=jnp.float32,
-                            time_stepping="single")
+                   time_stepping="single")
     assert np.isfinite(s.pml_beta_cap).sum() > 0  # the concrete's beta is bounded
     assert _decays(_noise_energies(s, 20000, 2000, seed=1), 10)

@@ -18,7 +18,7 @@ from vtts_jax.calibrate.transforms import CP_MARGIN, Transform, parse_parameters
 from vtts_jax.cli import main
 from vtts_jax.config import ConfigError, load_toml
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 CFG = ROOT / "configs" / "calibration" / "mfs_benchmark.toml"
 DATA = Path("/work/shared/benchmark/mfs_case_frf.csv")
 if not DATA.exists():

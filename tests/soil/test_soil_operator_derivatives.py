@@ -7,8 +7,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from tests.test_soil_operator import distorted_mesh, material_lame
-from tests.test_soil_operator_grid import lame_q, mixed_mesh
+from tests.soil.meshes import distorted_mesh, lame_q, material_lame, mixed_mesh
 from vtts_jax.soil.fem import operator as op
 from vtts_jax.soil.fem import operator_grid as og
 

@@ -7,6 +7,7 @@ import warnings
 import numpy as np
 import pytest
 
+from tests.soil.meshes import small_tunnel_cfg
 from vtts_jax.config import ConfigError
 from vtts_jax.soil.fem.materials import MATERIAL_KEYS, PAPER_MATERIALS
 from vtts_jax.soil.mesh.build import build_mesh
@@ -15,25 +16,6 @@ from vtts_jax.soil.mesh.config import (
     parse_geometry,
     resolved_geometry,
 )
-
-
-def small_tunnel_cfg(**tables):
-    """20 x 20 x 15 m box, tunnel at 6.5 m, an interface crossing the tunnel (6 m) and one
-    crossing the O-grid block below it (10 m)."""
-    cfg = {
-        "domain": {"length_x": 6.0, "width_y": 20.0, "depth": 15.0},
-        "absorbing": {"thickness": 2.0},
-        "tunnel": {"centre_depth": 6.5},
-        "mesh": {"fmax_hz": 20.0},
-        "layers": [
-            {"top": 0.0, "bottom": 6.0, "material": "soil_8_12m"},
-            {"top": 6.0, "bottom": 10.0, "material": "soil_12_16m"},
-            {"top": 10.0, "bottom": 15.0, "material": "soil_16_36m"},
-        ],
-    }
-    for name, table in tables.items():
-        cfg.setdefault(name, {}).update(table)
-    return cfg
 
 
 def build(cfg):
@@ -455,7 +437,7 @@ def _paper_config(name):
 
     from vtts_jax.config import load_toml
 
-    return load_toml(Path(__file__).resolve().parents[1] / "configs" / "paper" / name)
+    return load_toml(Path(__file__).resolve().parents[2] / "configs" / "paper" / name)
 
 
 def test_paper_configs():
