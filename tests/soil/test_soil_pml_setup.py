@@ -17,7 +17,8 @@ from vtts_jax.soil.boundary.pml import (
 )
 from vtts_jax.soil.fem.materials import MaterialTable
 from vtts_jax.soil.mesh.types import ExtrudedMesh, box_mesh
-from vtts_jax.soil.solver.simulate import PML_STIFF_STEP_FRACTION, SoilSolver
+from vtts_jax.soil.solver.setup import PML_STIFF_STEP_FRACTION
+from vtts_jax.soil.solver.simulate import SoilSolver
 
 SOIL = (500.0, 250.0, 1900.0)
 CONCRETE = (3600.0, 2200.0, 2500.0)

@@ -39,12 +39,9 @@ from vtts_jax.soil.boundary.absorbing import (
 from vtts_jax.soil.boundary.base import AbstractBoundary, DiagonalBoundary
 from vtts_jax.soil.boundary.pml import (
     PML,
-    STABLE_STRENGTH,
     cap_beta,
-    min_stable_reflection,
     pml_arrays,
     pml_geometry,
-    pml_strength,
 )
 from vtts_jax.soil.fem.materials import MaterialTable, rayleigh_coefficients
 from vtts_jax.soil.fem.operator import lumped_mass, make_internal_force, section_stiffness
@@ -64,12 +61,14 @@ from vtts_jax.soil.solver.explicit import (
     zero_state,
 )
 from vtts_jax.soil.solver.lts import (
-    MAX_SUBSTEPS,
-    MIN_GAIN,
     LTSFilter,
     LTSLevels,
-    choose_levels,
-    levels_for_dt,
+)
+from vtts_jax.soil.solver.setup import (
+    check_pml_strength,
+    choose_time_step,
+    pml_beta_cap,
+    stiffness_damping_policy,
 )
 from vtts_jax.soil.solver.solve import Problem, Solution, solve
 from vtts_jax.soil.sources.loads import Load, LoadSet
@@ -82,13 +81,6 @@ RAYLEIGH_HZ = (5.0, 40.0)
 # studies build many solvers on one mesh). Values keep the mesh alive so its id stays unique.
 _SYSTEM_CACHE: dict[tuple, tuple[ExtrudedMesh, Callable]] = {}
 _SYSTEM_CACHE_SIZE = 16
-#: The PML's beta in elements stiffer than the soil is bounded so that their own stable step is
-#: this fraction of the step without the PML's beta. Reduced tunnel model (the paper's layers,
-#: lining and base crossing the x-end layers), noise-seeded, 20,000 steps at 0.9 x the resulting
-#: step: 0.8 and 0.9 decayed, 0.95 grew (1e-3 -> 3.6e3) and 1.0 grew 1e6-fold within 4,000 steps
-#: (the concrete's grid-scale mode keeps too little beta); 0.85 leaves a margin
-#: (docs/soil_pml.md, "Stiff inclusions").
-PML_STIFF_STEP_FRACTION = 0.85
 
 
 @dataclass
@@ -178,7 +170,8 @@ class SoilSolver:
             every absorbing face. For studies of the layer (docs/soil_pml.md, "Spectral radius of
             the one-step map").
         cap_pml_beta: bound the PML's stabilising beta in the stiff concrete
-            (:meth:`_pml_beta_cap`; default True); False shows what the bound saves in dt.
+            (:func:`~vtts_jax.soil.solver.setup.pml_beta_cap`; default True); False shows what
+            the bound saves in dt.
         lts_substep_cfl: the margin of the stabilised substep polynomial (default: ``cfl``);
             1.0 is the plain LTS-LF of Diaz & Grote, whose fine modes reach the stability
             boundary (docs/soil_lts.md, "Stabilised polynomial").
@@ -253,17 +246,7 @@ class SoilSolver:
             pspec = self.absorbing.pml_spec()
             faces = absorbing_faces(mesh, symmetry_x0) if pml_faces is None else tuple(pml_faces)
             self.pml = PML(mesh, pspec, pml_geometry(mesh, pspec, faces))
-            strength = pml_strength(mesh, pspec, self.pml.geom)
-            if strength > STABLE_STRENGTH:
-                r_min = min_stable_reflection(mesh, pspec, self.pml.geom)
-                raise ConfigError(
-                    f"config key 'absorbing.pml_reflection' = {pspec.reflection:g} is too strong "
-                    f"for this mesh: with absorbing.thickness = {pspec.thickness:g} m and "
-                    f"absorbing.pml_power = {pspec.power:g} its largest element gets "
-                    f"d h / Cp = {strength:.3g}, above {STABLE_STRENGTH:g}, the largest measured "
-                    "stable (docs/soil_pml.md): allowed pml_reflection in "
-                    f"[{r_min:.3g}, 1), or a thicker layer or smaller elements in it"
-                )
+            check_pml_strength(mesh, self.pml)
         # per section quad, an upper bound [s] of the PML's stabilising beta (set below)
         self.pml_beta_cap: np.ndarray | None = None
         self.mask = constraint_mask(
@@ -300,20 +283,14 @@ class SoilSolver:
         _, beta_m = rayleigh_coefficients(
             np.asarray(materials.damping_ratio, dtype=np.float64), *self.rayleigh_hz
         )
-        beta_all_q = np.asarray(beta_m)[mesh.section_material]
-        # damping ratio that beta K gives each element's highest frequency
-        xi_q = beta_all_q * omega_q / 2.0
-        if stiffness_damping == "none":
-            self.beta_keep[:] = 0.0
-        elif stiffness_damping == "auto":
-            self.beta_keep[xi_q > self.stiffness_xi_max] = 0.0
-        self.stiffness_xi_at_omega_max = {}
-        self.stiffness_damping_fraction = {}
-        for m in used:
-            sel = mesh.section_material == m
-            self.stiffness_xi_at_omega_max[materials.names[m]] = float(xi_q[sel].max())
-            self.stiffness_damping_fraction[materials.names[m]] = float(self.beta_keep[sel].mean())
-        beta_q = beta_all_q * self.beta_keep
+        policy = stiffness_damping_policy(mesh, materials.names,
+                                          np.asarray(beta_m)[mesh.section_material], omega_q,
+                                          stiffness_damping, self.stiffness_xi_max)
+        #: (nq,) 1 where a section quad carries Rayleigh beta K, 0 where only alpha M
+        self.beta_keep = policy.keep
+        self.stiffness_xi_at_omega_max = policy.xi_at_omega_max
+        self.stiffness_damping_fraction = policy.fraction
+        beta_q = policy.beta_q
         equal = bool(np.allclose(beta_q, beta_q[0], rtol=1e-12, atol=0.0))
         self.uniform_beta = beta_mode == "uniform" or (beta_mode == "auto" and equal)
         keep_q = jnp.asarray(self.beta_keep, self.dtype)
@@ -329,7 +306,7 @@ class SoilSolver:
 
         if self.pml is not None and self.pml.spec.stiffness_xi > 0:
             self.pml_beta_cap = (
-                self._pml_beta_cap(mesh, ke, mass, beta_q, rho_q, omega_q) if cap_pml_beta
+                pml_beta_cap(mesh, self.pml, ke, mass, beta_q, rho_q, omega_q) if cap_pml_beta
                 else np.full(mesh.n_section_quads, np.inf)
             )
             sys0 = eqx.tree_at(
@@ -346,53 +323,13 @@ class SoilSolver:
         self.dt_stable, self.dt_undamped = damped_stable_time_step(
             mesh, ke, mass, beta_dt, rho_q=rho_q
         )
-        self.lts_levels: LTSLevels | None = None
+        step = choose_time_step(mesh, omega_q, beta_dt, self.dt_stable, self.dt_undamped, dt,
+                                cfl, time_stepping, dt_divides)
+        self.dt = step.dt
+        self.lts_levels: LTSLevels | None = step.levels
         #: the best split's predicted speed-up over single rate (None: not looked for, or no
         #: split exists); below :data:`~vtts_jax.soil.solver.lts.MIN_GAIN` the run is single rate
-        self.lts_predicted_gain: float | None = None
-        if isinstance(dt, str):
-            if dt != "auto":
-                raise ConfigError(f"config key 'time.dt' = {dt!r}: give a number [s] or 'auto'")
-            self.dt = cfl * self.dt_stable
-            if time_stepping != "single":
-                best = choose_levels(mesh, omega_q, beta_dt, cfl, cfl * self.dt_stable,
-                                     min_gain=0.0)
-                self.lts_predicted_gain = None if best is None else best.predicted_gain
-                if best is not None and best.predicted_gain >= MIN_GAIN:
-                    self.lts_levels = best
-                    self.dt = best.dt
-            if dt_divides is not None:
-                # the largest step below the auto one that fits a whole number of times
-                p = int(np.ceil(float(dt_divides) / self.dt - 1e-9))
-                self.dt = float(dt_divides) / p
-                if self.lts_levels is not None:
-                    # a smaller coarse step needs no more substeps than the chosen one
-                    self.lts_levels = levels_for_dt(
-                        mesh, omega_q, beta_dt, self.dt, cfl * self.dt_stable, cfl, cfl
-                    )
-                    assert self.lts_levels is not None
-        else:
-            dt = float(dt)
-            if not dt > 0:
-                raise ConfigError(f"config key 'time.dt' = {dt!r} is out of range: must be > 0")
-            if dt > self.dt_stable and time_stepping != "single":
-                # substeps where only a few elements need them; a dt that most of the mesh
-                # cannot take is refused as for single rate
-                lv = levels_for_dt(mesh, omega_q, beta_dt, dt, self.dt_stable, cfl)
-                if lv is not None and len(lv.fine_quads) <= 0.5 * mesh.n_section_quads:
-                    self.lts_levels = lv
-            if dt > self.dt_stable and self.lts_levels is None:
-                raise ConfigError(
-                    f"config key 'time.dt' = {dt:g} s is above the stable limit "
-                    f"{self.dt_stable:.6g} s of this mesh and materials (explicit central "
-                    f"differences; undamped limit {self.dt_undamped:.6g} s, reduced by Rayleigh "
-                    "beta K and the absorbing layer): allowed (0, "
-                    f"{self.dt_stable:.6g}], or use dt = 'auto'" + (
-                        f" (local time stepping: more than half of the elements would need "
-                        f"substeps, or more than {MAX_SUBSTEPS})" if time_stepping != "single"
-                        else " or solver.time_stepping = 'auto'")
-                )
-            self.dt = dt
+        self.lts_predicted_gain: float | None = step.predicted_gain
         self.lts: LTSFilter | None = None
         #: (nq,) beta [s] per section quad that the stable steps account for (Rayleigh + PML)
         self.lts_beta_q = beta_dt
@@ -441,30 +378,6 @@ class SoilSolver:
                 info["lts_predicted_speedup"] = self.lts_predicted_gain
         info["requested"] = self.time_stepping
         return info
-
-    def _pml_beta_cap(self, mesh, ke, mass, beta_q, rho_q, omega_q) -> np.ndarray:
-        """(nq,) upper bound [s] of the PML's stabilising beta per section quad.
-
-        The structural concrete (lining, base) crosses the x-end layers, and its elements are
-        the stiffest of the mesh: there the full beta would shorten the stable step (by 26 % on
-        configs/paper/h13.toml). The PML's growing mode is a grid-scale mode of the soil
-        (docs/soil_pml.md, "Why the discrete PML needs stabilising"; "Stiff inclusions"), so
-        in elements whose highest frequency is more than twice the median of the PML's
-        elements the beta is limited to what keeps their own stable step
-        (``dt <= 2 / (omega sqrt(1 + 2 beta / dt))``) at PML_STIFF_STEP_FRACTION of the step
-        without the PML's beta (with less beta the concrete's own grid-scale mode grows);
-        elsewhere it is not limited (a homogeneous model keeps its full beta and pays for it
-        in dt).
-        """
-        dt_ref, _ = damped_stable_time_step(mesh, ke, mass, beta_q, rho_q=rho_q)
-        dt_ref *= PML_STIFF_STEP_FRACTION
-        in_pml = np.zeros(mesh.n_section_quads, bool)
-        for g in self.pml.geom.groups:
-            in_pml[g.quads] = True
-        stiff = omega_q > 2.0 * np.median(omega_q[in_pml])
-        r = 0.5 * omega_q * dt_ref
-        allowed = np.where(r < 1.0, (1.0 - r**2) / (r * omega_q) - beta_q, 0.0)
-        return np.where(stiff, np.maximum(allowed, 0.0), np.inf)
 
     # -- material-dependent arrays ---------------------------------------------------------
     def _system_jit(self) -> Callable:

@@ -1,0 +1,181 @@
+"""The numpy set-up of a soil model: the choices made once from concrete values, before
+anything is traced (:class:`~vtts_jax.soil.solver.simulate.SoilSolver` calls these).
+
+* :func:`stiffness_damping_policy`: which elements carry Rayleigh ``beta K``;
+* :func:`check_pml_strength`: a PML too strong for the mesh is refused;
+* :func:`pml_beta_cap`: the bound of the PML's stabilising beta in the stiff concrete;
+* :func:`choose_time_step`: the step (single rate or the LTS coarse step), the LTS levels.
+
+Each is a function of numpy arrays (float64) and settings; none imports a compiled program.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from vtts_jax.config import ConfigError
+from vtts_jax.soil.boundary.pml import (
+    STABLE_STRENGTH,
+    min_stable_reflection,
+    pml_strength,
+)
+from vtts_jax.soil.mesh.types import ExtrudedMesh
+from vtts_jax.soil.solver.explicit import damped_stable_time_step
+from vtts_jax.soil.solver.lts import MAX_SUBSTEPS, MIN_GAIN, LTSLevels, choose_levels, levels_for_dt
+
+#: The PML's beta in elements stiffer than the soil is bounded so that their own stable step is
+#: this fraction of the step without the PML's beta. Reduced tunnel model (the paper's layers,
+#: lining and base crossing the x-end layers), noise-seeded, 20,000 steps at 0.9 x the resulting
+#: step: 0.8 and 0.9 decayed, 0.95 grew (1e-3 -> 3.6e3) and 1.0 grew 1e6-fold within 4,000 steps
+#: (the concrete's grid-scale mode keeps too little beta); 0.85 leaves a margin
+#: (docs/soil_pml.md, "Stiff inclusions").
+PML_STIFF_STEP_FRACTION = 0.85
+
+
+@dataclass(frozen=True)
+class StiffnessDamping:
+    """Where Rayleigh ``beta K`` is applied.
+
+    Attributes:
+        keep: (nq,) 1 where a section quad carries beta K, 0 where it keeps only alpha M.
+        beta_q: (nq,) the beta [s] applied per section quad (``keep`` times the material's).
+        xi_at_omega_max: per used material, the largest damping ratio beta K gives an
+            element's highest frequency (before the policy).
+        fraction: per used material, the fraction of its elements that carry beta K.
+    """
+
+    keep: np.ndarray
+    beta_q: np.ndarray
+    xi_at_omega_max: dict[str, float]
+    fraction: dict[str, float]
+
+
+def stiffness_damping_policy(mesh: ExtrudedMesh, names, beta_all_q: np.ndarray,
+                             omega_q: np.ndarray, mode: str, xi_max: float) -> StiffnessDamping:
+    """The elements that carry beta K: "all", "none" or "auto" (those whose highest element
+    frequency ``omega_q`` [rad/s] gets a damping ratio ``beta omega / 2 <= xi_max`` from it;
+    beta K shortens the stable step by ``sqrt(1 + xi^2) - xi``, so the thin stiff lining would
+    cut it ~5x). ``beta_all_q`` (nq,) [s]: each quad's material beta."""
+    keep = np.ones(mesh.n_section_quads)
+    xi_q = beta_all_q * omega_q / 2.0
+    if mode == "none":
+        keep[:] = 0.0
+    elif mode == "auto":
+        keep[xi_q > xi_max] = 0.0
+    xi, frac = {}, {}
+    for m in np.unique(mesh.section_material):
+        sel = mesh.section_material == m
+        xi[names[m]] = float(xi_q[sel].max())
+        frac[names[m]] = float(keep[sel].mean())
+    return StiffnessDamping(keep, beta_all_q * keep, xi, frac)
+
+
+def check_pml_strength(mesh: ExtrudedMesh, pml) -> None:
+    """ConfigError when the PML's largest element damping ``d h / Cp`` is above the largest
+    measured stable (:data:`~vtts_jax.soil.boundary.pml.STABLE_STRENGTH`), naming the range of
+    ``absorbing.pml_reflection`` that is allowed."""
+    spec = pml.spec
+    strength = pml_strength(mesh, spec, pml.geom)
+    if strength > STABLE_STRENGTH:
+        r_min = min_stable_reflection(mesh, spec, pml.geom)
+        raise ConfigError(
+            f"config key 'absorbing.pml_reflection' = {spec.reflection:g} is too strong "
+            f"for this mesh: with absorbing.thickness = {spec.thickness:g} m and "
+            f"absorbing.pml_power = {spec.power:g} its largest element gets "
+            f"d h / Cp = {strength:.3g}, above {STABLE_STRENGTH:g}, the largest measured "
+            "stable (docs/soil_pml.md): allowed pml_reflection in "
+            f"[{r_min:.3g}, 1), or a thicker layer or smaller elements in it"
+        )
+
+
+def pml_beta_cap(mesh: ExtrudedMesh, pml, ke: np.ndarray, mass: np.ndarray, beta_q: np.ndarray,
+                 rho_q: np.ndarray, omega_q: np.ndarray) -> np.ndarray:
+    """(nq,) upper bound [s] of the PML's stabilising beta per section quad.
+
+    The structural concrete (lining, base) crosses the x-end layers, and its elements are
+    the stiffest of the mesh: there the full beta would shorten the stable step (by 26 % on
+    configs/paper/h13.toml). The PML's growing mode is a grid-scale mode of the soil
+    (docs/soil_pml.md, "Why the discrete PML needs stabilising"; "Stiff inclusions"), so
+    in elements whose highest frequency is more than twice the median of the PML's
+    elements the beta is limited to what keeps their own stable step
+    (``dt <= 2 / (omega sqrt(1 + 2 beta / dt))``) at PML_STIFF_STEP_FRACTION of the step
+    without the PML's beta (with less beta the concrete's own grid-scale mode grows);
+    elsewhere it is not limited (a homogeneous model keeps its full beta and pays for it
+    in dt).
+    """
+    dt_ref, _ = damped_stable_time_step(mesh, ke, mass, beta_q, rho_q=rho_q)
+    dt_ref *= PML_STIFF_STEP_FRACTION
+    in_pml = np.zeros(mesh.n_section_quads, bool)
+    for g in pml.geom.groups:
+        in_pml[g.quads] = True
+    stiff = omega_q > 2.0 * np.median(omega_q[in_pml])
+    r = 0.5 * omega_q * dt_ref
+    allowed = np.where(r < 1.0, (1.0 - r**2) / (r * omega_q) - beta_q, 0.0)
+    return np.where(stiff, np.maximum(allowed, 0.0), np.inf)
+
+
+@dataclass(frozen=True)
+class TimeStep:
+    """The step a model runs at.
+
+    Attributes:
+        dt: the step [s] (with LTS the coarse step).
+        levels: the LTS split, or None for single rate.
+        predicted_gain: the best split's predicted speed-up over single rate (None: not looked
+            for, or no split exists); below :data:`~vtts_jax.soil.solver.lts.MIN_GAIN` the run
+            is single rate.
+    """
+
+    dt: float
+    levels: LTSLevels | None
+    predicted_gain: float | None
+
+
+def choose_time_step(mesh: ExtrudedMesh, omega_q: np.ndarray, beta_q: np.ndarray,
+                     dt_stable: float, dt_undamped: float, dt: float | str, cfl: float,
+                     time_stepping: str, dt_divides: float | None) -> TimeStep:
+    """The step for ``time.dt`` (a number [s] or "auto": ``cfl`` x the stable step, or the LTS
+    coarse step where ``time_stepping`` allows LTS and a split pays), fitted to ``dt_divides``
+    (the largest step below it that divides that interval a whole number of times). A number
+    above the stable step takes LTS substeps where few elements need them, or is refused."""
+    levels, gain = None, None
+    if isinstance(dt, str):
+        if dt != "auto":
+            raise ConfigError(f"config key 'time.dt' = {dt!r}: give a number [s] or 'auto'")
+        step = cfl * dt_stable
+        if time_stepping != "single":
+            best = choose_levels(mesh, omega_q, beta_q, cfl, cfl * dt_stable, min_gain=0.0)
+            gain = None if best is None else best.predicted_gain
+            if best is not None and best.predicted_gain >= MIN_GAIN:
+                levels, step = best, best.dt
+        if dt_divides is not None:
+            p = int(np.ceil(float(dt_divides) / step - 1e-9))
+            step = float(dt_divides) / p
+            if levels is not None:
+                # a smaller coarse step needs no more substeps than the chosen one
+                levels = levels_for_dt(mesh, omega_q, beta_q, step, cfl * dt_stable, cfl, cfl)
+                assert levels is not None
+        return TimeStep(step, levels, gain)
+    step = float(dt)
+    if not step > 0:
+        raise ConfigError(f"config key 'time.dt' = {step!r} is out of range: must be > 0")
+    if step > dt_stable and time_stepping != "single":
+        # substeps where only a few elements need them; a dt that most of the mesh cannot
+        # take is refused as for single rate
+        lv = levels_for_dt(mesh, omega_q, beta_q, step, dt_stable, cfl)
+        if lv is not None and len(lv.fine_quads) <= 0.5 * mesh.n_section_quads:
+            levels = lv
+    if step > dt_stable and levels is None:
+        raise ConfigError(
+            f"config key 'time.dt' = {step:g} s is above the stable limit "
+            f"{dt_stable:.6g} s of this mesh and materials (explicit central "
+            f"differences; undamped limit {dt_undamped:.6g} s, reduced by Rayleigh "
+            "beta K and the absorbing layer): allowed (0, "
+            f"{dt_stable:.6g}], or use dt = 'auto'" + (
+                f" (local time stepping: more than half of the elements would need "
+                f"substeps, or more than {MAX_SUBSTEPS})" if time_stepping != "single"
+                else " or solver.time_stepping = 'auto'")
+        )
+    return TimeStep(step, levels, gain)
