@@ -17,7 +17,7 @@ table as ``config.resolved.json`` lists it. Nothing here imports JAX.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
@@ -45,6 +45,10 @@ class Option:
         choices: the allowed strings of a choice value.
         auto: a string also accepted in place of a number (``dt = "auto"``).
         positive: checked as "must be > 0" (:func:`~vtts_jax.config.require_positive`).
+        sequence: the value is a non-empty list, each element checked as above (the kind from
+            the default's first element); parsed to a list.
+        parse: ``parse(key, value) -> value`` for a value no check above describes (an array
+            of tables); it replaces them.
         doc: one line on what the value sets.
     """
 
@@ -56,10 +60,19 @@ class Option:
     choices: tuple[str, ...] | None = None
     auto: str | None = None
     positive: bool = False
+    sequence: bool = False
+    parse: Callable[[str, Any], Any] | None = None
     doc: str = ""
 
     def check(self, key: str, value: Any, default: Any, parsed: Mapping[str, Any]) -> Any:
         """``value`` checked against this option (its kind from the type of ``default``)."""
+        if self.parse is not None:
+            return self.parse(key, value)
+        if self.sequence:
+            if not isinstance(value, list | tuple) or not value:
+                raise ConfigError(f"config key {key!r} must be a non-empty list, got {value!r}")
+            one = dataclasses.replace(self, sequence=False)
+            return [one.check(f"{key}[{i}]", v, default[0], parsed) for i, v in enumerate(value)]
         if self.auto is not None and value == self.auto:
             return value
         if self.auto is not None and isinstance(value, str):
