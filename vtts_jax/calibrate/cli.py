@@ -36,11 +36,7 @@ from typing import Any
 
 import numpy as np
 
-from vtts_jax.calibrate.config import (  # noqa: F401  (CAL_DEFAULTS re-exported)
-    CAL_DEFAULTS,
-    check_setup,
-    parse_calibration,
-)
+from vtts_jax.calibrate.config import check_setup, parse_calibration
 from vtts_jax.calibrate.data import FRFData, read_frf_csv, write_frf_csv
 from vtts_jax.calibrate.misfit import error_db, phase_error_deg
 from vtts_jax.calibrate.optimise import Optimiser

@@ -8,7 +8,7 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -16,12 +16,10 @@ from vtts_jax.calibrate.data import FRFData
 from vtts_jax.config import (
     ConfigError,
     check_keys,
-    merge_defaults,
-    require_choice,
-    require_int_range,
     require_positive,
     require_range,
 )
+from vtts_jax.config_schema import ConfigTable, option
 
 #: The soil config tables a calibration config may hold (besides [calibration]).
 SOIL_TABLES = ("domain", "mesh", "tunnel", "layers", "materials", "absorbing", "time", "solver",
@@ -116,60 +114,58 @@ def parse_parameters(raw: Any, materials: Sequence[str], key: str = "calibration
     return out
 
 
-CAL_DEFAULTS: dict[str, Any] = {
-    "parameters": [],
-    "band": [5.0, 40.0],
-    "points": [],
-    "point_weights": {},
-    "misfit": "log",
-    "phase_weight": 1.0,
-    "optimiser": "lbfgs",
-    "iterations": 30,
-    "tol": 1e-5,
-    "gtol": 1e-7,
-    "learning_rate": 0.05,
-    "memory_size": 10,
-    "max_linesearch_steps": 12,
-    "uncertainty": True,
-    "gradient": "reverse",
-}
+def _band(key: str, band: Any) -> list[float]:
+    if not isinstance(band, list | tuple) or len(band) != 2:
+        raise ConfigError(f"config key {key!r} must be [f_lo, f_hi] in Hz, got {band!r}")
+    lo = require_positive(f"{key}[0]", band[0])
+    return [lo, require_range(f"{key}[1]", band[1], lo, None, lo_open=True)]
+
+
+def _point_names(key: str, points: Any) -> list[str]:
+    points = list(points) if isinstance(points, tuple) else points
+    if not isinstance(points, list) or not all(isinstance(p, str) for p in points):
+        raise ConfigError(f"config key {key!r} must be a list of point names, got {points!r}")
+    return points
+
+
+def _point_weights(key: str, pw: Any) -> dict[str, float]:
+    pw = {} if pw is None else pw
+    if not isinstance(pw, Mapping):
+        raise ConfigError(f"config key {key!r} must be a table {{A = 1.0}}")
+    return {k: require_range(f"{key}.{k}", v, 0.0, None) for k, v in pw.items()}
+
+
+@dataclass(frozen=True)
+class CalibrationTable(ConfigTable):
+    """``[calibration]`` of ``vtts calibrate`` (docs/calibration.md); the parameters are
+    checked against the model's materials by :func:`check_setup`."""
+
+    TABLE: ClassVar[str] = "calibration"
+    parameters: tuple = option((), parse=lambda key, v: list(v) if isinstance(v, tuple) else v,
+                               doc="[[calibration.parameters]] material, name, lower, upper, "
+                                   "start (parse_parameters)")
+    band: tuple = option((5.0, 40.0), unit="Hz", parse=_band, doc="[f_lo, f_hi] of the misfit")
+    points: tuple = option((), parse=_point_names, doc="data points used (default: all)")
+    point_weights: Mapping | None = option(None, parse=_point_weights,
+                                           doc="weight per point (default: 1 each)")
+    misfit: str = option("log", choices=MISFIT_KINDS)
+    phase_weight: float = option(1.0, lo=0.0)
+    optimiser: str = option("lbfgs", choices=METHODS)
+    iterations: int = option(30, lo=1, hi=100000)
+    tol: float = option(1e-5, lo=0.0, hi=1.0)
+    gtol: float = option(1e-7, lo=0.0)
+    learning_rate: float = option(0.05, positive=True)
+    memory_size: int = option(10, lo=1, hi=100)
+    max_linesearch_steps: int = option(12, lo=1, hi=100)
+    uncertainty: bool = option(True)
+    gradient: str = option("reverse", choices=("forward", "reverse"))
 
 
 def parse_calibration(cfg: Mapping[str, Any]) -> dict[str, Any]:
     """Validate ``[calibration]`` (not the parameters' materials; see :func:`check_setup`)."""
     if "calibration" not in cfg:
         raise ConfigError("config has no [calibration] table: add [[calibration.parameters]]")
-    c = merge_defaults(cfg["calibration"], CAL_DEFAULTS, "calibration")
-    band = c["band"]
-    if not isinstance(band, list) or len(band) != 2:
-        raise ConfigError(f"config key 'calibration.band' must be [f_lo, f_hi] in Hz, got "
-                          f"{band!r}")
-    lo = require_positive("calibration.band[0]", band[0])
-    hi = require_range("calibration.band[1]", band[1], lo, None, lo_open=True)
-    c["band"] = [lo, hi]
-    c["misfit"] = require_choice("calibration.misfit", c["misfit"], MISFIT_KINDS)
-    c["phase_weight"] = require_range("calibration.phase_weight", c["phase_weight"], 0.0, None)
-    c["gradient"] = require_choice("calibration.gradient", c["gradient"], ("forward", "reverse"))
-    c["optimiser"] = require_choice("calibration.optimiser", c["optimiser"], METHODS)
-    c["iterations"] = require_int_range("calibration.iterations", c["iterations"], 1, 100000)
-    c["tol"] = require_range("calibration.tol", c["tol"], 0.0, 1.0)
-    c["gtol"] = require_range("calibration.gtol", c["gtol"], 0.0, None)
-    c["learning_rate"] = require_positive("calibration.learning_rate", c["learning_rate"])
-    c["memory_size"] = require_int_range("calibration.memory_size", c["memory_size"], 1, 100)
-    c["max_linesearch_steps"] = require_int_range(
-        "calibration.max_linesearch_steps", c["max_linesearch_steps"], 1, 100)
-    if not isinstance(c["uncertainty"], bool):
-        raise ConfigError(f"config key 'calibration.uncertainty' must be true or false, got "
-                          f"{c['uncertainty']!r}")
-    if not isinstance(c["points"], list) or not all(isinstance(p, str) for p in c["points"]):
-        raise ConfigError(f"config key 'calibration.points' must be a list of point names, got "
-                          f"{c['points']!r}")
-    pw = c["point_weights"]
-    if not isinstance(pw, Mapping):
-        raise ConfigError("config key 'calibration.point_weights' must be a table {A = 1.0}")
-    c["point_weights"] = {k: require_range(f"calibration.point_weights.{k}", v, 0.0, None)
-                          for k, v in pw.items()}
-    return c
+    return CalibrationTable.parse(cfg["calibration"]).resolved()
 
 
 def check_setup(cfg: Mapping[str, Any], cal: Mapping[str, Any], data: FRFData,
