@@ -24,19 +24,17 @@ import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
 from vtts_jax.config import (
     ConfigError,
     check_keys,
-    merge_defaults,
-    require_choice,
-    require_int_range,
     require_positive,
     require_range,
 )
+from vtts_jax.config_schema import ConfigTable, option
 from vtts_jax.soil.fem.material_params import (
     MATERIAL_KEYS,
     PAPER_LAYERS,
@@ -45,6 +43,7 @@ from vtts_jax.soil.fem.material_params import (
     wave_speeds_from_dict,
 )
 from vtts_jax.soil.mesh.quad import edge_lengths, signed_area2
+from vtts_jax.soil.run_config import AbsorbingSpec
 
 if TYPE_CHECKING:
     from vtts_jax.soil.fem.materials import MaterialTable
@@ -52,42 +51,75 @@ if TYPE_CHECKING:
 #: The config tables that describe the geometry (the solver owns all other tables).
 GEOMETRY_TABLES: tuple[str, ...] = ("domain", "mesh", "tunnel", "layers", "materials")
 
-#: Default absorbing-layer thickness [m] (the paper's 5 m infinite-element layer), used only
-#: when the config has no ``[absorbing] thickness``.
-DEFAULT_ABSORBING_THICKNESS = 5.0
+def _any(key: str, value: Any) -> Any:
+    return value
 
-DOMAIN_DEFAULTS: dict[str, Any] = {
-    "kind": "tunnel",  # "tunnel" | "halfspace"
-    "length_x": 100.0,  # [m] along the track (paper: 100 m)
-    "width_y": 100.0,  # [m] across, full width even for a half model (paper: 100 m)
-    "depth": 70.0,  # [m] (paper: 70 m)
-    "half_model": False,  # mesh only y >= 0 (symmetry plane y = 0)
-    "x_min": 0.0,  # [m] x of the first node plane
-}
 
-MESH_DEFAULTS: dict[str, Any] = {
-    "element_size": 1.0,  # [m] background element size in y, z and the x spacing (paper: 1 m)
-    "fmax_hz": 40.0,  # [Hz] highest frequency of interest for the size rule (paper: 40 Hz)
-    # elements through the lining thickness: one incompatible-mode element bends like three (ring
-    # check within 0.2 %; paper case a_z within 0.2 %; docs/verification_lining.md) at 1.9x the step
-    "lining_elements": 1,
-    "section_file": "",  # a meshio-readable 2D quad section replacing the built-in one
-    "section_material_data": "",  # cell-data name holding material ids ("" = auto)
-    "section_materials": {},  # {"<id>": "<material name>"} for the section file
-    "rule_material": "",  # material the size rule is enforced for ("" = the tunnel's layer)
-}
+def _str_map(key: str, value: Any) -> dict[str, str]:
+    value = {} if value is None else value
+    if not isinstance(value, Mapping):
+        raise ConfigError(f"config key {key!r} must be a table "
+                          f"{{\"<id>\" = \"<material>\"}}, got {value!r}")
+    return {str(k): _require_str(f"{key}.{k}", v) for k, v in value.items()}
 
-TUNNEL_DEFAULTS: dict[str, Any] = {
-    "centre_depth": 13.0,  # [m] H, depth of the tunnel centre (paper Section 4: 13 m)
-    "centre_y": 0.0,  # [m] y of the tunnel centre, or a list of them (twin tunnels)
-    "inner_radius": 2.7,  # [m] (paper: 2.7 m; printed as 'diameter')
-    "outer_radius": 3.0,  # [m] (paper: 3.0 m, i.e. a 0.3 m lining)
-    # [m] depth of the concrete base's top (track level) below the tunnel centre: an assumption
-    # (typical single-track metro invert, 0.8 m of base at the centre line), see docs/soil_mesh.md.
-    "base_top_below_centre": 1.9,
-    "lining_material": "lining",
-    "base_material": "base",  # "" = no base (a bare lining ring, e.g. the MFS benchmark)
-}
+
+@dataclass(frozen=True)
+class DomainTable(ConfigTable):
+    """``[domain]``: the model box (paper: 100 x 100 x 70 m)."""
+
+    TABLE: ClassVar[str] = "domain"
+    kind: str = option("tunnel", choices=("tunnel", "halfspace"))
+    length_x: float = option(100.0, unit="m", positive=True, doc="along the track")
+    width_y: float = option(100.0, unit="m", positive=True,
+                            doc="across, full width even for a half model")
+    depth: float = option(70.0, unit="m", positive=True)
+    half_model: bool = option(False, doc="mesh only y >= 0 (symmetry plane y = 0)")
+    x_min: float = option(0.0, unit="m", doc="x of the first node plane")
+
+
+@dataclass(frozen=True)
+class MeshTable(ConfigTable):
+    """``[mesh]``: element size, size rule, lining, a user section (docs/soil_mesh.md)."""
+
+    TABLE: ClassVar[str] = "mesh"
+    element_size: float = option(1.0, unit="m", parse=_any,
+                                 doc="background size in y, z and the x spacing (paper: 1 m); "
+                                     "checked against the domain: (0, min(length_x, "
+                                     "width_y / 2, depth)]")
+    fmax_hz: float = option(40.0, unit="Hz", positive=True,
+                            doc="highest frequency of interest for the size rule")
+    # elements through the lining thickness: one incompatible-mode element bends like three
+    # (ring check within 0.2 %; paper case a_z within 0.2 %; docs/verification_lining.md) at
+    # 1.9x the step
+    lining_elements: int = option(1, lo=1, hi=32)
+    section_file: str = option("", doc="a meshio-readable 2D quad section replacing the "
+                                       "built-in one")
+    section_material_data: str = option("", doc='cell-data name of the material ids ("": auto)')
+    section_materials: Mapping | None = option(None, parse=_str_map,
+                                               doc='{"<id>" = "<material name>"} of the file')
+    rule_material: str = option("", doc='material the size rule is enforced for ("": the '
+                                        "tunnel's layer)")
+
+
+@dataclass(frozen=True)
+class TunnelTable(ConfigTable):
+    """``[tunnel]`` defaults (paper Section 4: H = 13 m, radii 2.7 / 3.0 m); the ranges depend
+    on the domain and the absorbing layer and are checked by ``_parse_tunnel``."""
+
+    TABLE: ClassVar[str] = "tunnel"
+    centre_depth: float = option(13.0, unit="m", parse=_any, doc="H, depth of the centre")
+    centre_y: Any = option(0.0, unit="m", parse=_any,
+                           doc="y of the centre, or a list of them (twin tunnels)")
+    inner_radius: float = option(2.7, unit="m", parse=_any, doc="paper: 2.7 m")
+    outer_radius: float = option(3.0, unit="m", parse=_any, doc="paper: 3.0 m (0.3 m lining)")
+    # an assumption (typical single-track metro invert, 0.8 m of base at the centre line), see
+    # docs/soil_mesh.md
+    base_top_below_centre: float = option(1.9, unit="m", parse=_any,
+                                          doc="depth of the base's top (track level) below "
+                                              "the centre")
+    lining_material: str = option("lining")
+    base_material: str = option("base", doc='"": no base (a bare lining ring)')
+
 
 LAYER_KEYS: tuple[str, ...] = ("top", "bottom", "material")
 _VELOCITY_KEYS = ("p_wave_speed", "shear_wave_speed")
@@ -295,38 +327,24 @@ def parse_geometry(cfg: Mapping[str, Any], base_dir: str | Path | None = None) -
     if not isinstance(cfg, Mapping):
         raise ConfigError(f"config must be a table, got {type(cfg).__name__}")
     notes: list[str] = []
-    domain = merge_defaults(cfg.get("domain", {}), DOMAIN_DEFAULTS, "domain")
-    mesh = merge_defaults(cfg.get("mesh", {}), MESH_DEFAULTS, "mesh")
-    tunnel = merge_defaults(cfg.get("tunnel", {}), TUNNEL_DEFAULTS, "tunnel")
-
-    kind = require_choice("domain.kind", domain["kind"], ("tunnel", "halfspace"))
-    length = require_positive("domain.length_x", domain["length_x"])
-    width = require_positive("domain.width_y", domain["width_y"])
-    depth = require_positive("domain.depth", domain["depth"])
-    half = _require_bool("domain.half_model", domain["half_model"])
-    x_min = require_range("domain.x_min", domain["x_min"])
-    domain = dict(kind=kind, length_x=length, width_y=width, depth=depth, half_model=half,
-                  x_min=x_min)
+    domain = DomainTable.parse(cfg.get("domain")).resolved()
+    mesh = MeshTable.parse(cfg.get("mesh")).resolved()
+    tunnel = TunnelTable.parse(cfg.get("tunnel")).resolved()
+    kind, length, width = domain["kind"], domain["length_x"], domain["width_y"]
+    depth, half = domain["depth"], domain["half_model"]
 
     h = require_range("mesh.element_size", mesh["element_size"], 0.0,
                       min(length, width / 2.0, depth), lo_open=True)
-    fmax = require_positive("mesh.fmax_hz", mesh["fmax_hz"])
-    n_lining = require_int_range("mesh.lining_elements", mesh["lining_elements"], 1, 32)
-    section_file = _require_str("mesh.section_file", mesh["section_file"])
-    cell_data = _require_str("mesh.section_material_data", mesh["section_material_data"])
-    sec_map = mesh["section_materials"]
-    if not isinstance(sec_map, Mapping):
-        raise ConfigError(f"config key 'mesh.section_materials' must be a table "
-                          f"{{\"<id>\" = \"<material>\"}}, got {sec_map!r}")
-    sec_map = {str(k): _require_str(f"mesh.section_materials.{k}", v) for k, v in sec_map.items()}
-    rule_material = _require_str("mesh.rule_material", mesh["rule_material"])
+    fmax, n_lining = mesh["fmax_hz"], mesh["lining_elements"]
+    section_file, cell_data = mesh["section_file"], mesh["section_material_data"]
+    sec_map, rule_material = mesh["section_materials"], mesh["rule_material"]
 
     absorbing = cfg.get("absorbing", {})
     if not isinstance(absorbing, Mapping):
         raise ConfigError(f"config key 'absorbing' must be a table, got {absorbing!r}")
     t_abs_max = min(width / 2.0, depth, length / 2.0)
     t_abs = require_range("absorbing.thickness",
-                          absorbing.get("thickness", DEFAULT_ABSORBING_THICKNESS),
+                          absorbing.get("thickness", AbsorbingSpec.defaults()["thickness"]),
                           0.0, t_abs_max, hi_open=True)
 
     # materials: paper defaults, overridden / extended by the user
@@ -605,7 +623,7 @@ def resolved_geometry(spec: GeometrySpec) -> dict[str, Any]:
     """
     out: dict[str, Any] = {
         "domain": copy.deepcopy(spec.domain),
-        "mesh": {k: copy.deepcopy(spec.mesh[k]) for k in MESH_DEFAULTS},
+        "mesh": {k: copy.deepcopy(spec.mesh[k]) for k in MeshTable.defaults()},
     }
     if spec.tunnel is not None:
         out["tunnel"] = copy.deepcopy(spec.tunnel)
