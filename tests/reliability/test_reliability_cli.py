@@ -12,6 +12,7 @@ from pathlib import Path
 
 import pytest
 
+from tests.configs import HALFSPACE_SOIL
 from vtts_jax.cli import MESH_SUFFIXES, main
 from vtts_jax.io import STATUS_FILE
 
@@ -30,30 +31,7 @@ stats_start = 0.2
 record_fasteners = false
 """
 
-SOIL_SMALL = """
-[domain]
-kind = "halfspace"
-length_x = 8.0
-width_y = 8.0
-depth = 6.0
-[mesh]
-element_size = 1.0
-fmax_hz = 10.0
-[[layers]]
-top = 0.0
-bottom = 6.0
-material = "soil"
-[materials.soil]
-density = 1900.0
-youngs_modulus = 3.0e8
-poisson_ratio = 0.25
-damping_ratio = 0.02
-[absorbing]
-thickness = 2.0
-[time]
-duration = {duration}
-chunk_steps = 25
-[[loads.point]]
+SOIL_SMALL = HALFSPACE_SOIL + """[[loads.point]]
 position = [4.0, 0.0, 0.0]
 f0 = 60.0
 [[receivers]]

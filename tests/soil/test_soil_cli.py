@@ -5,35 +5,13 @@ import json
 import numpy as np
 import pytest
 
+from tests.configs import HALFSPACE_SOIL
 from vtts_jax.cli import main
 from vtts_jax.config import ConfigError
 from vtts_jax.soil.cli import run_soil
 from vtts_jax.soil.run_config import parse_run
 
-BASE = """
-[domain]
-kind = "halfspace"
-length_x = 8.0
-width_y = 8.0
-depth = 6.0
-[mesh]
-element_size = 1.0
-fmax_hz = 10.0
-[[layers]]
-top = 0.0
-bottom = 6.0
-material = "soil"
-[materials.soil]
-density = 1900.0
-youngs_modulus = 3.0e8
-poisson_ratio = 0.25
-damping_ratio = 0.02
-[absorbing]
-thickness = 2.0
-[time]
-duration = 0.03
-chunk_steps = 25
-"""
+BASE = HALFSPACE_SOIL.format(duration=0.03)
 
 LOADS = """
 [[loads.point]]
