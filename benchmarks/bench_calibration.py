@@ -1,14 +1,16 @@
 """Cost of calibration: one misfit + gradient evaluation, and a whole fit.
 
     python benchmarks/bench_calibration.py [--config configs/calibration/twin_small.toml]
-        [--repeats 3] [--fit-dir DIR ...]
+        [--repeats 3] [--time-stepping auto|lts|single] [--fit-dir DIR ...]
 
 For the config's model: compile time and wall time (median of --repeats) of the forward run
 (loss only), of loss + gradient in forward mode (one tangent per parameter) and in reverse mode
 (jax.grad through the checkpointed scan, the default of `vtts calibrate`), the XLA temporary
 memory of each, the ratio reverse / forward mode in the same run, and the process's peak
-resident memory. For each --fit-dir (the output folder of a `vtts calibrate` run) the whole
-fit's wall time and number of iterations are read from its summary.json.
+resident memory. --time-stepping overrides the config's `[solver] time_stepping`, so the
+two schemes can be compared on one model. For each --fit-dir (the output folder of a
+`vtts calibrate` run) the whole fit's wall time and number of iterations are read from its
+summary.json.
 Writes benchmarks/results/bench_calibration.json.
 """
 
@@ -54,11 +56,15 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--config", default=str(ROOT / "configs/calibration/twin_small.toml"))
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--time-stepping", choices=("auto", "lts", "single"), default=None,
+                    help="override [solver] time_stepping (default: the config's)")
     ap.add_argument("--fit-dir", nargs="*", default=[])
     ap.add_argument("--out", default=str(ROOT / "benchmarks/results/bench_calibration.json"))
     args = ap.parse_args()
     cfg_path = Path(args.config)
     cfg = load_toml(cfg_path)
+    if args.time_stepping is not None:
+        cfg.setdefault("solver", {})["time_stepping"] = args.time_stepping
     cal = parse_calibration(cfg)
     f = np.arange(1.0, cfg["mesh"]["fmax_hz"] + 0.5)
     dummy = FRFData(f, [r["name"] for r in cfg["receivers"]], np.zeros(len(cfg["receivers"])),
@@ -67,6 +73,7 @@ def main() -> None:
     t0 = time.perf_counter()
     m = FRFModel(cfg, params, freqs, base_dir=cfg_path.parent)
     setup = time.perf_counter() - t0
+    res_scheme = m.solver.time_stepping_info()
     h = m.predict_complex(m.true_theta())
     inside = (freqs >= cal["band"][0]) & (freqs <= cal["band"][1])
     mis = Misfit(h, np.ones(h.shape) * inside[None], cal["misfit"], cal["phase_weight"])
@@ -79,7 +86,9 @@ def main() -> None:
     res: dict = {"config": str(cfg_path.relative_to(ROOT)) if cfg_path.is_absolute() else
                  str(cfg_path), "n_elements": m.mesh.n_elements, "n_dofs": 3 * m.mesh.n_nodes,
                  "n_steps": m.n_steps, "dt": m.dt, "n_parameters": len(params),
-                 "setup_s": setup, "repeats": args.repeats}
+                 "setup_s": setup, "repeats": args.repeats,
+                 "time_stepping": cfg.get("solver", {}).get("time_stepping", "auto"),
+                 "time_stepping_info": res_scheme}
     for name, fn in (("forward_loss", jax.jit(loss)),
                      ("loss_and_grad_forward_mode",
                       jax.jit(jax.value_and_grad(forward_mode(loss))))):
