@@ -11,7 +11,14 @@ import pytest
 NOTEBOOKS = sorted((Path(__file__).resolve().parents[1] / "notebooks").glob("*.ipynb"))
 
 
-@pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.name for p in NOTEBOOKS])
+# the notebooks that run the main job and a calibration take about a minute each; what they
+# call is tested in tests/response and tests/calibrate, so they run with the slow cases
+HEAVY = {"03_ground_vibration.ipynb", "04_calibration.ipynb"}
+PARAMS = [pytest.param(p, id=p.name, marks=[pytest.mark.slow] if p.name in HEAVY else [])
+          for p in NOTEBOOKS]
+
+
+@pytest.mark.parametrize("path", PARAMS)
 def test_notebook_runs(path, monkeypatch):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -30,3 +37,4 @@ def test_notebook_runs(path, monkeypatch):
 
 def test_there_are_notebooks():
     assert len(NOTEBOOKS) >= 2
+    assert HEAVY <= {p.name for p in NOTEBOOKS}  # a renamed notebook keeps its marker

@@ -27,7 +27,9 @@ def _config(tmp: Path) -> Path:
         "map_x_half_length = 10.0", "map_x_half_length = 4.0").replace(
         "speed_kmh = [60.0, 80.0, 100.0]", "speed_kmh = [60.0, 100.0]").replace(
         "track_class = [1, 6]", "track_class = [2, 6]").replace("seeds = 2", "seeds = 1")
-    text = text.replace("[response]\n", "[response]\nsettle_time = 0.3\n"
+    # the record ends at 1e-4 of the peak energy instead of the default 1e-6: half the record,
+    # enough for the files and fields checked here
+    text = text.replace("[response]\n", "[response]\nsettle_time = 0.3\nenergy_tolerance = 1e-4\n"
                         f"cache_dir = {json.dumps(str(tmp / 'cache'))}\n")
     assert cfg["train"]["n_cars"] == 6  # the replacements above matched the shipped config
     p = tmp / "tiny.toml"

@@ -158,7 +158,7 @@ def test_solver_energy_is_the_schemes_own_energy(short_tunnel):
                        dtype=jnp.float64, time_stepping="lts")
         u0 = 1e-6 * np.random.default_rng(5).standard_normal(mesh.field_shape)
         st = State(jnp.asarray(u0) * s.mask, jnp.zeros(mesh.field_shape), None)
-        new, _ = s.step(s.arrays, st, jnp.asarray(0, jnp.int32))
+        new, _ = jax.jit(s.step)(s.arrays, st, jnp.asarray(0, jnp.int32))
         exact = float(_lts_energy(s.arrays.mass, st.u, st.v, new.v, s.dt))
         true_k = 0.5 * float(jnp.sum(st.u * s.internal_force(st.u, s.arrays.ke)))
         assert s.energy(st) == pytest.approx(exact, rel=1e-10)

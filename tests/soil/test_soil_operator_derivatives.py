@@ -46,16 +46,16 @@ def test_gradients_equal_autodiff_of_the_kernel(layout, with_beta):
             return g
 
         args = (u, v, lam, mu, beta)
-        got = jax.grad(loss(fast), argnums=(0, 1, 2, 3, 4))(*args)
-        want = jax.grad(loss(plain), argnums=(0, 1, 2, 3, 4))(*args)
+        got = jax.jit(jax.grad(loss(fast), argnums=(0, 1, 2, 3, 4)))(*args)
+        want = jax.jit(jax.grad(loss(plain), argnums=(0, 1, 2, 3, 4)))(*args)
         for name, a, b in zip("u v lam mu beta".split(), got, want, strict=True):
             scale = float(jnp.abs(b).max()) or 1.0
             np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=0,
                                        atol=1e-10 * scale, err_msg=name)
         tangents = tuple(jnp.asarray(rng.normal(size=np.shape(a))) * (
             1.0 if i < 2 else 1e-3 * jnp.abs(a)) for i, a in enumerate(args))
-        _, jf = jax.jvp(loss(fast), args, tangents)
-        _, jp = jax.jvp(loss(plain), args, tangents)
+        _, jf = jax.jit(lambda a, t: jax.jvp(loss(fast), a, t))(args, tangents)
+        _, jp = jax.jit(lambda a, t: jax.jvp(loss(plain), a, t))(args, tangents)
         np.testing.assert_allclose(float(jf), float(jp), rtol=1e-10)
 
 
@@ -82,7 +82,8 @@ def test_jacfwd_and_jacrev_through_vmap_agree():
             return fast(s[0] * u, ke)[:, :4, 1].ravel() * 1e-9
 
         s = jnp.array([1.0, 1.1, 0.9])
-        jf = jax.jacfwd(g)(s)
-        jr = jax.jacrev(g)(s)
+        # under jit, as users call them: eager vmap of the grid kernel compiles op by op (3x)
+        jf = jax.jit(jax.jacfwd(g))(s)
+        jr = jax.jit(jax.jacrev(g))(s)
         assert jf.shape == (12, 3)
         np.testing.assert_allclose(np.asarray(jf), np.asarray(jr), rtol=1e-10, atol=1e-12)

@@ -114,7 +114,7 @@ def test_grid_layout_gradients_match_naive():
                 ke = op.section_stiffness(mesh, lam, mu)
                 return jnp.sum(w * f(u, ke)) + 0.5 * jnp.sum(f(u, ke) ** 2) * 1e-20
 
-            return jax.grad(g, argnums=(0, 1, 2))(lam, mu, u)
+            return jax.jit(jax.grad(g, argnums=(0, 1, 2)))(lam, mu, u)
 
         for a, b in zip(loss("grid"), loss("naive"), strict=True):
             np.testing.assert_allclose(a, b, rtol=1e-10, atol=1e-10 * np.abs(b).max())
@@ -139,7 +139,7 @@ def test_grid_layout_gradients_with_the_beta_term_match_naive():
                 y = f(u, op.section_stiffness(mesh, lam, mu), v, beta)
                 return jnp.sum(w * y) + jnp.sum(y**2) * 1e-22
 
-            return jax.grad(g, argnums=(0, 1, 2, 3, 4))(lam, mu, u, v, beta)
+            return jax.jit(jax.grad(g, argnums=(0, 1, 2, 3, 4)))(lam, mu, u, v, beta)
 
         for a, b in zip(grads("grid"), grads("naive"), strict=True):
             np.testing.assert_allclose(a, b, rtol=1e-10, atol=1e-10 * np.abs(b).max())

@@ -63,10 +63,13 @@ def test_groups_cover_the_layer_once_and_the_correction_vanishes_with_d():
             lambda z: jnp.asarray(rng.normal(size=z.shape)), pml.zero_memory(jnp.float64)
         )
         mass = lumped_mass(mesh, jnp.full(nq, RHO))
+        # jitted: op-by-op dispatch of the PML's terms compiles each small op on its own (5x)
+        arrays = jax.jit(lambda cp: pml_arrays(mesh, spec, geom, lam, mu, jnp.full(nq, cp),
+                                               jnp.full(nq, RHO), jnp.float64))
+        force = jax.jit(lambda arr, mem: pml.force(arr, mem) + pml.nodal_force(arr, mem, mass))
         for cp, nonzero in ((0.0, False), (CP, True)):
-            arr = pml_arrays(mesh, spec, geom, lam, mu, jnp.full(nq, cp), jnp.full(nq, RHO),
-                             jnp.float64)
-            f = np.asarray(pml.force(arr, mem)) + np.asarray(pml.nodal_force(arr, mem, mass))
+            arr = arrays(cp)
+            f = np.asarray(force(arr, mem))
             k1 = np.asarray(arr["k1"])
             if nonzero:
                 assert np.abs(f).max() > 1e3 and np.abs(k1).max() > 0

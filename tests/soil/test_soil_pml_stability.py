@@ -40,7 +40,7 @@ def _spectral_radius(s) -> tuple[float, float]:
     def f(x):
         return jax.flatten_util.ravel_pytree(s.step(s.arrays, unravel(x), jnp.asarray(0))[0])[0]
 
-    ev = np.linalg.eigvals(np.asarray(jax.jacfwd(f)(flat)))
+    ev = np.linalg.eigvals(np.asarray(jax.jit(jax.jacfwd(f))(flat)))
     osc = np.abs(np.angle(ev)) > 1e-6
     return float(np.abs(ev).max()), float(np.abs(ev[osc]).max())
 
