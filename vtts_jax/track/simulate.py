@@ -28,6 +28,7 @@ displacements.
 
 from __future__ import annotations
 
+import abc
 import math
 import warnings
 from typing import Any, NamedTuple
@@ -390,7 +391,7 @@ def _newmark_step(model, geo, ops, exc: Excitation, c: Carry):
     return _stats_update(c, f, ops.p0, geo.stats_start_step), f
 
 
-class TrackIntegrator:
+class TrackIntegrator(abc.ABC):
     """A time integrator of the coupled vehicle-track system:
     ``step(model, geo, ops, excitation, carry) -> (carry', wheel forces (n_w,) [N])``, one
     step of ``settings.dt``; :data:`INTEGRATORS` maps ``simulation.method`` to it."""
@@ -398,8 +399,9 @@ class TrackIntegrator:
     name: str = ""
 
     @staticmethod
+    @abc.abstractmethod
     def step(model, geo, ops, exc: Excitation, c: Carry):
-        raise NotImplementedError
+        """One step of the integrator (each subclass binds its own step function)."""
 
 
 class Newmark(TrackIntegrator):
