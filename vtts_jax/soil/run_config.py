@@ -60,6 +60,8 @@ RUN_TABLES: tuple[str, ...] = (
 MAX_DURATION = 600.0
 #: solver.time_stepping's choices (:class:`~vtts_jax.soil.solver.simulate.SoilSolver`)
 TIME_STEPPING = ("auto", "lts", "single")
+#: When the set-up estimates the spectral radius of the step map (docs/soil_lts.md)
+STABILITY_CHECK = ("auto", "always", "off")
 
 
 @dataclass(frozen=True)
@@ -160,6 +162,9 @@ class SolverTable(ConfigTable):
     #: LTS where it is predicted faster, except the response stage's Green's functions
     #: (docs/soil_lts.md, "Where it is the default")
     time_stepping: str = option("auto", choices=TIME_STEPPING)
+    #: the spectral radius of the step map, estimated at set-up: "auto" where local time
+    #: stepping runs (docs/soil_lts.md, "Stability check")
+    stability_check: str = option("auto", choices=STABILITY_CHECK)
 
 
 @dataclass(frozen=True)
@@ -372,6 +377,7 @@ def solver_options(run: Mapping[str, Any]) -> dict[str, Any]:
         "stiffness_damping": sv.stiffness_damping,
         "stiffness_xi_max": sv.stiffness_xi_max,
         "time_stepping": sv.time_stepping,
+        "stability_check": sv.stability_check,
         "chunk_steps": t.chunk_steps,
     }
 

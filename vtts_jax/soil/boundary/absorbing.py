@@ -81,6 +81,29 @@ def absorbing_faces(mesh: ExtrudedMesh, symmetry_x0: bool = False) -> tuple[str,
     return tuple(faces)
 
 
+def points_in_layer(mesh: ExtrudedMesh, thickness: float, points: np.ndarray,
+                    symmetry_x0: bool = False) -> list[tuple[str, ...]]:
+    """Per point (P, 3) [m], the absorbing faces whose layer of ``thickness`` [m] holds it
+    (empty where it is in the interior): a receiver there records a field the layer damps."""
+    faces = absorbing_faces(mesh, symmetry_x0)
+    y, z = mesh.section_nodes[:, 0], mesh.section_nodes[:, 1]
+    lo = {"x_min": mesh.x_nodes[0], "y_min": y.min(), "z_min": z.min()}
+    hi = {"x_max": mesh.x_nodes[-1], "y_max": y.max()}
+    axis = {"x": 0, "y": 1, "z": 2}
+    tol = 1e-9 * max(float(np.ptp(mesh.section_nodes, axis=0).max()), 1.0)
+    out = []
+    for p in np.atleast_2d(np.asarray(points, dtype=float)):
+        inside = []
+        for f in faces:
+            c = p[axis[f[0]]]
+            if f in lo and c < lo[f] + thickness - tol:
+                inside.append(f)
+            if f in hi and c > hi[f] - thickness + tol:
+                inside.append(f)
+        out.append(tuple(inside))
+    return out
+
+
 def _boundary_edges(mesh: ExtrudedMesh) -> list[tuple[int, int, int]]:
     """(node a, node b, quad) of every section edge that belongs to one quad only."""
     count: dict[tuple[int, int], list[int]] = {}

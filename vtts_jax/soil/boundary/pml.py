@@ -366,6 +366,7 @@ def pml_arrays(
     rho_q: jax.Array,
     dtype,
     beta_cap_q: np.ndarray | None = None,
+    unstretched_q: np.ndarray | None = None,
 ) -> dict:
     """Material-dependent PML arrays (a pytree; differentiable in lam_q, mu_q, cp_q).
 
@@ -375,7 +376,10 @@ def pml_arrays(
     ``geom.memory_rows``, (n_rows, nxn)): the nodal mass-side coefficients
     (multiplied by the nodal mass in the step). ``beta_cap_q`` (nq,) [s]: an upper bound of the
     stabilising beta per section quad (the solver's, so that the structural concrete inside the
-    layer does not shorten the stable step; None: no bound).
+    layer does not shorten the stable step; None: no bound). ``unstretched_q`` (nq,) bool: section
+    quads whose elements get no stretching (d_0 = 0; their nodes' mass-side d is the average
+    over the adjacent quads as everywhere): the structural concrete on the fine level of local
+    time stepping, where the stretched concrete grows (docs/soil_lts.md, "Why it diverged").
     """
     a = spec.alpha
     # d_0 from each element's Cp, but not above the host soil's largest (the quads on the outer
@@ -386,6 +390,8 @@ def pml_arrays(
     if geom.host_quads.size:
         cp_d = jnp.minimum(cp_q, jnp.max(cp_q[jnp.asarray(geom.host_quads)]))
     d0_q = (spec.d0_factor() * cp_d).astype(dtype)  # (nq,) [1/s]
+    if unstretched_q is not None and np.any(unstretched_q):
+        d0_q = jnp.where(jnp.asarray(unstretched_q), jnp.zeros((), dtype), d0_q)
     groups = []
     for g in geom.groups:
         lam = lam_q[g.quads].astype(dtype)[:, None, None]

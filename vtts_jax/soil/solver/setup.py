@@ -90,6 +90,32 @@ def check_pml_strength(mesh: ExtrudedMesh, pml) -> None:
         )
 
 
+def stiff_pml_quads(mesh: ExtrudedMesh, pml, omega_q: np.ndarray) -> np.ndarray:
+    """(nq,) bool: the section quads stiffer than the PML's soil, those whose highest element
+    frequency ``omega_q`` [rad/s] is more than twice the median over the PML's quads (the
+    structural concrete that crosses the x-end layers)."""
+    in_pml = np.zeros(mesh.n_section_quads, bool)
+    for g in pml.geom.groups:
+        in_pml[g.quads] = True
+    return omega_q > 2.0 * np.median(omega_q[in_pml])
+
+
+def lts_unstretched_quads(mesh: ExtrudedMesh, pml, omega_q: np.ndarray,
+                          levels: LTSLevels | None) -> np.ndarray | None:
+    """(nq,) bool, the section quads that cross the PML unstretched under local time stepping:
+    the stiff concrete (:func:`stiff_pml_quads`) of the fine level. Stretched, its elements'
+    PML forces, evaluated at the coarse step and filtered, make a growing mode of the lining
+    near 100 Hz (x 1.105 per coarse step on the benchmark box); unstretched, the scheme's
+    spectral radius is 1 (docs/soil_lts.md, "Why it diverged"). None where nothing changes
+    (single rate, or no stiff quad on the fine level)."""
+    if levels is None or pml is None:
+        return None
+    out = np.zeros(mesh.n_section_quads, bool)
+    out[np.asarray(levels.fine_quads)] = True
+    out &= stiff_pml_quads(mesh, pml, omega_q)
+    return out if out.any() else None
+
+
 def pml_beta_cap(mesh: ExtrudedMesh, pml, ke: np.ndarray, mass: np.ndarray, beta_q: np.ndarray,
                  rho_q: np.ndarray, omega_q: np.ndarray) -> np.ndarray:
     """(nq,) upper bound [s] of the PML's stabilising beta per section quad.
@@ -107,10 +133,7 @@ def pml_beta_cap(mesh: ExtrudedMesh, pml, ke: np.ndarray, mass: np.ndarray, beta
     """
     dt_ref, _ = damped_stable_time_step(mesh, ke, mass, beta_q, rho_q=rho_q)
     dt_ref *= PML_STIFF_STEP_FRACTION
-    in_pml = np.zeros(mesh.n_section_quads, bool)
-    for g in pml.geom.groups:
-        in_pml[g.quads] = True
-    stiff = omega_q > 2.0 * np.median(omega_q[in_pml])
+    stiff = stiff_pml_quads(mesh, pml, omega_q)
     r = 0.5 * omega_q * dt_ref
     allowed = np.where(r < 1.0, (1.0 - r**2) / (r * omega_q) - beta_q, 0.0)
     return np.where(stiff, np.maximum(allowed, 0.0), np.inf)

@@ -17,6 +17,7 @@ constraint masks, the stable time step, the jitted chunk function) and then offe
 from __future__ import annotations
 
 import time
+import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -35,6 +36,7 @@ from vtts_jax.soil.boundary.absorbing import (
     absorbing_damping,
     absorbing_faces,
     absorbing_geometry,
+    points_in_layer,
 )
 from vtts_jax.soil.boundary.base import AbstractBoundary, DiagonalBoundary
 from vtts_jax.soil.boundary.pml import (
@@ -47,7 +49,7 @@ from vtts_jax.soil.fem.materials import MaterialTable, rayleigh_coefficients
 from vtts_jax.soil.fem.operator import lumped_mass, make_internal_force, section_stiffness
 from vtts_jax.soil.mesh.receivers import PointWeights, locate_points
 from vtts_jax.soil.mesh.types import ExtrudedMesh
-from vtts_jax.soil.run_config import TIME_STEPPING
+from vtts_jax.soil.run_config import STABILITY_CHECK, TIME_STEPPING
 from vtts_jax.soil.solver.explicit import (
     State,
     SystemArrays,
@@ -60,6 +62,7 @@ from vtts_jax.soil.solver.explicit import (
     trailing_means,
     zero_state,
 )
+from vtts_jax.soil.solver.growth import Growth, GrowthWatch
 from vtts_jax.soil.solver.lts import (
     LTSFilter,
     LTSLevels,
@@ -67,10 +70,12 @@ from vtts_jax.soil.solver.lts import (
 from vtts_jax.soil.solver.setup import (
     check_pml_strength,
     choose_time_step,
+    lts_unstretched_quads,
     pml_beta_cap,
     stiffness_damping_policy,
 )
 from vtts_jax.soil.solver.solve import Problem, Solution, solve
+from vtts_jax.soil.solver.stability import CHECK_STEPS, StabilityEstimate, spectral_radius
 from vtts_jax.soil.sources.loads import Load, LoadSet
 
 #: Default Rayleigh frequencies [Hz] (see docs/soil_solver.md for the choice).
@@ -117,6 +122,20 @@ class SimulationResult:
 def _all_finite(u: jax.Array) -> jax.Array:
     """The NaN/Inf check of SoilSolver.run after every chunk (one compile per field shape)."""
     return jnp.all(jnp.isfinite(u))
+
+
+def _warn_receivers_in_layer(mesh, spec: AbsorbingSpec, points, names, keys,
+                             symmetry_x0) -> None:
+    """A RuntimeWarning naming each receiver inside the absorbing layer (its record is damped)."""
+    inside = points_in_layer(mesh, spec.thickness, points, symmetry_x0)
+    for p, name, key, faces in zip(points, names, keys, inside, strict=True):
+        if faces:
+            xyz = ", ".join(f"{float(c):g}" for c in p)
+            warnings.warn(
+                f"receiver {name!r} ({key}) at (x, y, z) = ({xyz}) m is inside the absorbing "
+                f"layer ({spec.kind}, absorbing.thickness = {spec.thickness:g} m at "
+                f"{', '.join(faces)}): its record is damped by the layer; move it into the "
+                "interior", RuntimeWarning, stacklevel=3)
 
 
 class SoilSolver:
@@ -175,6 +194,13 @@ class SoilSolver:
         lts_substep_cfl: the margin of the stabilised substep polynomial (default: ``cfl``);
             1.0 is the plain LTS-LF of Diaz & Grote, whose fine modes reach the stability
             boundary (docs/soil_lts.md, "Stabilised polynomial").
+        stability_check: "auto" (default): estimate the spectral radius of the one-step map
+            at set-up wherever local time stepping is run (:meth:`check_stability`: a split that
+            can grow falls back to single rate, or is refused under ``time_stepping = "lts"``);
+            "always": for single rate too; "off": never (docs/soil_lts.md, "Stability check").
+        lts_stretched_concrete: keep the PML's stretching in the stiff concrete of the LTS fine
+            level (default False: it crosses the layer unstretched); True is the scheme that
+            grows (docs/soil_lts.md, "Why it diverged"), for studies and the regression test.
     """
 
     def __init__(
@@ -207,6 +233,8 @@ class SoilSolver:
         pml_faces: Sequence[str] | None = None,
         cap_pml_beta: bool = True,
         lts_substep_cfl: float | None = None,
+        stability_check: str = "auto",
+        lts_stretched_concrete: bool = False,
     ):
         self.mesh = mesh
         self.dtype = jnp.dtype(jnp.float32 if dtype is None else dtype)
@@ -241,6 +269,9 @@ class SoilSolver:
             if self.absorbing.enabled
             else None
         )
+        if self.absorbing.enabled and self.receivers is not None:
+            _warn_receivers_in_layer(mesh, self.absorbing, self.receivers.coords,
+                                     self.receiver_names, keys, symmetry_x0)
         self.pml: PML | None = None
         if self.absorbing.enabled and self.absorbing.kind == "pml":
             pspec = self.absorbing.pml_spec()
@@ -314,6 +345,7 @@ class SoilSolver:
                 cap_beta(sys0.pml["groups"], self.pml.geom, self.pml_beta_cap),
             )
 
+        self._sys_setup = sys0
         # stable step from concrete values (float64 numpy)
         # the PML's stabilising beta K acts on the lagged velocity like the Rayleigh term, so it
         # enters the same bound; per quad its largest value over the slabs (conservative)
@@ -323,6 +355,35 @@ class SoilSolver:
         self.dt_stable, self.dt_undamped = damped_stable_time_step(
             mesh, ke, mass, beta_dt, rho_q=rho_q
         )
+        #: (nq,) beta [s] per section quad that the stable steps account for (Rayleigh + PML)
+        self.lts_beta_q = beta_dt
+        self.pml_unstretched_q = None
+        self._omega_q = omega_q
+        self._chunk_steps0 = self.chunk_steps
+        self._scheme_args = (dt, cfl, dt_divides, record_every, record_mean, lts_substep_cfl)
+        self._stretch_concrete = bool(lts_stretched_concrete)
+        self._set_scheme(time_stepping)
+        #: the stability check's estimate (:class:`~vtts_jax.soil.solver.stability.
+        #: StabilityEstimate`) of the scheme run, or None where none was made
+        self.stability: StabilityEstimate | None = None
+        #: why the scheme is not the one ``time_stepping`` chose (a fallback), or None
+        self.fallback: str | None = None
+        if stability_check not in STABILITY_CHECK:
+            raise ConfigError(
+                f"config key 'solver.stability_check' = {stability_check!r}: allowed "
+                + ", ".join(repr(c) for c in STABILITY_CHECK)
+            )
+        if stability_check == "always" or (stability_check == "auto" and self.lts is not None):
+            self.check_stability()
+
+    def _set_scheme(self, time_stepping: str, dt_auto: bool = False) -> None:
+        """The step, the LTS levels and the stepping functions for ``time_stepping`` (the
+        materials' arrays as set up); ``dt_auto``: the automatic step whatever was asked."""
+        dt, cfl, dt_divides, record_every, record_mean, lts_substep_cfl = self._scheme_args
+        if dt_auto:
+            dt = "auto"
+        mesh, omega_q, beta_dt = self.mesh, self._omega_q, self.lts_beta_q
+        self.chunk_steps = self._chunk_steps0
         step = choose_time_step(mesh, omega_q, beta_dt, self.dt_stable, self.dt_undamped, dt,
                                 cfl, time_stepping, dt_divides)
         self.dt = step.dt
@@ -331,13 +392,18 @@ class SoilSolver:
         #: split exists); below :data:`~vtts_jax.soil.solver.lts.MIN_GAIN` the run is single rate
         self.lts_predicted_gain: float | None = step.predicted_gain
         self.lts: LTSFilter | None = None
-        #: (nq,) beta [s] per section quad that the stable steps account for (Rayleigh + PML)
-        self.lts_beta_q = beta_dt
         if self.lts_levels is not None and self.lts_levels.p > 1:
             self.lts = LTSFilter(mesh, self.lts_levels, beta_dt, self.dtype,
                                  cfl if lts_substep_cfl is None else float(lts_substep_cfl))
         else:
             self.lts_levels = None
+        #: (nq,) bool: the section quads that cross the PML unstretched (the stiff concrete of
+        #: the LTS fine level, :func:`~vtts_jax.soil.solver.setup.lts_unstretched_quads`), or None
+        self.pml_unstretched_q = None if self._stretch_concrete else lts_unstretched_quads(
+            mesh, self.pml, omega_q, self.lts_levels)
+        sys0 = self._sys_setup
+        if self.pml_unstretched_q is not None:
+            sys0 = eqx.tree_at(lambda s: s.pml, sys0, jax.jit(self._pml_arrays)(self.materials))
         if record_every is None:
             record_every = (
                 int(round(float(dt_divides) / self.dt)) if dt_divides is not None else 1
@@ -366,6 +432,42 @@ class SoilSolver:
             lts=self.lts
         )
         self._compiled: dict[Any, Any] = {}
+        self.__dict__.pop("_energy_fn", None)
+
+    def check_stability(self, steps: int = CHECK_STEPS) -> StabilityEstimate:
+        """Estimate the spectral radius of this model's one-step map (no load) by power
+        iteration (:mod:`vtts_jax.soil.solver.stability`) and act on it: a local time stepping
+        that can grow falls back to single rate under ``time_stepping = "auto"`` (with a
+        warning that says so) and is refused (SimulationError) under ``"lts"``; a single-rate
+        scheme that can grow is refused. The estimate of the scheme finally run is
+        :attr:`stability` and goes into :meth:`time_stepping_info`."""
+        est = spectral_radius(self._forced_step, self.arrays, self.zero_state(), self.mask,
+                              self.dt, steps=steps)
+        self.stability = est
+        if est.stable:
+            return est
+        what = (f"the one-step map of this model's scheme ({self._scheme_words()}) has a "
+                f"spectral radius of {est.spectral_radius:.6g} per step (growth "
+                f"{est.growth_rate:.3g} /s), above 1 + {est.tolerance:g}: a run would grow")
+        if self.lts is not None and self.time_stepping == "auto":
+            numeric = not isinstance(self._scheme_args[0], str)
+            self.fallback = what + "; fell back to single rate" + (
+                f" at the automatic step (time.dt = {self._scheme_args[0]:g} s is above its "
+                "stable limit)" if numeric and self._scheme_args[0] > self.dt_stable else "")
+            warnings.warn(f"solver.time_stepping = 'auto': {self.fallback}", RuntimeWarning,
+                          stacklevel=2)
+            self._set_scheme("single", dt_auto=numeric and self._scheme_args[0] > self.dt_stable)
+            self.stability = None  # single rate: the scheme of the rigorous step bound
+            return est
+        raise SimulationError(
+            what + (" (config key 'solver.time_stepping' = 'lts': use 'auto' or 'single')"
+                    if self.lts is not None else "")
+        )
+
+    def _scheme_words(self) -> str:
+        if self.lts_levels is None:
+            return f"single rate, dt = {self.dt:.4g} s"
+        return f"local time stepping, dt = {self.dt:.4g} s, p = {self.lts_levels.p}"
 
     def time_stepping_info(self) -> dict[str, Any]:
         """The scheme as run (``config.resolved.json``'s ``derived.time_stepping``): the LTS
@@ -377,6 +479,13 @@ class SoilSolver:
             if self.lts_predicted_gain is not None:
                 info["lts_predicted_speedup"] = self.lts_predicted_gain
         info["requested"] = self.time_stepping
+        if self.stability is not None:
+            info["stability"] = self.stability.resolved()
+        if self.fallback is not None:
+            info["fallback"] = self.fallback
+        if self.pml_unstretched_q is not None:
+            info["pml_unstretched_elements"] = int(self.pml_unstretched_q.sum()
+                                                   * self.mesh.n_x_elements)
         return info
 
     # -- material-dependent arrays ---------------------------------------------------------
@@ -444,14 +553,24 @@ class SoilSolver:
         else:
             beta_per_quad, beta = None, beta_q[0]
         inv_mass = self.mask / mass[None]
-        pml = None
-        if self.pml is not None:
-            pml = pml_arrays(
-                self.mesh, self.pml.spec, self.pml.geom, lam_q, mu_q, jnp.asarray(cp, dt_)[q],
-                rho_q, dt_, None if uncapped else self.pml_beta_cap,
-            )
+        pml = None if self.pml is None else self._pml_arrays(materials, uncapped)
         return SystemArrays(
             ke, beta_per_quad, beta, inv_mass, damping * self.mask, mass, self.mask, pml
+        )
+
+    def _pml_arrays(self, materials: MaterialTable, uncapped: bool = False) -> dict:
+        """The PML's arrays for ``materials`` (pure, differentiable): with the set-up's bound
+        of the stabilising beta (not when ``uncapped``) and its unstretched quads."""
+        dt_ = self.dtype
+        q = self._quad_material()
+        lam, mu = materials.lame()
+        cp, _ = materials.wave_speeds()
+        return pml_arrays(
+            self.mesh, self.pml.spec, self.pml.geom, jnp.asarray(lam, dt_)[q],
+            jnp.asarray(mu, dt_)[q], jnp.asarray(cp, dt_)[q],
+            jnp.asarray(materials.density, dt_)[q], dt_,
+            None if uncapped else self.pml_beta_cap,
+            None if uncapped else self.pml_unstretched_q,
         )
 
     def zero_state(self) -> State:
@@ -469,7 +588,11 @@ class SoilSolver:
         stiffness (for a noise field about twice the scheme's energy; tests/soil/test_soil_lts.py).
         """
         state = self.last_state if state is None else state
-        if not hasattr(self, "_energy_fn"):
+        return float(self._energy_jit()(self.arrays, state))
+
+    def _energy_jit(self) -> Callable:
+        """``e(system, state) -> energy`` [J] of :meth:`energy`, jitted once per scheme."""
+        if "_energy_fn" not in self.__dict__:
             f = self.internal_force
             lts = self.lts
 
@@ -480,7 +603,17 @@ class SoilSolver:
                 return 0.5 * jnp.sum(sys.mass[None] * st.v**2) + 0.5 * jnp.sum(st.u * ku)
 
             self._energy_fn = jax.jit(e)
-        return float(self._energy_fn(self.arrays, state))
+        return self._energy_fn
+
+    def _load_peak(self, t0: float, t1: float) -> float:
+        """The loads' largest absolute amplitude [N] at 16 times in [t0, t1] (0 without loads)."""
+        if self.loads is None:
+            return 0.0
+        if "_load_peak_fn" not in self.__dict__:
+            self._load_peak_fn = jax.jit(
+                lambda tt: jnp.max(jnp.abs(jax.vmap(self.loads.amplitudes)(tt))))
+        tt = jnp.linspace(t0, t1, 16).astype(self.dtype)
+        return float(self._load_peak_fn(tt))
 
     def noise_energy_history(
         self, steps: int, chunk: int = 1000, seed: int = 0, amplitude: float = 1e-6,
@@ -551,6 +684,7 @@ class SoilSolver:
         materials: MaterialTable | None = None,  # other values, same stable step (not checked)
         write_every_s: float = 2.0,
         stop_when: Callable[[State, int], bool] | None = None,
+        watch_growth: bool = True,
     ) -> SimulationResult:
         """Run ``n_steps`` steps from rest (or ``state``) in chunks; see the module docstring.
 
@@ -562,6 +696,9 @@ class SoilSolver:
         the run after the record up to the last finished chunk was written, and is re-raised.
         ``stop_when(state, steps_done)``, called after every chunk, ends the run early when it
         returns True (a complete run of ``steps_done`` steps: e.g. an energy criterion).
+        With ``watch_growth`` a run whose energy grows by orders of magnitude while no load
+        feeds it (:class:`~vtts_jax.soil.solver.growth.GrowthWatch`) is stopped with a
+        SimulationError naming the time, the place and the growth rate, as a NaN/Inf is.
         """
         if materials is None:
             sys = self._sys0
@@ -610,6 +747,8 @@ class SoilSolver:
         last_write = -np.inf
         complete = False
         out = Path(out_dir) if out_dir is not None else None
+        watch = GrowthWatch() if watch_growth else None
+        energy = self._energy_jit() if watch_growth else None
         try:
             for c in range(n_chunks):
                 n0 = jnp.asarray(c * chunk_steps, jnp.int32)
@@ -624,6 +763,12 @@ class SoilSolver:
                 done += take
                 if not bool(_all_finite(state.u)):
                     self._raise_nonfinite(state, recs, done, take)
+                if watch is not None:
+                    t_a, t_b = (done - take) * self.dt, done * self.dt
+                    grown = watch.update(t_b, float(energy(sys, state)),
+                                         self._load_peak(t_a, t_b))
+                    if grown is not None:
+                        self._raise_growth(state, grown)
                 bar.update(take)
                 if out is not None and time.perf_counter() - last_write >= write_every_s:
                     partial = self._result(recs, snaps, done, n_steps, 0.0, compile_time, False)
@@ -673,6 +818,22 @@ class SoilSolver:
         raise SimulationError(
             f"the soil solution became NaN/Inf {when}; {where} (dt = {self.dt:.4g} s, stable "
             f"step {self.dt_stable:.4g} s): the run diverged"
+        )
+
+    def _raise_growth(self, state: State, g: Growth) -> None:
+        """SimulationError for an energy growth that no load feeds: when, where (the node of
+        the largest displacement), how fast."""
+        u = np.asarray(state.u)
+        mag = np.sqrt(np.sum(u.astype(np.float64) ** 2, axis=0))
+        sec, ix = np.unravel_index(int(np.argmax(mag)), mag.shape)
+        y, z = self.mesh.section_nodes[sec]
+        raise SimulationError(
+            f"the soil solution grows without a load to feed it: its energy grew "
+            f"{g.ratio:.3g}-fold between t = {g.t0:.6g} s and {g.t1:.6g} s (amplitude growth "
+            f"rate {g.rate:.3g} /s) while the loads did not; the largest displacement is at "
+            f"the node (x, y, z) = ({self.mesh.x_nodes[ix]:.3g}, {y:.3g}, {z:.3g}) m "
+            f"({self._scheme_words()}, stable step {self.dt_stable:.4g} s): the run was "
+            "stopped before it diverged (docs/soil_lts.md, \"Stability check\")"
         )
 
     def _result(self, recs, snaps, done, n_steps, wall, compile_time, complete) -> SimulationResult:

@@ -1,0 +1,101 @@
+"""Slow: local time stepping on every kind of shipped geometry (docs/soil_lts.md, "Measured
+stability"): a bare lining ring, a ring with its concrete base, the paper's layers and a
+homogeneous soil; half and full models; the PML and the damping layer. Each is set up as `auto`
+sets it up (its own split and coarse step, the stability check at set-up), then
+
+* seeded noise for 30,000 coarse steps: the energy never grows past its start;
+* a vertical 20 Hz Ricker at the invert for 1.5 s: every receiver within 1 % (relative L2 of
+  its velocity) of the single-rate run of the same model.
+"""
+
+import tomllib
+import warnings
+from pathlib import Path
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from vtts_jax.soil.mesh.build import build_mesh
+from vtts_jax.soil.mesh.config import parse_geometry
+from vtts_jax.soil.run_config import build_loads, parse_run, receiver_points, solver_options
+from vtts_jax.soil.solver.simulate import SoilSolver
+
+pytestmark = pytest.mark.slow
+
+ROOT = Path(__file__).resolve().parents[2]
+PAPER_LAYERS = [(0.0, 8.0, "soil_0_8m"), (8.0, 12.0, "soil_8_12m"), (12.0, 16.0, "soil_12_16m"),
+                (16.0, 26.0, "soil_16_36m")]
+
+
+def _config(kind: str, half: bool, absorbing: str) -> dict:
+    """A 14 m long cut of a shipped geometry with a Ricker at the invert, surface receivers."""
+    if kind in ("ring", "ring_base", "homogeneous_ring"):
+        cfg = tomllib.loads((ROOT / "configs/paper/mfs_benchmark.toml").read_text())
+        cfg["domain"].update(width_y=30.0, depth=25.0)
+        cfg["layers"][0]["bottom"] = 25.0
+        if kind == "ring_base":
+            cfg["tunnel"]["base_material"] = "mfs_lining"
+        invert = -11.7
+    else:  # the paper's layered model at H = 13 m
+        cfg = tomllib.loads((ROOT / "configs/paper/h13.toml").read_text())
+        cfg["domain"].update(width_y=28.0, depth=26.0)
+        cfg["layers"] = [{"top": a, "bottom": b, "material": m} for a, b, m in PAPER_LAYERS]
+        cfg["tunnel"]["base_material"] = ""
+        invert = -15.7
+    cfg["domain"]["length_x"] = 14.0
+    if half:
+        cfg["domain"]["x_min"] = 0.0
+        cfg.setdefault("solver", {})["symmetry_x0"] = True
+        x_src = 0.0
+    else:
+        cfg["domain"]["x_min"] = -7.0
+        cfg.setdefault("solver", {})["symmetry_x0"] = False
+        x_src = 0.0
+    cfg["absorbing"] = {"kind": absorbing, "thickness": 4.0}
+    cfg["time"] = {"duration": 1.5, "dt": "auto"}
+    cfg["loads"] = {"point": [{"position": [x_src, 0.0, invert], "component": "z",
+                               "time_function": "ricker", "amplitude": 1.0, "f0": 20.0,
+                               "t0": 0.075}]}
+    cfg["receivers"] = [{"name": f"y{y:g}", "x": x_src, "y": float(y), "z": 0.0}
+                        for y in (0.0, 4.0, 8.0)]
+    cfg.pop("train_loads", None)
+    cfg.pop("output", None)
+    return cfg
+
+
+def _solver(cfg: dict, **kw) -> SoilSolver:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the cut boxes break the mesher's size rules
+        mesh, materials, _ = build_mesh(parse_geometry(cfg))
+    run = parse_run(cfg)
+    pts, names, keys = receiver_points(run)
+    return SoilSolver(mesh, materials, loads=build_loads(mesh, run), receivers=pts,
+                      receiver_names=names, receiver_keys=keys, dtype=jnp.float32,
+                      **{**solver_options(run), **kw})
+
+
+CASES = [
+    ("ring", True, "pml"), ("ring", False, "pml"), ("ring", True, "damping"),
+    ("ring_base", True, "pml"), ("layered", True, "pml"), ("layered", False, "damping"),
+]
+
+
+@pytest.mark.parametrize(("kind", "half", "absorbing"), CASES)
+def test_lts_is_stable_and_agrees_with_single_rate(kind, half, absorbing):
+    cfg = _config(kind, half, absorbing)
+    s = _solver(cfg, time_stepping="lts")
+    assert s.lts is not None, "the case must run local time stepping"
+    assert s.stability is not None and s.stability.stable
+    hist = s.noise_energy_history(30_000, chunk=1_000, seed=3)
+    assert hist.size == 30 and np.all(np.isfinite(hist))
+    assert hist.max() <= 1.0 + 1e-6  # damped: the energy never grows past its start
+    n = s.n_steps_for(1.5)
+    lts = s.run(n, progress=False)
+    ref_solver = _solver(cfg, time_stepping="single")
+    single = ref_solver.run(ref_solver.n_steps_for(1.5), progress=False)
+    for k in range(lts.velocity.shape[0]):
+        ref = np.stack([np.interp(lts.t, single.t, single.velocity[k, :, c]) for c in range(3)],
+                       axis=1)
+        err = np.linalg.norm(lts.velocity[k] - ref) / np.linalg.norm(ref)
+        assert err < 0.01, (kind, half, absorbing, k, err)

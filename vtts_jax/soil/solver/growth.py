@@ -1,0 +1,73 @@
+"""A run that grows is stopped early: energy growth that no load feeds.
+
+A damped, stable model's energy grows only while its loads do work on it; with loads that have
+ended or stay bounded, it stays bounded. An unstable mode grows exponentially whatever the load,
+and is NaN/Inf some hundreds of steps later. :class:`GrowthWatch` sees the energy at the end of
+every chunk of a run and the loads' largest amplitude over the chunk, and reports a run whose
+energy has grown by :data:`GROWTH_FACTOR` over :data:`GROWTH_WINDOW` chunks, rising in each of
+them, while the loads' squared amplitude (what the energy they feed scales with) has not grown
+by even a tenth of that.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+#: Energy growth over the window that stops a run (orders of magnitude, not a drift).
+GROWTH_FACTOR = 1e4
+#: Chunks over which the growth is measured.
+GROWTH_WINDOW = 3
+#: The loads' squared amplitude may grow by this fraction of GROWTH_FACTOR over the window
+#: before the growth counts as fed by them (a load that starts or ramps up).
+LOAD_SHARE = 0.1
+
+
+@dataclass(frozen=True)
+class Growth:
+    """An energy growth that no load feeds.
+
+    Attributes:
+        t0, t1: the window [s].
+        ratio: energy at t1 over energy at t0.
+        rate: amplitude growth rate ``ln(ratio) / (2 (t1 - t0))`` [1/s].
+    """
+
+    t0: float
+    t1: float
+    ratio: float
+    rate: float
+
+
+@dataclass
+class GrowthWatch:
+    """Feed :meth:`update` after every chunk; it returns a :class:`Growth` once one is found."""
+
+    factor: float = GROWTH_FACTOR
+    window: int = GROWTH_WINDOW
+    load_share: float = LOAD_SHARE
+    _t: list = field(default_factory=list)
+    _e: list = field(default_factory=list)
+    _f: list = field(default_factory=list)
+
+    def update(self, t: float, energy: float, load_peak: float) -> Growth | None:
+        """``t`` [s] the chunk's end, ``energy`` [J] there, ``load_peak`` [N] the loads' largest
+        absolute amplitude over the chunk."""
+        self._t.append(float(t))
+        self._e.append(float(energy))
+        self._f.append(abs(float(load_peak)))
+        w = self.window
+        if len(self._e) <= w:
+            return None
+        e = self._e[-w - 1:]
+        if not (e[0] > 0.0 and all(b > a for a, b in zip(e, e[1:], strict=False))):
+            return None
+        ratio = e[-1] / e[0]
+        if not ratio > self.factor:
+            return None
+        before = max(self._f[:-w])
+        recent = max(self._f[-w:])
+        if recent > 0.0 and (before == 0.0 or (recent / before) ** 2 > self.load_share * ratio):
+            return None  # the loads grew as much: they may be what feeds it
+        t0, t1 = self._t[-w - 1], self._t[-1]
+        return Growth(t0, t1, ratio, math.log(ratio) / (2.0 * (t1 - t0)))
