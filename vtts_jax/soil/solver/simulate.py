@@ -368,6 +368,8 @@ class SoilSolver:
         self.stability: StabilityEstimate | None = None
         #: why the scheme is not the one ``time_stepping`` chose (a fallback), or None
         self.fallback: str | None = None
+        #: the estimate of the split that was given up for single rate, or None
+        self.fallback_stability: StabilityEstimate | None = None
         if stability_check not in STABILITY_CHECK:
             raise ConfigError(
                 f"config key 'solver.stability_check' = {stability_check!r}: allowed "
@@ -457,6 +459,7 @@ class SoilSolver:
             warnings.warn(f"solver.time_stepping = 'auto': {self.fallback}", RuntimeWarning,
                           stacklevel=2)
             self._set_scheme("single", dt_auto=numeric and self._scheme_args[0] > self.dt_stable)
+            self.fallback_stability = est
             self.stability = None  # single rate: the scheme of the rigorous step bound
             return est
         raise SimulationError(
@@ -483,6 +486,7 @@ class SoilSolver:
             info["stability"] = self.stability.resolved()
         if self.fallback is not None:
             info["fallback"] = self.fallback
+            info["fallback_stability"] = self.fallback_stability.resolved()
         if self.pml_unstretched_q is not None:
             info["pml_unstretched_elements"] = int(self.pml_unstretched_q.sum()
                                                    * self.mesh.n_x_elements)
