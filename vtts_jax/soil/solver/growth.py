@@ -5,8 +5,10 @@ ended or stay bounded, it stays bounded. An unstable mode grows exponentially wh
 and is NaN/Inf some hundreds of steps later. :class:`GrowthWatch` sees the energy at the end of
 every chunk of a run and the loads' largest amplitude over the chunk, and reports a run whose
 energy has grown by :data:`GROWTH_FACTOR` over :data:`GROWTH_WINDOW` chunks, rising in each of
-them, while the loads' squared amplitude (what the energy they feed scales with) has not grown
-by even a tenth of that.
+them, while the loads have died down: their squared amplitude over the window at most a tenth
+of its peak before it. A load that is still on (a step load, a train) may keep raising the
+energy from a small start, so growth under it is not judged here (the stability check at set-up
+is the guard there).
 """
 
 from __future__ import annotations
@@ -18,8 +20,8 @@ from dataclasses import dataclass, field
 GROWTH_FACTOR = 1e4
 #: Chunks over which the growth is measured.
 GROWTH_WINDOW = 3
-#: The loads' squared amplitude may grow by this fraction of GROWTH_FACTOR over the window
-#: before the growth counts as fed by them (a load that starts or ramps up).
+#: The loads' squared amplitude over the window, relative to its peak before the window, above
+#: which the loads count as still feeding the field.
 LOAD_SHARE = 0.1
 
 
@@ -67,7 +69,7 @@ class GrowthWatch:
             return None
         before = max(self._f[:-w])
         recent = max(self._f[-w:])
-        if recent > 0.0 and (before == 0.0 or (recent / before) ** 2 > self.load_share * ratio):
-            return None  # the loads grew as much: they may be what feeds it
+        if recent > 0.0 and (before == 0.0 or (recent / before) ** 2 > self.load_share):
+            return None  # the loads are still on: they may be what feeds it
         t0, t1 = self._t[-w - 1], self._t[-1]
         return Growth(t0, t1, ratio, math.log(ratio) / (2.0 * (t1 - t0)))
