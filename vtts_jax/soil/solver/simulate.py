@@ -834,7 +834,7 @@ class SoilSolver:
         raise SimulationError(
             f"the soil solution grows without a load to feed it: its energy grew "
             f"{g.ratio:.3g}-fold between t = {g.t0:.6g} s and {g.t1:.6g} s (amplitude growth "
-            f"rate {g.rate:.3g} /s) while the loads did not; the largest displacement is at "
+            f"rate {g.rate:.3g} /s) after the loads had died down; the largest displacement is at "
             f"the node (x, y, z) = ({self.mesh.x_nodes[ix]:.3g}, {y:.3g}, {z:.3g}) m "
             f"({self._scheme_words()}, stable step {self.dt_stable:.4g} s): the run was "
             "stopped before it diverged (docs/soil_lts.md, \"Stability check\")"
