@@ -41,6 +41,7 @@ the material table, so they are differentiable with respect to rho, E, nu.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import jax
@@ -102,6 +103,21 @@ def points_in_layer(mesh: ExtrudedMesh, thickness: float, points: np.ndarray,
                 inside.append(f)
         out.append(tuple(inside))
     return out
+
+
+def warn_receivers_in_layer(mesh: ExtrudedMesh, spec: AbsorbingSpec, points: np.ndarray,
+                            names, keys, symmetry_x0: bool = False) -> None:
+    """A RuntimeWarning naming each receiver (``names``, config ``keys``) whose point (P, 3)
+    [m] is inside the absorbing layer: its record is damped by the layer."""
+    inside = points_in_layer(mesh, spec.thickness, points, symmetry_x0)
+    for p, name, key, faces in zip(points, names, keys, inside, strict=True):
+        if faces:
+            xyz = ", ".join(f"{float(c):g}" for c in p)
+            warnings.warn(
+                f"receiver {name!r} ({key}) at (x, y, z) = ({xyz}) m is inside the absorbing "
+                f"layer ({spec.kind}, absorbing.thickness = {spec.thickness:g} m at "
+                f"{', '.join(faces)}): its record is damped by the layer; move it into the "
+                "interior", RuntimeWarning, stacklevel=3)
 
 
 def _boundary_edges(mesh: ExtrudedMesh) -> list[tuple[int, int, int]]:

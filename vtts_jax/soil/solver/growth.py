@@ -16,6 +16,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+import numpy as np
+
+from vtts_jax.config import SimulationError
+
 #: Energy growth over the window that stops a run (orders of magnitude, not a drift).
 GROWTH_FACTOR = 1e4
 #: Chunks over which the growth is measured.
@@ -73,3 +77,18 @@ class GrowthWatch:
             return None  # the loads are still on: they may be what feeds it
         t0, t1 = self._t[-w - 1], self._t[-1]
         return Growth(t0, t1, ratio, math.log(ratio) / (2.0 * (t1 - t0)))
+
+
+def growth_error(g: Growth, mesh, u: np.ndarray, scheme: str) -> SimulationError:
+    """The SimulationError for ``g``: when, how fast, and where (the node of the largest
+    displacement of ``u`` (3, n2, nxn) on ``mesh``); ``scheme`` describes the time stepping."""
+    mag = np.sqrt(np.sum(np.asarray(u, np.float64) ** 2, axis=0))
+    sec, ix = np.unravel_index(int(np.argmax(mag)), mag.shape)
+    y, z = mesh.section_nodes[sec]
+    return SimulationError(
+        f"the soil solution grows without a load to feed it: its energy grew "
+        f"{g.ratio:.3g}-fold between t = {g.t0:.6g} s and {g.t1:.6g} s (amplitude growth "
+        f"rate {g.rate:.3g} /s) after the loads had died down; the largest displacement is at "
+        f"the node (x, y, z) = ({mesh.x_nodes[ix]:.3g}, {y:.3g}, {z:.3g}) m ({scheme}): the "
+        "run was stopped before it diverged (docs/soil_lts.md, \"Growth watch\")"
+    )

@@ -36,7 +36,7 @@ from vtts_jax.soil.boundary.absorbing import (
     absorbing_damping,
     absorbing_faces,
     absorbing_geometry,
-    points_in_layer,
+    warn_receivers_in_layer,
 )
 from vtts_jax.soil.boundary.base import AbstractBoundary, DiagonalBoundary
 from vtts_jax.soil.boundary.pml import (
@@ -62,7 +62,7 @@ from vtts_jax.soil.solver.explicit import (
     trailing_means,
     zero_state,
 )
-from vtts_jax.soil.solver.growth import Growth, GrowthWatch
+from vtts_jax.soil.solver.growth import GrowthWatch, growth_error
 from vtts_jax.soil.solver.lts import (
     LTSFilter,
     LTSLevels,
@@ -122,20 +122,6 @@ class SimulationResult:
 def _all_finite(u: jax.Array) -> jax.Array:
     """The NaN/Inf check of SoilSolver.run after every chunk (one compile per field shape)."""
     return jnp.all(jnp.isfinite(u))
-
-
-def _warn_receivers_in_layer(mesh, spec: AbsorbingSpec, points, names, keys,
-                             symmetry_x0) -> None:
-    """A RuntimeWarning naming each receiver inside the absorbing layer (its record is damped)."""
-    inside = points_in_layer(mesh, spec.thickness, points, symmetry_x0)
-    for p, name, key, faces in zip(points, names, keys, inside, strict=True):
-        if faces:
-            xyz = ", ".join(f"{float(c):g}" for c in p)
-            warnings.warn(
-                f"receiver {name!r} ({key}) at (x, y, z) = ({xyz}) m is inside the absorbing "
-                f"layer ({spec.kind}, absorbing.thickness = {spec.thickness:g} m at "
-                f"{', '.join(faces)}): its record is damped by the layer; move it into the "
-                "interior", RuntimeWarning, stacklevel=3)
 
 
 class SoilSolver:
@@ -249,6 +235,11 @@ class SoilSolver:
                 + ", ".join(repr(c) for c in TIME_STEPPING)
             )
         self.time_stepping = time_stepping
+        if stability_check not in STABILITY_CHECK:
+            raise ConfigError(
+                f"config key 'solver.stability_check' = {stability_check!r}: allowed "
+                + ", ".join(repr(c) for c in STABILITY_CHECK)
+            )
         if beta_mode not in ("auto", "uniform", "per_element"):
             raise ValueError(f"beta_mode must be auto, uniform or per_element, got {beta_mode!r}")
         if isinstance(loads, Load):
@@ -270,8 +261,8 @@ class SoilSolver:
             else None
         )
         if self.absorbing.enabled and self.receivers is not None:
-            _warn_receivers_in_layer(mesh, self.absorbing, self.receivers.coords,
-                                     self.receiver_names, keys, symmetry_x0)
+            warn_receivers_in_layer(mesh, self.absorbing, self.receivers.coords,
+                                    self.receiver_names, keys, symmetry_x0)
         self.pml: PML | None = None
         if self.absorbing.enabled and self.absorbing.kind == "pml":
             pspec = self.absorbing.pml_spec()
@@ -370,11 +361,6 @@ class SoilSolver:
         self.fallback: str | None = None
         #: the estimate of the split that was given up for single rate, or None
         self.fallback_stability: StabilityEstimate | None = None
-        if stability_check not in STABILITY_CHECK:
-            raise ConfigError(
-                f"config key 'solver.stability_check' = {stability_check!r}: allowed "
-                + ", ".join(repr(c) for c in STABILITY_CHECK)
-            )
         if stability_check == "always" or (stability_check == "auto" and self.lts is not None):
             self.check_stability()
 
@@ -452,13 +438,14 @@ class SoilSolver:
                 f"spectral radius of {est.spectral_radius:.6g} per step (growth "
                 f"{est.growth_rate:.3g} /s), above 1 + {est.tolerance:g}: a run would grow")
         if self.lts is not None and self.time_stepping == "auto":
-            numeric = not isinstance(self._scheme_args[0], str)
+            dt = self._scheme_args[0]
+            too_long = not isinstance(dt, str) and dt > self.dt_stable
             self.fallback = what + "; fell back to single rate" + (
-                f" at the automatic step (time.dt = {self._scheme_args[0]:g} s is above its "
-                "stable limit)" if numeric and self._scheme_args[0] > self.dt_stable else "")
+                f" at the automatic step (time.dt = {dt:g} s is above its stable limit)"
+                if too_long else "")
             warnings.warn(f"solver.time_stepping = 'auto': {self.fallback}", RuntimeWarning,
                           stacklevel=2)
-            self._set_scheme("single", dt_auto=numeric and self._scheme_args[0] > self.dt_stable)
+            self._set_scheme("single", dt_auto=too_long)
             self.fallback_stability = est
             self.stability = None  # single rate: the scheme of the rigorous step bound
             return est
@@ -772,7 +759,9 @@ class SoilSolver:
                     grown = watch.update(t_b, float(energy(sys, state)),
                                          self._load_peak(t_a, t_b))
                     if grown is not None:
-                        self._raise_growth(state, grown)
+                        raise growth_error(grown, self.mesh, np.asarray(state.u),
+                                           f"{self._scheme_words()}, stable step "
+                                           f"{self.dt_stable:.4g} s")
                 bar.update(take)
                 if out is not None and time.perf_counter() - last_write >= write_every_s:
                     partial = self._result(recs, snaps, done, n_steps, 0.0, compile_time, False)
@@ -822,22 +811,6 @@ class SoilSolver:
         raise SimulationError(
             f"the soil solution became NaN/Inf {when}; {where} (dt = {self.dt:.4g} s, stable "
             f"step {self.dt_stable:.4g} s): the run diverged"
-        )
-
-    def _raise_growth(self, state: State, g: Growth) -> None:
-        """SimulationError for an energy growth that no load feeds: when, where (the node of
-        the largest displacement), how fast."""
-        u = np.asarray(state.u)
-        mag = np.sqrt(np.sum(u.astype(np.float64) ** 2, axis=0))
-        sec, ix = np.unravel_index(int(np.argmax(mag)), mag.shape)
-        y, z = self.mesh.section_nodes[sec]
-        raise SimulationError(
-            f"the soil solution grows without a load to feed it: its energy grew "
-            f"{g.ratio:.3g}-fold between t = {g.t0:.6g} s and {g.t1:.6g} s (amplitude growth "
-            f"rate {g.rate:.3g} /s) after the loads had died down; the largest displacement is at "
-            f"the node (x, y, z) = ({self.mesh.x_nodes[ix]:.3g}, {y:.3g}, {z:.3g}) m "
-            f"({self._scheme_words()}, stable step {self.dt_stable:.4g} s): the run was "
-            "stopped before it diverged (docs/soil_lts.md, \"Stability check\")"
         )
 
     def _result(self, recs, snaps, done, n_steps, wall, compile_time, complete) -> SimulationResult:

@@ -24,11 +24,12 @@ import jax.numpy as jnp
 import numpy as np
 
 #: Power-iteration steps of the check: the estimate is the mean growth per step over the second
-#: half, when the dominant mode has taken over (a growing mode of 1.0005 per step is then
-#: 1.0005 +- 1e-4; docs/soil_lts.md, "Stability check").
+#: half, when the dominant mode has taken over (the growing splits measured, 1.039 and 1.105 per
+#: step, stood out within 80 steps; docs/soil_lts.md, "Stability check").
 CHECK_STEPS = 400
-#: Growth per step above which a scheme is refused: the estimate's spread on schemes that decay
-#: (their transients, beats of nearly equal modes) was below 3e-4 in the measured cases.
+#: Growth per step above which a scheme is refused: on schemes that decay the estimate was at
+#: most 0.9998 in the measured cases (their 20-step blocks scatter by up to 1.5 %: transients,
+#: beats of nearly equal modes), on the growing ones 1.039 and more.
 CHECK_TOLERANCE = 1e-3
 
 
@@ -95,31 +96,30 @@ def spectral_radius(
     block = max(1, min(block, steps // 2))
     n_blocks = max(2, steps // block)
 
+    def norm(x):
+        return jnp.sqrt(sum(jnp.sum(jnp.square(a)) for a in jax.tree_util.tree_leaves(x)))
+
     @jax.jit
-    def advance(x):
+    def advance(arrays, x):
+        """``block`` steps from x (unit norm), renormalised: (x', the norm before)."""
         def body(s, n):
             return step(arrays, None, None, s, n)[0], None
 
         x, _ = jax.lax.scan(body, x, jnp.arange(block))
-        return x
-
-    def norm(x) -> float:
-        return math.sqrt(sum(float(jnp.sum(jnp.square(a))) for a in jax.tree_util.tree_leaves(x)))
-
-    def scale(x, c):
-        return jax.tree_util.tree_map(lambda a: a * jnp.asarray(c, a.dtype), x)
+        nrm = norm(x)
+        return jax.tree_util.tree_map(lambda a: a / nrm.astype(a.dtype), x), nrm
 
     x = _random_like(jax.random.PRNGKey(seed), zero_state, mask)
-    x = scale(x, 1.0 / norm(x))
+    n0 = norm(x)
+    x = jax.tree_util.tree_map(lambda a: a / n0.astype(a.dtype), x)
     logs = []
     for _ in range(n_blocks):
-        x = advance(x)
-        nrm = norm(x)
+        x, nrm = advance(arrays, x)
+        nrm = float(nrm)
         if not math.isfinite(nrm) or nrm == 0.0:
             logs.append(math.inf if not math.isfinite(nrm) else -math.inf)
             break
         logs.append(math.log(nrm) / block)
-        x = scale(x, 1.0 / nrm)
     tail = logs[len(logs) // 2:]
     mean_log = float(np.mean(tail)) if all(math.isfinite(v) for v in tail) else tail[-1]
     rho = math.exp(mean_log) if math.isfinite(mean_log) else (math.inf if mean_log > 0 else 0.0)
