@@ -3,9 +3,14 @@ stability"): a bare lining ring, a ring with its concrete base, the paper's laye
 homogeneous soil; half and full models; the PML and the damping layer. Each is set up as `auto`
 sets it up (its own split and coarse step, the stability check at set-up), then
 
-* seeded noise for 30,000 coarse steps: the energy never grows past its start;
-* a vertical 20 Hz Ricker at the invert for 1.5 s: every receiver within 1 % (relative L2 of
-  its velocity) of the single-rate run of the same model.
+* seeded noise for 30,000 coarse steps on a 14 m long cut: the energy never grows past its
+  start;
+* a vertical 20 Hz Ricker at the invert for 1.5 s on a 40 m long cut: every receiver within
+  1 % (relative L2 of its velocity) of the single-rate run of the same model. The length
+  matters with the PML: under LTS the lining crosses the layer unstretched, which on a 14 m
+  cut moves the receivers by 4-6 % against a 40 m reference (the stretched single rate 1-2 %;
+  docs/soil_lts.md, "What the unstretched concrete costs"); the shipped PML models are
+  35-100 m long.
 """
 
 import tomllib
@@ -28,8 +33,9 @@ PAPER_LAYERS = [(0.0, 8.0, "soil_0_8m"), (8.0, 12.0, "soil_8_12m"), (12.0, 16.0,
                 (16.0, 26.0, "soil_16_36m")]
 
 
-def _config(kind: str, half: bool, absorbing: str) -> dict:
-    """A 14 m long cut of a shipped geometry with a Ricker at the invert, surface receivers."""
+def _config(kind: str, half: bool, absorbing: str, length: float = 14.0) -> dict:
+    """A ``length`` [m] long cut of a shipped geometry, a Ricker at the invert, surface
+    receivers."""
     if kind in ("ring", "ring_base", "homogeneous_ring"):
         cfg = tomllib.loads((ROOT / "configs/paper/mfs_benchmark.toml").read_text())
         cfg["domain"].update(width_y=30.0, depth=25.0)
@@ -43,13 +49,13 @@ def _config(kind: str, half: bool, absorbing: str) -> dict:
         cfg["layers"] = [{"top": a, "bottom": b, "material": m} for a, b, m in PAPER_LAYERS]
         cfg["tunnel"]["base_material"] = ""
         invert = -15.7
-    cfg["domain"]["length_x"] = 14.0
+    cfg["domain"]["length_x"] = length
     if half:
         cfg["domain"]["x_min"] = 0.0
         cfg.setdefault("solver", {})["symmetry_x0"] = True
         x_src = 0.0
     else:
-        cfg["domain"]["x_min"] = -7.0
+        cfg["domain"]["x_min"] = -0.5 * length
         cfg.setdefault("solver", {})["symmetry_x0"] = False
         x_src = 0.0
     cfg["absorbing"] = {"kind": absorbing, "thickness": 4.0}
@@ -83,15 +89,16 @@ CASES = [
 
 @pytest.mark.parametrize(("kind", "half", "absorbing"), CASES)
 def test_lts_is_stable_and_agrees_with_single_rate(kind, half, absorbing):
-    cfg = _config(kind, half, absorbing)
-    s = _solver(cfg, time_stepping="lts")
+    s = _solver(_config(kind, half, absorbing), time_stepping="lts")
     assert s.lts is not None, "the case must run local time stepping"
     assert s.stability is not None and s.stability.stable
     hist = s.noise_energy_history(30_000, chunk=1_000, seed=3)
     assert hist.size == 30 and np.all(np.isfinite(hist))
     assert hist.max() <= 1.0 + 1e-6  # damped: the energy never grows past its start
-    n = s.n_steps_for(1.5)
-    lts = s.run(n, progress=False)
+    cfg = _config(kind, half, absorbing, length=40.0)
+    s = _solver(cfg, time_stepping="lts")
+    assert s.lts is not None and s.stability is not None and s.stability.stable
+    lts = s.run(s.n_steps_for(1.5), progress=False)
     ref_solver = _solver(cfg, time_stepping="single")
     single = ref_solver.run(ref_solver.n_steps_for(1.5), progress=False)
     for k in range(lts.velocity.shape[0]):
