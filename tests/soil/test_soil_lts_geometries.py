@@ -41,7 +41,8 @@ def _config(kind: str, half: bool, absorbing: str, length: float = 14.0) -> dict
         cfg["domain"].update(width_y=30.0, depth=25.0)
         cfg["layers"][0]["bottom"] = 25.0
         if kind == "ring_base":
-            cfg["tunnel"]["base_material"] = "mfs_lining"
+            cfg["materials"]["mfs_base"] = dict(cfg["materials"]["mfs_lining"])
+            cfg["tunnel"]["base_material"] = "mfs_base"
         invert = -11.7
     else:  # the paper's layered model at H = 13 m
         cfg = tomllib.loads((ROOT / "configs/paper/h13.toml").read_text())
