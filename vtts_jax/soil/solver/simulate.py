@@ -484,6 +484,7 @@ class SoilSolver:
         key = (
             id(self.mesh), self.formulation, str(self.dtype), self.absorbing, self.rayleigh_hz,
             self.symmetry_x0, self.fixed_bottom,
+            None if self.pml is None else tuple(self.pml.geom.faces),
         )
         hit = _SYSTEM_CACHE.get(key)
         if hit is None or hit[0] is not self.mesh:
@@ -694,9 +695,9 @@ class SoilSolver:
         if materials is None:
             sys = self._sys0
         else:
-            if not hasattr(self, "_system_jit"):
-                self._system_jit = jax.jit(self.system)  # one compile per solver, not per run
-            sys = self._system_jit(materials)
+            if "_run_system" not in self.__dict__:
+                self._run_system = jax.jit(self.system)  # one compile per solver, not per run
+            sys = self._run_system(materials)
         state = self.zero_state() if state is None else state
         nodes = self.mesh.node_sets.get("surface") if self.snapshot_every else None
         if self.snapshot_every and nodes is None:
