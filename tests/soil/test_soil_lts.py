@@ -222,6 +222,39 @@ def test_lts_is_stable_over_50000_coarse_steps_with_the_pml_and_a_control_above_
     assert not np.all(np.isfinite(e_bare)) or e_bare[-1] > 1e3 * e_bare[0]
 
 
+def test_fine_concrete_gets_its_beta_back_within_the_substeps_bound(short_tunnel):
+    """Under LTS the fine level's concrete, which the single-rate policy leaves without beta K,
+    gets its material's beta back as far as its substeps stay within their polynomial's bound:
+    the split and its p are unchanged, the system arrays carry the beta, single rate does not."""
+    mesh, mat = short_tunnel
+    off = AbsorbingSpec(enabled=False)
+    s = SoilSolver(mesh, mat, absorbing=off, time_stepping="lts", stability_check="off")
+    plain = SoilSolver(mesh, mat, absorbing=off, time_stepping="lts", stability_check="off",
+                       lts_fine_beta=False)
+    single = SoilSolver(mesh, mat, absorbing=off, time_stepping="single")
+    lv = s.lts_levels
+    assert lv is not None and s.lts_fine_beta_q is not None
+    assert (s.dt, lv.p) == (plain.dt, plain.lts_levels.p)
+    np.testing.assert_array_equal(lv.fine_quads, plain.lts_levels.fine_quads)
+    got = np.flatnonzero(s.lts_fine_beta_q > 0)
+    assert np.all(np.isin(got, lv.fine_quads)) and np.all(plain.beta_keep[got] == 0.0)
+    beta_material = s._beta_material_q[got]
+    total = np.asarray(s.lts_beta_q)
+    kappa = chebyshev_parameters(lv.p, 0.9)[2]
+    fine = np.asarray(lv.fine_quads)
+    bound = quad_stable_steps(s._omega_q[fine], total[fine], lv.p * math.sqrt(kappa))
+    assert np.all(bound >= lv.dt * (1.0 - 1e-9))
+    # the quads with room (not those that set p) get a large part of their beta back
+    assert s.beta_keep[got].max() > 0.5
+    np.testing.assert_allclose(np.asarray(s.arrays.beta_q), s.beta_keep * s._beta_material_q,
+                               rtol=1e-5, atol=1e-12)
+    np.testing.assert_allclose(total[got] - np.asarray(plain.lts_beta_q)[got],
+                               s.lts_fine_beta_q[got] * beta_material, rtol=1e-9)
+    np.testing.assert_array_equal(single.beta_keep, plain.beta_keep)
+    info = s.time_stepping_info()["fine_beta"]
+    assert info["elements"] == got.size * mesh.n_x_elements
+
+
 def test_a_dt_above_the_single_rate_step_is_taken_with_substeps_or_refused(short_tunnel):
     mesh, mat = short_tunnel
     s1 = SoilSolver(mesh, mat, absorbing=AbsorbingSpec(enabled=False), time_stepping="single")

@@ -53,7 +53,7 @@ from vtts_jax.config import ConfigError
 from vtts_jax.io import write_npz
 
 #: Bumped whenever what a Green's file holds or how it is computed changes (old caches miss).
-SCHEMA_VERSION = 2
+SCHEMA_VERSION = 3
 
 ARRAYS = ("displacement", "velocity", "acceleration")
 
@@ -241,6 +241,7 @@ def compute_greens(
         "time_stepping": solver.time_stepping_info(),
         "setup_s": setup_s,
         "compile_s": float(res.compile_time),
+        "run_s": float(res.wall_time),
         "wall_s": wall,
         "n_elements": int(mesh.n_elements),
         "n_receivers": int(pts.shape[0]),

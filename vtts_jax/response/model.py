@@ -88,10 +88,7 @@ def build_soil(rc: RunConfig, sample_interval: float, rail_half_gauge: float = 0
     solver = {k: v for k, v in solver_options(run).items()
               if k not in ("dt", "absorbing", "chunk_steps")}
     solver.update({
-        # "auto" runs the Green's functions single rate: with LTS the energy-ended record runs
-        # ~3x longer (an undamped ~435 Hz mode of the concrete base rings ~5x stronger), for
-        # the same wall time on the quickstart (docs/soil_lts.md, "Where it is the default")
-        "time_stepping": "single" if sv.time_stepping == "auto" else sv.time_stepping,
+        "time_stepping": sv.time_stepping,
         "symmetry_x0": False,
         # a train's weight is a static load: with dashpots alone (no static stiffness) the
         # whole model sinks under it, and the truncated Green's functions turn that drift into

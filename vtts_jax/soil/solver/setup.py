@@ -116,6 +116,43 @@ def lts_unstretched_quads(mesh: ExtrudedMesh, pml, omega_q: np.ndarray,
     return out if out.any() else None
 
 
+def lts_fine_beta_keep(omega_q: np.ndarray, beta_material_q: np.ndarray, keep: np.ndarray,
+                       beta_dt_q: np.ndarray, levels: LTSLevels | None,
+                       substep_cfl: float) -> np.ndarray | None:
+    """(nq,) the fraction of its material's Rayleigh beta each section quad carries under local
+    time stepping, or None where nothing changes (single rate; no fine quad without beta).
+
+    The stiffness-damping policy (:func:`stiffness_damping_policy`) takes beta K from the stiff
+    concrete because it would cut the single-rate step ~5x. On the LTS fine level the concrete
+    is stepped at Δt / p, and each fine quad is stable under the substeps' polynomial while
+    ``(Δt / s)² ω² (1 + 2 b / Δt) <= 4`` with ``s = p sqrt(κ)``
+    (:func:`~vtts_jax.soil.solver.lts.quad_stable_steps`), i.e. for a total beta
+    ``b <= (4 s² / ω² - Δt²) / (2 Δt)``. A fine quad the policy left without beta K gets its
+    material's beta back up to that bound, less the beta it already has (``beta_dt_q``: the
+    PML's stabilising beta): the split, its p and its margin are unchanged. The quads that set
+    p keep ~0; those with slack (the base, the O-grid soil) damp the concrete's ringing above the
+    band (~435 Hz in the base of the paper's model: docs/soil_lts.md, "Fine-level beta")."""
+    if levels is None:
+        return None
+    fine = np.asarray(levels.fine_quads)
+    keep = np.asarray(keep, np.float64)
+    cand = fine[(keep[fine] < 1.0) & (np.asarray(beta_material_q)[fine] > 0.0)]
+    if cand.size == 0:
+        return None
+    from vtts_jax.soil.solver.lts import chebyshev_parameters
+
+    s = levels.p * np.sqrt(chebyshev_parameters(levels.p, substep_cfl)[2])
+    dt = levels.dt
+    w = np.asarray(omega_q, np.float64)[cand]
+    room = (4.0 * s * s / (w * w) - dt * dt) / (2.0 * dt) - np.asarray(beta_dt_q)[cand]
+    add = np.clip(room / np.asarray(beta_material_q)[cand], 0.0, 1.0 - keep[cand])
+    if not np.any(add > 0.0):
+        return None
+    out = keep.copy()
+    out[cand] += add
+    return out
+
+
 def pml_beta_cap(mesh: ExtrudedMesh, pml, ke: np.ndarray, mass: np.ndarray, beta_q: np.ndarray,
                  rho_q: np.ndarray, omega_q: np.ndarray) -> np.ndarray:
     """(nq,) upper bound [s] of the PML's stabilising beta per section quad.

@@ -70,6 +70,7 @@ from vtts_jax.soil.solver.lts import (
 from vtts_jax.soil.solver.setup import (
     check_pml_strength,
     choose_time_step,
+    lts_fine_beta_keep,
     lts_unstretched_quads,
     pml_beta_cap,
     stiffness_damping_policy,
@@ -187,6 +188,10 @@ class SoilSolver:
         lts_stretched_concrete: keep the PML's stretching in the stiff concrete of the LTS fine
             level (default False: it crosses the layer unstretched); True is the scheme that
             grows (docs/soil_lts.md, "Why it diverged"), for studies and the regression test.
+        lts_fine_beta: under local time stepping with ``stiffness_damping = "auto"``, give the
+            fine level's concrete its material's beta K back as far as the fine step affords it
+            (default True; :func:`~vtts_jax.soil.solver.setup.lts_fine_beta_keep`); False keeps
+            the single-rate policy's beta on every level, for studies.
     """
 
     def __init__(
@@ -221,6 +226,7 @@ class SoilSolver:
         lts_substep_cfl: float | None = None,
         stability_check: str = "auto",
         lts_stretched_concrete: bool = False,
+        lts_fine_beta: bool = True,
     ):
         self.mesh = mesh
         self.dtype = jnp.dtype(jnp.float32 if dtype is None else dtype)
@@ -346,8 +352,11 @@ class SoilSolver:
         self.dt_stable, self.dt_undamped = damped_stable_time_step(
             mesh, ke, mass, beta_dt, rho_q=rho_q
         )
-        #: (nq,) beta [s] per section quad that the stable steps account for (Rayleigh + PML)
-        self.lts_beta_q = beta_dt
+        self._beta_dt_policy = beta_dt
+        self._keep_policy = policy.keep
+        self._beta_material_q = np.asarray(beta_m, np.float64)[mesh.section_material]
+        self._raw_beta_q = raw.beta_q
+        self._fine_beta = bool(lts_fine_beta) and stiffness_damping == "auto"
         self.pml_unstretched_q = None
         self._omega_q = omega_q
         self._chunk_steps0 = self.chunk_steps
@@ -370,7 +379,7 @@ class SoilSolver:
         dt, cfl, dt_divides, record_every, record_mean, lts_substep_cfl = self._scheme_args
         if dt_auto:
             dt = "auto"
-        mesh, omega_q, beta_dt = self.mesh, self._omega_q, self.lts_beta_q
+        mesh, omega_q, beta_dt = self.mesh, self._omega_q, self._beta_dt_policy
         self.chunk_steps = self._chunk_steps0
         step = choose_time_step(mesh, omega_q, beta_dt, self.dt_stable, self.dt_undamped, dt,
                                 cfl, time_stepping, dt_divides)
@@ -380,16 +389,34 @@ class SoilSolver:
         #: split exists); below :data:`~vtts_jax.soil.solver.lts.MIN_GAIN` the run is single rate
         self.lts_predicted_gain: float | None = step.predicted_gain
         self.lts: LTSFilter | None = None
-        if self.lts_levels is not None and self.lts_levels.p > 1:
-            self.lts = LTSFilter(mesh, self.lts_levels, beta_dt, self.dtype,
-                                 cfl if lts_substep_cfl is None else float(lts_substep_cfl))
-        else:
+        if self.lts_levels is not None and self.lts_levels.p <= 1:
             self.lts_levels = None
+        substep_cfl = cfl if lts_substep_cfl is None else float(lts_substep_cfl)
+        keep = self._keep_policy
+        #: (nq,) the fraction of its material's beta that a fine concrete quad got back under
+        #: LTS (:func:`~vtts_jax.soil.solver.setup.lts_fine_beta_keep`), or None
+        self.lts_fine_beta_q = None
+        if self._fine_beta and not self.uniform_beta:
+            more = lts_fine_beta_keep(omega_q, self._beta_material_q, keep, beta_dt,
+                                      self.lts_levels, substep_cfl)
+            if more is not None:
+                beta_dt = beta_dt + self._beta_material_q * (more - keep)
+                self.lts_fine_beta_q = more - keep
+                keep = more
+        #: (nq,) the fraction of its material's Rayleigh beta each section quad carries
+        self.beta_keep = keep
+        #: (nq,) beta [s] per section quad that the stable steps account for (Rayleigh + PML)
+        self.lts_beta_q = beta_dt
+        if self.lts_levels is not None:
+            self.lts = LTSFilter(mesh, self.lts_levels, beta_dt, self.dtype, substep_cfl)
         #: (nq,) bool: the section quads that cross the PML unstretched (the stiff concrete of
         #: the LTS fine level, :func:`~vtts_jax.soil.solver.setup.lts_unstretched_quads`), or None
         self.pml_unstretched_q = None if self._stretch_concrete else lts_unstretched_quads(
             mesh, self.pml, omega_q, self.lts_levels)
         sys0 = self._sys_setup
+        if self.lts_fine_beta_q is not None:
+            sys0 = eqx.tree_at(lambda s: s.beta_q, sys0,
+                               jnp.asarray(keep, self.dtype) * self._raw_beta_q)
         if self.pml_unstretched_q is not None:
             sys0 = eqx.tree_at(lambda s: s.pml, sys0, jax.jit(self._pml_arrays)(self.materials))
         if record_every is None:
@@ -477,6 +504,13 @@ class SoilSolver:
         if self.pml_unstretched_q is not None:
             info["pml_unstretched_elements"] = int(self.pml_unstretched_q.sum()
                                                    * self.mesh.n_x_elements)
+        if self.lts_fine_beta_q is not None:
+            got = self.lts_fine_beta_q > 0
+            info["fine_beta"] = {
+                "elements": int(got.sum() * self.mesh.n_x_elements),
+                "fraction_of_material_beta_mean": float(self.beta_keep[got].mean()),
+                "fraction_of_material_beta_min": float(self.beta_keep[got].min()),
+            }
         return info
 
     # -- material-dependent arrays ---------------------------------------------------------
