@@ -145,7 +145,15 @@ def test_discrete_energy_is_conserved_undamped_and_decays_with_damping(short_tun
     assert e.min() > 0
     assert np.abs(e / e[0] - 1.0).max() <= 1e-10
     d = out["damped"]
-    assert d[-1] < 0.5 * d[0] and np.all(np.diff(d) <= 1e-12 * d[0])
+    # The lagged beta K v_{n-1/2} term is not dissipative step by step for the modes near the
+    # step's bound (their velocity alternates in sign from step to step), and under LTS the fine
+    # level's concrete carries beta K exactly there (setup.lts_fine_beta_keep): the energy falls
+    # over every 50 steps, and rises in a single step by at most 1e-3 of itself (measured
+    # 5.1e-4; with lts_fine_beta=False it falls at every step, 1e-4 of its start in 10,000 steps
+    # against 1.2e-6 with it).
+    assert d[-1] < 1e-5 * d[0]
+    assert np.all(np.diff(d[::50]) < 0.0)
+    assert np.max(np.diff(d) / d[:-1]) <= 1e-3
 
 
 def test_solver_energy_is_the_schemes_own_energy(short_tunnel):
