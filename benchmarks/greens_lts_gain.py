@@ -1,6 +1,7 @@
 """The Green's-function FE run with local time stepping against single rate, in one process:
 FE wall time, record length (the energy criterion's), and the passage metrics of one scenario
-superposed from each (docs/soil_lts.md, "Green's functions").
+superposed from each (docs/soil_lts.md, "Where it is the default": the response stage's
+Green's functions).
 
     python benchmarks/greens_lts_gain.py --config configs/quickstart.toml
     python benchmarks/greens_lts_gain.py --depth 13      # a paper-study Green's run

@@ -130,8 +130,9 @@ def lts_fine_beta_keep(omega_q: np.ndarray, beta_material_q: np.ndarray, keep: n
     ``b <= (4 s² / ω² - Δt²) / (2 Δt)``. A fine quad the policy left without beta K gets its
     material's beta back up to that bound, less the beta it already has (``beta_dt_q``: the
     PML's stabilising beta): the split, its p and its margin are unchanged. The quads that set
-    p keep ~0; those with slack (the base, the O-grid soil) damp the concrete's ringing above the
-    band (~435 Hz in the base of the paper's model: docs/soil_lts.md, "Fine-level beta")."""
+    p keep ~0; those with slack (the base, the thicker lining segments) damp the concrete's
+    ringing above the band (~435 Hz in the base of the paper's model: docs/soil_lts.md,
+    "Damping, loads and the absorbing layers")."""
     if levels is None:
         return None
     fine = np.asarray(levels.fine_quads)
