@@ -99,7 +99,18 @@ def _calibrate(args: argparse.Namespace) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="vtts", description=__doc__.splitlines()[0])
+    from vtts_jax import __version__
+
+    parser = argparse.ArgumentParser(
+        prog="vtts",
+        description="vtts-jax: ground vibration from metro trains in tunnels (vehicle, track, "
+                    "tunnel and layered soil), a differentiable JAX simulator. Each command "
+                    "takes a TOML config; see README.md and configs/.",
+        epilog="exit status: 0 done; 2 a bad config value or path (the message names the key, "
+               "the value and the allowed range); 3 the numbers became invalid; 1 the system "
+               "refused (memory, disk, permission); 130 interrupted.",
+    )
+    parser.add_argument("--version", action="version", version=f"vtts-jax {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("run", help="the main job: ground vibration of a train passage "

@@ -55,6 +55,20 @@ def no_crash(err):
     assert "Traceback" not in err and "Fatal Python error" not in err, err
 
 
+def test_help_and_version_read_as_plain_text(capsys):
+    import vtts_jax
+
+    for flag in ("--version", "--help"):
+        with pytest.raises(SystemExit) as exc:
+            main([flag])
+        assert exc.value.code == 0
+    out = capsys.readouterr().out
+    assert f"vtts-jax {vtts_jax.__version__}" in out
+    assert "``" not in out and ":func:" not in out  # no RST markup in the help
+    for command in ("run", "sweep", "forces", "mesh", "soil", "calibrate"):
+        assert command in out
+
+
 def test_missing_binary_and_malformed_config_files(tmp_path):
     binary = tmp_path / "forces.npz"
     binary.write_bytes(b"PK\x03\x04\x00\x00\x00\x00" + bytes(range(256)))
