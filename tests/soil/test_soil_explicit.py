@@ -59,6 +59,17 @@ def test_damped_stable_step_matches_the_modal_formula():
     assert s.stiffness_xi_at_omega_max["soil"] > 0.25 and np.all(s.beta_keep == 0.0)
     assert s.stiffness_damping_fraction["soil"] == 0.0
     assert np.all(SoilSolver(mesh, soil(0.02), absorbing=NO_ABS).beta_keep == 1.0)
+    # an array of per-quad fractions is applied as given, and the step accounts for it
+    half = np.full(mesh.n_section_quads, 0.5)
+    s = SoilSolver(mesh, soil(0.2), absorbing=NO_ABS, stiffness_damping=half)
+    _, beta = (float(v) for v in rayleigh_coefficients(0.2, 5.0, 40.0))
+    w = 2.0 / s.dt_undamped
+    a, b = w**2, 2.0 * 0.5 * beta * w**2
+    assert np.all(s.beta_keep == 0.5)
+    assert s.dt_stable == pytest.approx((-b + np.sqrt(b * b + 16.0 * a)) / (2.0 * a), rel=1e-9)
+    for bad in (np.full(mesh.n_section_quads, 1.5), np.ones(3)):
+        with pytest.raises(ValueError, match="one fraction in \\[0, 1\\] per section quad"):
+            SoilSolver(mesh, soil(0.2), absorbing=NO_ABS, stiffness_damping=bad)
 
 
 def _blow_up_ratio(solver, sys, dt_run, n_steps, seed=0):

@@ -53,14 +53,17 @@ class StiffnessDamping:
 
 
 def stiffness_damping_policy(mesh: ExtrudedMesh, names, beta_all_q: np.ndarray,
-                             omega_q: np.ndarray, mode: str, xi_max: float) -> StiffnessDamping:
+                             omega_q: np.ndarray, mode, xi_max: float) -> StiffnessDamping:
     """The elements that carry beta K: "all", "none" or "auto" (those whose highest element
     frequency ``omega_q`` [rad/s] gets a damping ratio ``beta omega / 2 <= xi_max`` from it;
     beta K shortens the stable step by ``sqrt(1 + xi^2) - xi``, so the thin stiff lining would
-    cut it ~5x). ``beta_all_q`` (nq,) [s]: each quad's material beta."""
+    cut it ~5x), or an (nq,) array of the fractions of their beta the quads carry.
+    ``beta_all_q`` (nq,) [s]: each quad's material beta."""
     keep = np.ones(mesh.n_section_quads)
     xi_q = beta_all_q * omega_q / 2.0
-    if mode == "none":
+    if not isinstance(mode, str):
+        keep = np.asarray(mode, np.float64).copy()
+    elif mode == "none":
         keep[:] = 0.0
     elif mode == "auto":
         keep[xi_q > xi_max] = 0.0

@@ -151,7 +151,10 @@ class SoilSolver:
             "auto": those whose highest element frequency gets a damping ratio
             ``beta omega_max,e / 2 <= stiffness_xi_max`` from it (beta K shortens the stable
             step by ``sqrt(1 + xi^2) - xi``; the thin stiff lining would cut it ~5x). The
-            others keep only alpha M. See docs/soil_solver.md.
+            others keep only alpha M. See docs/soil_solver.md. Or an (n_section_quads,) array:
+            the fraction in [0, 1] of its material's beta each section quad carries (the
+            ``beta_keep`` of another solver, for a single-rate reference with the damping of a
+            local-time-stepping run).
         chunk_steps: the most steps per compiled chunk; a run of known length uses equal
             chunks of at most this (:func:`~vtts_jax.soil.solver.explicit.balanced_chunk_steps`).
         snapshot_every: record u on the "surface" node set every this many steps (0: off).
@@ -212,7 +215,7 @@ class SoilSolver:
         formulation: str = "incompatible",
         dtype: Any = None,
         beta_mode: str = "auto",
-        stiffness_damping: str = "auto",
+        stiffness_damping: str | np.ndarray = "auto",
         stiffness_xi_max: float = 0.25,
         chunk_steps: int = 200,
         snapshot_every: int = 0,
@@ -291,10 +294,21 @@ class SoilSolver:
         used = np.unique(mesh.section_material)
         self.n_used_materials = int(used.size)
         self.materials = materials
-        if stiffness_damping not in ("auto", "all", "none"):
-            raise ValueError(
-                f"stiffness_damping must be auto, all or none, got {stiffness_damping!r}"
-            )
+        if isinstance(stiffness_damping, str):
+            if stiffness_damping not in ("auto", "all", "none"):
+                raise ValueError(
+                    f"stiffness_damping must be auto, all or none, got {stiffness_damping!r}"
+                )
+        else:
+            stiffness_damping = np.asarray(stiffness_damping, np.float64)
+            if stiffness_damping.shape != (mesh.n_section_quads,) or not (
+                    np.all(stiffness_damping >= 0.0) and np.all(stiffness_damping <= 1.0)):
+                raise ValueError(
+                    "stiffness_damping as an array must have one fraction in [0, 1] per "
+                    f"section quad, shape ({mesh.n_section_quads},); got shape "
+                    f"{stiffness_damping.shape}, range [{stiffness_damping.min():g}, "
+                    f"{stiffness_damping.max():g}]"
+                )
         self.stiffness_damping = stiffness_damping
         self.stiffness_xi_max = float(stiffness_xi_max)
 
@@ -356,7 +370,8 @@ class SoilSolver:
         self._keep_policy = policy.keep
         self._beta_material_q = np.asarray(beta_m, np.float64)[mesh.section_material]
         self._raw_beta_q = raw.beta_q
-        self._fine_beta = bool(lts_fine_beta) and stiffness_damping == "auto"
+        self._fine_beta = bool(lts_fine_beta) and isinstance(stiffness_damping, str) and (
+            stiffness_damping == "auto")
         self.pml_unstretched_q = None
         self._omega_q = omega_q
         self._chunk_steps0 = self.chunk_steps
