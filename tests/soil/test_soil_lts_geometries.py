@@ -103,7 +103,8 @@ def test_lts_is_stable_and_agrees_with_single_rate(kind, half, absorbing):
     s = _solver(cfg, time_stepping="lts")
     assert s.lts is not None and s.stability is not None and s.stability.stable
     lts = s.run(s.n_steps_for(1.5), progress=False)
-    ref_solver = _solver(cfg, time_stepping="single")
+    # like for like: single rate with the LTS run's beta per quad (the fine concrete's beta)
+    ref_solver = _solver(cfg, time_stepping="single", stiffness_damping=s.beta_keep)
     single = ref_solver.run(ref_solver.n_steps_for(1.5), progress=False)
     for k in range(lts.velocity.shape[0]):
         ref = np.stack([np.interp(lts.t, single.t, single.velocity[k, :, c]) for c in range(3)],

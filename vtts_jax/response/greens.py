@@ -51,6 +51,7 @@ import numpy as np
 
 from vtts_jax.config import ConfigError
 from vtts_jax.io import write_npz
+from vtts_jax.soil.sources import STANDARD_HALF_GAUGE
 
 #: Bumped whenever what a Green's file holds or how it is computed changes (old caches miss).
 SCHEMA_VERSION = 3
@@ -120,7 +121,7 @@ class GreensSetup:
     energy_tolerance: float  # [response] energy_tolerance
     max_record: float  # [s] [response] max_record
     dtype: str = "float32"
-    rail_half_gauge: float = 0.7175
+    rail_half_gauge: float = STANDARD_HALF_GAUGE  # [m]
     track_set: str = "track"
     chunk_steps: int = 200
 

@@ -10,6 +10,7 @@ import numpy as np
 from vtts_jax.config import ConfigError
 from vtts_jax.response.config import RunConfig
 from vtts_jax.response.greens import GreensSetup, unabsorbed_x_planes
+from vtts_jax.soil.sources import STANDARD_HALF_GAUGE
 
 
 @dataclass
@@ -45,7 +46,8 @@ def parse_soil(rc: RunConfig) -> tuple[Any, dict[str, Any]]:
     return spec, run
 
 
-def build_soil(rc: RunConfig, sample_interval: float, rail_half_gauge: float = 0.7175,
+def build_soil(rc: RunConfig, sample_interval: float,
+               rail_half_gauge: float = STANDARD_HALF_GAUGE,
                spec=None, run=None) -> SoilModel:
     """Mesh the config's soil model and fix its Green's-function setup."""
     from vtts_jax.soil.mesh.build import build_mesh

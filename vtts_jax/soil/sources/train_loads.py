@@ -47,10 +47,8 @@ from vtts_jax.config import (
     require_range,
 )
 from vtts_jax.soil.mesh.types import ExtrudedMesh
+from vtts_jax.soil.sources import STANDARD_HALF_GAUGE
 from vtts_jax.soil.sources.loads import NodalSeries
-
-#: Half of the 1435 mm standard gauge [m] (rail centre line to track centre line).
-STANDARD_HALF_GAUGE = 0.7175
 
 #: The keys of a ``[train_loads]`` table and their defaults (SI).
 TRAIN_LOADS_DEFAULTS: dict[str, Any] = {
