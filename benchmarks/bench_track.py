@@ -22,6 +22,7 @@ import numpy as np
 from vtts_jax.io import write_json
 from vtts_jax.track import config as tc
 from vtts_jax.track import simulate as sm
+from vtts_jax.track.factory import build_model
 
 
 def main() -> None:
@@ -39,7 +40,7 @@ def main() -> None:
         sim["dt"] = args.dt
     cfg = tc.resolve({"scenario": {"speed_kmh": 80.0, "track_class": 6, "seed": 0},
                       "train": {"n_cars": 6}, "simulation": sim})
-    model = tc.build_model(cfg)
+    model = build_model(cfg)
     res: dict = {
         "case": "6-car type-B train, 10 s at 80 km/h, Newmark, linear contact, float32",
         "dt_s": model.settings.dt,

@@ -53,9 +53,10 @@ def track_forces(cfg: dict) -> dict:
 
     from vtts_jax.track import config as tc
     from vtts_jax.track import simulate as sm
+    from vtts_jax.track.factory import build_model
 
     tcfg = tc.resolve(copy.deepcopy(cfg.get("train", {})))
-    model = tc.build_model(tcfg)
+    model = build_model(tcfg)
     speed, cls, seed = tc.scenario(tcfg)
     t0 = time.perf_counter()
     with jax.enable_x64(tcfg["simulation"]["precision"] == "float64"):

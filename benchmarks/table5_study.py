@@ -20,6 +20,7 @@ import numpy as np
 from vtts_jax.io import write_json
 from vtts_jax.track import config as tc
 from vtts_jax.track import simulate as sm
+from vtts_jax.track.factory import build_model
 
 ROOT = Path(__file__).resolve().parents[1]
 SPEEDS = [80.0, 70.0, 60.0, 50.0]  # Table 5 order
@@ -42,7 +43,7 @@ def main() -> None:
                       "scenario": {"speed_kmh": max(SPEEDS)},
                       "simulation": {"duration": args.duration, "stats_start": args.stats_start,
                                      "record_fasteners": False}})
-    model = tc.build_model(cfg)
+    model = build_model(cfg)
     fn = eqx.filter_jit(jax.vmap(sm.simulate, in_axes=(None, 0, 0, 0)))
     sp = jnp.repeat(jnp.array(SPEEDS) / 3.6, len(CLASSES))
     cl = jnp.tile(jnp.array(CLASSES), len(SPEEDS))

@@ -16,6 +16,7 @@ import numpy as np
 from vtts_jax.io import write_json
 from vtts_jax.track import config as tc
 from vtts_jax.track import simulate as sm
+from vtts_jax.track.factory import build_model
 
 
 def run(dt, eps, seed=3):
@@ -26,7 +27,7 @@ def run(dt, eps, seed=3):
         "simulation": {"duration": 4.0, "dt": dt, "output_interval": 2e-3, "stats_start": 1.0,
                        "precision": "float64", "record_fasteners": False},
     })
-    model = tc.build_model(cfg)
+    model = build_model(cfg)
     out = sm.simulate_jit(model, 80 / 3.6, 1, jax.random.PRNGKey(seed))
     return {k: np.asarray(out[k]).tolist() for k in ("max", "min", "std")}
 

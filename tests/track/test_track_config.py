@@ -8,6 +8,7 @@ import pytest
 from vtts_jax.cli import main as vtts_main
 from vtts_jax.config import ConfigError
 from vtts_jax.track import config as tc
+from vtts_jax.track.factory import build_model
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
 
@@ -61,12 +62,12 @@ def test_dt_above_explicit_stability_limit():
     cfg = tc.resolve({"train": {"n_cars": 1}, "simulation": {
         "method": "zhai", "dt": 5e-4, "duration": 1.0, "stats_start": 0.2}})
     with pytest.raises(ConfigError) as exc:
-        tc.build_model(cfg)
+        build_model(cfg)
     assert "simulation.dt" in str(exc.value) and "stability" in str(exc.value)
     # below the limit it builds
     cfg = tc.resolve({"train": {"n_cars": 1}, "simulation": {
         "method": "zhai", "dt": 5e-5, "duration": 1.0, "stats_start": 0.2}})
-    tc.build_model(cfg)
+    build_model(cfg)
 
 
 def test_zhai_refuses_consistent_mass():

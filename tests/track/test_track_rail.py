@@ -10,6 +10,7 @@ from vtts_jax.track import config as tc
 from vtts_jax.track import contact as ct
 from vtts_jax.track import rail as rl
 from vtts_jax.track import simulate as sm
+from vtts_jax.track.factory import build_model
 from vtts_jax.track.integrate import newmark_constants
 
 EI = 210e9 * 3.217e-5
@@ -85,7 +86,7 @@ def _static_deflection(spacing, eps, frac):
         "scenario": {"speed_kmh": 10.0},
     })
     # statics only: the explicit method's model skips the Newmark set-up (dt is not used)
-    model = tc.build_model(cfg, check_stability=False)
+    model = build_model(cfg, check_stability=False)
     x = np.array([30.0 + frac * spacing])
 
     @eqx.filter_jit

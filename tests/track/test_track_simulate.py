@@ -11,6 +11,7 @@ import pytest
 
 from vtts_jax.track import config as tc
 from vtts_jax.track import simulate as sm
+from vtts_jax.track.factory import build_model
 
 P0 = (39540 + 2 * 3520 + 4 * 1539) / 8 * 9.81
 
@@ -23,7 +24,7 @@ def small(sim=None, scenario=None, **tables):
     user["scenario"].update(scenario or {})
     user.update(tables)
     cfg = tc.resolve(user)
-    return cfg, tc.build_model(cfg)
+    return cfg, build_model(cfg)
 
 
 def run(model, cfg, key=0):

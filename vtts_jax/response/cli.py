@@ -41,9 +41,9 @@ def _check_tables(rc) -> None:
 def _resolved(prep) -> dict[str, Any]:
     from vtts_jax.soil.mesh.config import resolved_geometry
     from vtts_jax.soil.run_config import resolved_run
-    from vtts_jax.track import config as tc
+    from vtts_jax.track.factory import resolved_si
 
-    out: dict[str, Any] = {"track": tc.resolved_si(prep.track_cfg, prep.track_model)}
+    out: dict[str, Any] = {"track": resolved_si(prep.track_cfg, prep.track_model)}
     soil = resolved_geometry(prep.soil.spec)
     soil.update(resolved_run(prep.soil.run))
     soil.pop("_extra", None)

@@ -94,6 +94,7 @@ def prepare(rc: RunConfig, speeds_kmh, stages: Stages, progress: bool = True) ->
     """Mesh, Green's functions (or the cache; not in direct mode) and the track model for the
     passage."""
     from vtts_jax.track import config as tc
+    from vtts_jax.track.factory import build_model
 
     spec, run = parse_soil(rc)
     cfg0 = tc.resolve(rc.track_user)
@@ -128,7 +129,7 @@ def prepare(rc: RunConfig, speeds_kmh, stages: Stages, progress: bool = True) ->
             soil.mesh, soil.materials_table, soil.materials, soil.setup,
             rc.response["cache_dir"], progress=progress, log=stages.log,
         )
-    track_model = tc.build_model(track_cfg)
+    track_model = build_model(track_cfg)
     return Prepared(rc, soil, greens, path, reused, track_cfg, track_model, layout, file_forces)
 
 

@@ -11,8 +11,8 @@ from vtts_jax.lazy import lazy_exports
 
 #: public name -> the submodule that defines it
 _EXPORTS = {
-    "build_model": "config",
-    "load": "config",
+    "build_model": "factory",
+    "load": "factory",
     "resolve": "config",
     "scenario": "config",
     "hertz_coefficient": "contact",

@@ -17,6 +17,7 @@ from vtts_jax.progress import Progress, check_interrupt
 from vtts_jax.track import config as tc
 from vtts_jax.track import plots
 from vtts_jax.track import simulate as sm
+from vtts_jax.track.factory import build_model, resolved_si
 
 
 def summary_dict(out: dict, model, cfg: dict) -> dict:
@@ -59,11 +60,11 @@ def run_forces(config_path, out_dir, progress: bool = True) -> dict:
     """
     out_dir = check_output_dir(out_dir)
     cfg = tc.resolve(load_toml(config_path))
-    model = tc.build_model(cfg)
+    model = build_model(cfg)
     speed, cls, seed = tc.scenario(cfg)
     check_interrupt()
     with run_folder(out_dir) as stage:
-        write_json(stage / "config.resolved.json", tc.resolved_si(cfg, model))
+        write_json(stage / "config.resolved.json", resolved_si(cfg, model))
         geo = sm.geometry(model)
         prog = Progress(geo.n_out, label="vtts forces", enabled=progress)
         t0 = time.perf_counter()
