@@ -21,6 +21,7 @@ import numpy as np
 
 from vtts_jax.io import write_json
 from vtts_jax.track import config as tc
+from vtts_jax.track import runners
 from vtts_jax.track import simulate as sm
 from vtts_jax.track.factory import build_model
 
@@ -52,7 +53,7 @@ def main() -> None:
         "backend": jax.default_backend(),
     }
     key = jax.random.PRNGKey(0)
-    fn = sm.simulate_jit
+    fn = runners.simulate_jit
     t0 = time.perf_counter()
     out = fn(model, 80 / 3.6, 6, key)
     jax.block_until_ready(out)

@@ -52,6 +52,7 @@ def track_forces(cfg: dict) -> dict:
     import jax
 
     from vtts_jax.track import config as tc
+    from vtts_jax.track import runners
     from vtts_jax.track import simulate as sm
     from vtts_jax.track.factory import build_model
 
@@ -60,7 +61,7 @@ def track_forces(cfg: dict) -> dict:
     speed, cls, seed = tc.scenario(tcfg)
     t0 = time.perf_counter()
     with jax.enable_x64(tcfg["simulation"]["precision"] == "float64"):
-        out = sm.simulate_jit(model, speed, cls, jax.random.PRNGKey(seed))
+        out = runners.simulate_jit(model, speed, cls, jax.random.PRNGKey(seed))
         out = {k: np.asarray(v) for k, v in out.items()}
     geo = sm.geometry(model)
     return {

@@ -15,7 +15,7 @@ import numpy as np
 
 from vtts_jax.io import write_json
 from vtts_jax.track import config as tc
-from vtts_jax.track import simulate as sm
+from vtts_jax.track import runners
 from vtts_jax.track.factory import build_model
 
 
@@ -28,7 +28,7 @@ def run(dt, eps, seed=3):
                        "precision": "float64", "record_fasteners": False},
     })
     model = build_model(cfg)
-    out = sm.simulate_jit(model, 80 / 3.6, 1, jax.random.PRNGKey(seed))
+    out = runners.simulate_jit(model, 80 / 3.6, 1, jax.random.PRNGKey(seed))
     return {k: np.asarray(out[k]).tolist() for k in ("max", "min", "std")}
 
 

@@ -9,7 +9,7 @@ import pytest
 
 import vtts_jax.track as vt
 from vtts_jax.config import ConfigError, SimulationError
-from vtts_jax.track import simulate as sm
+from vtts_jax.track import checks
 
 SMALL = {"train": {"n_cars": 1}, "scenario": {"speed_kmh": 80.0, "track_class": 5},
          "simulation": {"duration": 2.0, "margin": 20.0, "stats_start": 0.05}}
@@ -45,7 +45,7 @@ def test_simulate_batch_refuses_out_of_range_arguments(model, speeds, classes, m
 def test_speed_above_max_speed_but_within_the_margin_warns(model):
     with pytest.warns(UserWarning, match=r"speed\[1\] = 95 km/h is above the max_speed 80 km/h "
                                          r"the rail was sized for: the front wheel ends 11.7 m"):
-        sm.check_arguments(model, np.array([50.0, 95.0]) / 3.6, np.array([1, 2]), "x")
+        checks.check_arguments(model, np.array([50.0, 95.0]) / 3.6, np.array([1, 2]), "x")
 
 
 def test_simulate_jit_and_chunked_check_scalars_and_shapes(model):
@@ -83,9 +83,9 @@ def test_check_result_names_the_batch_entry(model):
            "t": np.tile(np.arange(11) * 1e-3, (3, 1))}
     with pytest.raises(SimulationError, match=r"\(batch entry 2\): the wheel-rail force became "
                                               r"nan at t = 0.007 s, wheel 4 \(car 1, wheel 4"):
-        sm.check_result(model, out, "simulate_batch")
+        checks.check_result(model, out, "simulate_batch")
     out["finite"] = np.ones(3, bool)
-    assert sm.check_result(model, out) is out
+    assert checks.check_result(model, out) is out
 
 
 def test_newmark_step_coarser_than_converged_warns_by_how_much():

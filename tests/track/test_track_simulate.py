@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from vtts_jax.track import config as tc
+from vtts_jax.track import runners
 from vtts_jax.track import simulate as sm
 from vtts_jax.track.factory import build_model
 
@@ -29,7 +30,7 @@ def small(sim=None, scenario=None, **tables):
 
 def run(model, cfg, key=0):
     speed, cls, _ = tc.scenario(cfg)
-    return sm.simulate_jit(model, speed, cls, jax.random.PRNGKey(key))
+    return runners.simulate_jit(model, speed, cls, jax.random.PRNGKey(key))
 
 
 def test_static_equilibrium_without_irregularity():
@@ -120,9 +121,9 @@ def _vmap_vs_loop():
     speeds = jnp.array([40.0, 60.0, 80.0]) / 3.6
     classes = jnp.array([1, 4, 6])
     keys = jax.random.split(jax.random.PRNGKey(3), 3)
-    batch = sm.simulate_batch(model, speeds, classes, keys)
+    batch = runners.simulate_batch(model, speeds, classes, keys)
     for i in range(3):
-        one = sm.simulate_jit(model, speeds[i], classes[i], keys[i])
+        one = runners.simulate_jit(model, speeds[i], classes[i], keys[i])
         for k in ("wheel_force", "fastener_force", "max", "min", "mean", "std"):
             np.testing.assert_allclose(np.asarray(batch[k][i]), np.asarray(one[k]),
                                        rtol=1e-9, atol=1e-6, err_msg=k)
@@ -133,8 +134,8 @@ def test_chunked_equals_single_call():
     with jax.enable_x64(True):
         cfg, model = small(sim={"duration": 0.4, "stats_start": 0.1, "precision": "float64"})
         speed, cls, _ = tc.scenario(cfg)
-        a = sm.simulate_jit(model, speed, cls, jax.random.PRNGKey(0))
-        b = sm.simulate_chunked(model, speed, cls, jax.random.PRNGKey(0), n_chunks=3)
+        a = runners.simulate_jit(model, speed, cls, jax.random.PRNGKey(0))
+        b = runners.simulate_chunked(model, speed, cls, jax.random.PRNGKey(0), n_chunks=3)
         for k in ("wheel_force", "fastener_force", "max", "std"):
             np.testing.assert_allclose(np.asarray(a[k]), np.asarray(b[k]), rtol=1e-9,
                                        atol=1e-6)
@@ -233,7 +234,7 @@ def _trends(n_seeds, duration):
     med = {}
     for v, c in cases:
         keys = jax.random.split(jax.random.PRNGKey(11), n_seeds)
-        out = sm.simulate_batch(model, jnp.full(n_seeds, v / 3.6), jnp.full(n_seeds, c), keys)
+        out = runners.simulate_batch(model, jnp.full(n_seeds, v / 3.6), jnp.full(n_seeds, c), keys)
         med[(v, c)] = float(np.median(np.asarray(out["std"])[:, 0]))
     assert med[(80.0, 1)] > 1.2 * med[(40.0, 1)], med
     assert med[(80.0, 1)] > 2.0 * med[(80.0, 6)], med

@@ -118,7 +118,7 @@ def run_track(model, speeds_kmh, classes, seeds, batch: int = 6, progress=None,
     import jax
     import jax.numpy as jnp
 
-    from vtts_jax.track.simulate import simulate_batch
+    from vtts_jax.track.runners import simulate_batch
 
     speeds = np.asarray(speeds_kmh, float)
     classes = np.asarray(classes, int)

@@ -15,7 +15,7 @@ from vtts_jax.config import load_toml
 from vtts_jax.io import check_output_dir, run_folder, write_json, write_npz
 from vtts_jax.progress import Progress, check_interrupt
 from vtts_jax.track import config as tc
-from vtts_jax.track import plots
+from vtts_jax.track import plots, runners
 from vtts_jax.track import simulate as sm
 from vtts_jax.track.factory import build_model, resolved_si
 
@@ -70,7 +70,7 @@ def run_forces(config_path, out_dir, progress: bool = True) -> dict:
         t0 = time.perf_counter()
         n_chunks = max(1, min(20, geo.n_out // 500))
         with jax.enable_x64(cfg["simulation"]["precision"] == "float64"):
-            out = sm.simulate_chunked(model, speed, cls, jax.random.PRNGKey(seed), n_chunks,
+            out = runners.simulate_chunked(model, speed, cls, jax.random.PRNGKey(seed), n_chunks,
                                       prog)
             out = {k: np.asarray(v) for k, v in out.items()}
         check_interrupt()

@@ -14,10 +14,11 @@ import jax.numpy as jnp
 from vtts_jax.config import ConfigError
 from vtts_jax.track import irregularity as irr
 from vtts_jax.track import rail as rl
+from vtts_jax.track.checks import explicit_dt_limit
 from vtts_jax.track.config import resolve
 from vtts_jax.track.integrate import newmark_constants
 from vtts_jax.track.params import Settings, TrackModel, TrackParams, VehicleParams
-from vtts_jax.track.simulate import explicit_dt_limit, jacobi_contraction, rail_length_needed
+from vtts_jax.track.simulate import jacobi_contraction, rail_length_needed
 
 
 def build_model(cfg: dict[str, Any], *, check_stability: bool = True) -> TrackModel:
