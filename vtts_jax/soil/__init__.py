@@ -14,7 +14,7 @@ config parser such as ``vtts_jax.soil.mesh.config`` does not import JAX):
 * geometry and materials: :class:`ExtrudedMesh`, :func:`box_mesh` (mesh.types),
   :class:`MaterialTable`, :func:`rayleigh_coefficients` (fem.materials);
 * the solver: :class:`SoilSolver`, :class:`SimulationResult` (solver.simulate),
-  :class:`AbsorbingSpec` (run_config), :func:`constraint_mask`, :func:`discrete_energy`
+  :class:`AbsorbingSpec` (boundary.spec), :func:`constraint_mask`, :func:`discrete_energy`
   (solver.explicit);
 * loads and receivers: :class:`PointLoad`, :class:`MovingLoad`, :class:`NodalSeries`,
   :class:`LoadSet`, :class:`Ricker`, :class:`SmoothedStep`, :class:`Sampled`
@@ -32,7 +32,7 @@ from vtts_jax.lazy import lazy_exports
 
 #: public name -> (module, attribute)
 _EXPORTS = {
-    "AbsorbingSpec": ("run_config", "AbsorbingSpec"),
+    "AbsorbingSpec": ("boundary.spec", "AbsorbingSpec"),
     "ExtrudedMesh": ("mesh.types", "ExtrudedMesh"),
     "box_mesh": ("mesh.types", "box_mesh"),
     "MaterialTable": ("fem.materials", "MaterialTable"),

@@ -31,7 +31,6 @@ the dotted key, the value and the allowed range; nothing is compiled before it r
 from __future__ import annotations
 
 import copy
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any, ClassVar
@@ -46,6 +45,7 @@ from vtts_jax.config import (
     require_range,
 )
 from vtts_jax.config_schema import ConfigTable, option
+from vtts_jax.soil.boundary.spec import AbsorbingSpec  # noqa: F401  (the [absorbing] table)
 from vtts_jax.soil.mesh.types import ExtrudedMesh
 
 # The parsers here import no JAX (vtts checks a config before JAX is imported); what builds
@@ -62,71 +62,6 @@ MAX_DURATION = 600.0
 TIME_STEPPING = ("auto", "lts", "single")
 #: When the set-up estimates the spectral radius of the step map (docs/soil_lts.md)
 STABILITY_CHECK = ("auto", "always", "off")
-
-
-@dataclass(frozen=True)
-class AbsorbingSpec(ConfigTable):
-    """Settings of the absorbing boundary (the ``[absorbing]`` config table).
-
-    Attributes:
-        enabled: False for a model with free (or fixed) outer faces.
-        thickness: layer thickness L [m] (default 5 m, the paper's infinite-element layer).
-        power: grading power p of ``d(s) = d_max (s/L)^p`` (kind "damping"; linear, the best
-            of 0.5, 1, 2, 3 measured in docs/soil_solver.md).
-        reflection: target theoretical normal-incidence reflection R of the damping layer
-            alone (kind "damping"; the dashpots do more).
-        reference_speed: "cs" or "cp": the wave speed c in ``d_max = (p+1) c ln(1/R) / L``
-            (kind "damping").
-        dashpots: add Lysmer--Kuhlemeyer dashpots on the outer faces.
-        kind: "damping" (graded damping, :mod:`vtts_jax.soil.boundary.absorbing`) or "pml"
-            (stretched-coordinate PML, :mod:`vtts_jax.soil.boundary.pml`). The PML is within 5 %
-            of a twice-larger model and the paper configs set it, but it costs over twice the time
-            per step and its stability is measured only for nu <= 0.37 and 1 m elements
-            (docs/soil_pml.md, "Known limits"); the damping layer is stable for any soil.
-        pml_reflection: theoretical reflection R of the continuous PML,
-            ``d_0 = (n + 1) Cp ln(1/R) / (2 L)`` (stronger layers grow with nu ~ 0.37,
-            docs/soil_pml.md, "Stability constants").
-        pml_power: grading power n of ``d(s) = d_0 (s/L)^n``.
-        pml_alpha_hz: CFS frequency f_a [Hz], ``alpha = 2 pi f_a`` (0: classical PML); with
-            pml_stiffness_xi it removes the discrete PML's growing modes (alpha the
-            low-frequency one at edges, beta K the grid-scale one).
-        pml_stiffness_xi: stabilising Rayleigh ``beta K`` in the PML elements, as the damping
-            ratio at each element's grid frequency ``2 Cp / h``: ``beta_e = xi h / Cp`` [s].
-        pml_stiffness_power: grading power of that beta over the depth (0: constant; linear by
-            default, since its jump at the layer's face reflects).
-
-    The PML defaults (R = 3e-2, alpha 10 Hz, xi 0.35 with beta graded linearly) are stable in
-    every measured case (nu = 1/3 and 0.37; 2 m layers: spectral radius; 5 m layer and a
-    reduced tunnel model with the paper's layers: noise-seeded 20,000-step runs at the soil's
-    own step and at the lining-governed one) and meet the 5 % criterion (docs/soil_pml.md).
-    """
-
-    TABLE: ClassVar[str] = "absorbing"
-    enabled: bool = option(True)
-    thickness: float = option(5.0, unit="m", positive=True)
-    power: float = option(1.0, lo=0.0, hi=8.0)
-    reflection: float = option(0.5, lo=0.0, hi=1.0, lo_open=True, hi_open=True)
-    reference_speed: str = option("cs", choices=("cs", "cp"))
-    dashpots: bool = option(True)
-    kind: str = option("damping", choices=("damping", "pml"))
-    pml_reflection: float = option(3e-2, lo=0.0, hi=1.0, lo_open=True, hi_open=True)
-    pml_power: float = option(2.0, lo=0.0, hi=8.0)
-    pml_alpha_hz: float = option(10.0, unit="Hz", lo=0.0, hi=1000.0)
-    pml_stiffness_xi: float = option(0.35, lo=0.0, hi=2.0)
-    pml_stiffness_power: float = option(1.0, lo=0.0, hi=8.0)
-
-    def pml_spec(self):
-        """The :class:`vtts_jax.soil.boundary.pml.PMLSpec` of these settings."""
-        from vtts_jax.soil.boundary.pml import PMLSpec
-
-        return PMLSpec(
-            self.thickness, self.pml_reflection, self.pml_power, self.pml_alpha_hz,
-            self.pml_stiffness_xi, self.pml_stiffness_power,
-        )
-
-    def d_max_factor(self) -> float:
-        """``(p + 1) ln(1/R) / L`` [1/m]: d_max = this times the reference speed [1/s]."""
-        return (self.power + 1.0) * math.log(1.0 / self.reflection) / self.thickness
 
 
 @dataclass(frozen=True)

@@ -48,9 +48,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from vtts_jax.soil.boundary.spec import AbsorbingSpec
 from vtts_jax.soil.mesh.quad import shape_integrals
 from vtts_jax.soil.mesh.types import ExtrudedMesh, node_average, node_quad_table
-from vtts_jax.soil.run_config import AbsorbingSpec
 
 
 @dataclass(frozen=True)

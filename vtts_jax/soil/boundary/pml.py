@@ -84,7 +84,7 @@ def split_block_parts(coords: np.ndarray, dx: float) -> dict[str, np.ndarray]:
 @dataclass(frozen=True)
 class PMLSpec:
     """PML settings (the ``[absorbing]`` keys ``thickness``, ``pml_*``; their defaults are
-    :class:`~vtts_jax.soil.run_config.AbsorbingSpec`'s, whose ``pml_spec()`` builds this).
+    :class:`~vtts_jax.soil.boundary.spec.AbsorbingSpec`'s, whose ``pml_spec()`` builds this).
 
     Attributes:
         thickness: layer thickness L [m].

@@ -35,6 +35,7 @@ from vtts_jax.config import (
     require_range,
 )
 from vtts_jax.config_schema import ConfigTable, option
+from vtts_jax.soil.boundary.spec import AbsorbingSpec
 from vtts_jax.soil.fem.material_params import (
     MATERIAL_KEYS,
     PAPER_LAYERS,
@@ -43,7 +44,6 @@ from vtts_jax.soil.fem.material_params import (
     wave_speeds_from_dict,
 )
 from vtts_jax.soil.mesh.quad import edge_lengths, signed_area2
-from vtts_jax.soil.run_config import AbsorbingSpec
 
 if TYPE_CHECKING:
     from vtts_jax.soil.fem.materials import MaterialTable
