@@ -67,3 +67,22 @@ def test_no_import_cycles():
     graph = import_graph()
     assert "vtts_jax.track.params" in graph["vtts_jax.track.factory"]
     assert cycles(graph) == []
+
+
+def test_soil_solver_keyword_defaults_are_the_config_tables():
+    import inspect
+
+    from vtts_jax.soil.run_config import SolverTable, TimeTable
+    from vtts_jax.soil.solver.simulate import RAYLEIGH_HZ, SoilSolver
+
+    params = inspect.signature(SoilSolver).parameters
+    shared = 0
+    for table in (TimeTable(), SolverTable()):
+        for name, value in vars(table).items():
+            if name == "dtype":  # a JAX dtype there, None being the table's float32
+                assert params[name].default is None and value == "float32"
+            elif name in params:
+                assert params[name].default == value, (type(table).__name__, name)
+                shared += 1
+    assert shared >= 10
+    assert RAYLEIGH_HZ == (SolverTable().rayleigh_f1_hz, SolverTable().rayleigh_f2_hz)

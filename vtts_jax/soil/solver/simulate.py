@@ -49,7 +49,7 @@ from vtts_jax.soil.fem.materials import MaterialTable, rayleigh_coefficients
 from vtts_jax.soil.fem.operator import lumped_mass, make_internal_force, section_stiffness
 from vtts_jax.soil.mesh.receivers import PointWeights, locate_points
 from vtts_jax.soil.mesh.types import ExtrudedMesh
-from vtts_jax.soil.run_config import STABILITY_CHECK, TIME_STEPPING
+from vtts_jax.soil.run_config import STABILITY_CHECK, TIME_STEPPING, SolverTable, TimeTable
 from vtts_jax.soil.solver.explicit import (
     State,
     SystemArrays,
@@ -79,8 +79,10 @@ from vtts_jax.soil.solver.solve import Problem, Solution, solve
 from vtts_jax.soil.solver.stability import CHECK_STEPS, StabilityEstimate, spectral_radius
 from vtts_jax.soil.sources.loads import Load, LoadSet
 
+# The keyword defaults are the config tables' (one place for each default)
+_TIME, _SOLVER = TimeTable(), SolverTable()
 #: Default Rayleigh frequencies [Hz] (see docs/soil_solver.md for the choice).
-RAYLEIGH_HZ = (5.0, 40.0)
+RAYLEIGH_HZ = (_SOLVER.rayleigh_f1_hz, _SOLVER.rayleigh_f2_hz)
 
 # Compiled SoilSolver.system functions, shared by solvers of the same mesh object and settings
 # (the element stiffness with incompatible modes takes seconds to compile; tests and parameter
@@ -206,28 +208,28 @@ class SoilSolver:
         receivers: np.ndarray | None = None,
         receiver_keys: Sequence[str] | None = None,
         receiver_names: Sequence[str] | None = None,
-        dt: float | str = "auto",
-        cfl: float = 0.9,
+        dt: float | str = _TIME.dt,
+        cfl: float = _TIME.cfl,
         absorbing: AbsorbingSpec | None = None,
         rayleigh_hz: tuple[float, float] = RAYLEIGH_HZ,
-        symmetry_x0: bool = False,
-        fixed_bottom: bool = False,
-        formulation: str = "incompatible",
+        symmetry_x0: bool = _SOLVER.symmetry_x0,
+        fixed_bottom: bool = _SOLVER.fixed_bottom,
+        formulation: str = _SOLVER.formulation,
         dtype: Any = None,
-        beta_mode: str = "auto",
-        stiffness_damping: str | np.ndarray = "auto",
-        stiffness_xi_max: float = 0.25,
-        chunk_steps: int = 200,
+        beta_mode: str = _SOLVER.beta_mode,
+        stiffness_damping: str | np.ndarray = _SOLVER.stiffness_damping,
+        stiffness_xi_max: float = _SOLVER.stiffness_xi_max,
+        chunk_steps: int = _TIME.chunk_steps,
         snapshot_every: int = 0,
         record_every: int | None = 1,
         record_mean: bool = False,
         dt_divides: float | None = None,
         internal_force: Callable | None = None,
-        time_stepping: str = "auto",
+        time_stepping: str = _SOLVER.time_stepping,
         pml_faces: Sequence[str] | None = None,
         cap_pml_beta: bool = True,
         lts_substep_cfl: float | None = None,
-        stability_check: str = "auto",
+        stability_check: str = _SOLVER.stability_check,
         lts_stretched_concrete: bool = False,
         lts_fine_beta: bool = True,
     ):
