@@ -86,3 +86,23 @@ def test_soil_solver_keyword_defaults_are_the_config_tables():
                 shared += 1
     assert shared >= 10
     assert RAYLEIGH_HZ == (SolverTable().rayleigh_f1_hz, SolverTable().rayleigh_f2_hz)
+
+
+def test_calibration_keyword_defaults_are_the_config_table():
+    import dataclasses
+    import inspect
+
+    from vtts_jax.calibrate.config import CalibrationTable
+    from vtts_jax.calibrate.fit import calibrate
+    from vtts_jax.calibrate.optimise import Optimiser
+
+    table = CalibrationTable()
+    opt = {f.name: f.default for f in dataclasses.fields(Optimiser)}
+    assert opt.pop("method") == table.optimiser
+    for name, value in opt.items():
+        if hasattr(table, name):
+            assert value == getattr(table, name), name
+    params = inspect.signature(calibrate).parameters
+    assert params["misfit_kind"].default == table.misfit
+    for name in ("band", "phase_weight", "uncertainty", "gradient", "point_weights"):
+        assert params[name].default == getattr(table, name), name

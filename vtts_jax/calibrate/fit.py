@@ -25,6 +25,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from vtts_jax.calibrate.config import CalibrationTable
 from vtts_jax.calibrate.data import FRFData
 from vtts_jax.calibrate.misfit import Misfit
 from vtts_jax.calibrate.model import FRFModel
@@ -80,21 +81,24 @@ def forward_mode(f: Callable) -> Callable:
     return g
 
 
+_CAL = CalibrationTable()  # the keyword defaults: one place, the [calibration] table
+
+
 def calibrate(
     model: FRFModel,
     data: FRFData,
     parameters: Sequence[Parameter] | None,
     optimiser: Optimiser,
     *,
-    band: tuple[float, float] = (5.0, 40.0),
+    band: tuple[float, float] = _CAL.band,
     point_weights: dict[str, float] | None = None,
-    misfit_kind: str = "log",
-    phase_weight: float = 1.0,
+    misfit_kind: str = _CAL.misfit,
+    phase_weight: float = _CAL.phase_weight,
     state_path: str | Path | None = None,
     resume: bool = False,
     callback: Callable[[dict[str, Any]], None] | None = None,
-    uncertainty: bool = True,
-    gradient: str = "reverse",
+    uncertainty: bool = _CAL.uncertainty,
+    gradient: str = _CAL.gradient,
 ) -> CalibrationResult:
     """Fit ``parameters`` (default: the model's) of ``model`` to ``data``; see the module doc.
 

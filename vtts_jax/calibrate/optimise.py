@@ -28,21 +28,24 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from vtts_jax.calibrate.config import METHODS
+from vtts_jax.calibrate.config import METHODS, CalibrationTable
 from vtts_jax.io import write_npz
+
+_CAL = CalibrationTable()  # the defaults: one place, the [calibration] table
 
 
 @dataclass
 class Optimiser:
-    """Settings of :func:`minimise` (``[calibration]`` keys of the same names)."""
+    """Settings of :func:`minimise` (``[calibration]`` keys of the same names; ``method`` is
+    ``optimiser`` there)."""
 
-    method: str = "lbfgs"
-    iterations: int = 30
-    tol: float = 1e-5
-    gtol: float = 1e-7
-    learning_rate: float = 0.05  # adam
-    memory_size: int = 10  # lbfgs
-    max_linesearch_steps: int = 12  # lbfgs
+    method: str = _CAL.optimiser
+    iterations: int = _CAL.iterations
+    tol: float = _CAL.tol
+    gtol: float = _CAL.gtol
+    learning_rate: float = _CAL.learning_rate  # adam
+    memory_size: int = _CAL.memory_size  # lbfgs
+    max_linesearch_steps: int = _CAL.max_linesearch_steps  # lbfgs
     min_iterations: int = 2
 
 
