@@ -61,3 +61,14 @@ def test_atomic_writer_uses_umask_permissions(tmp_path):
     finally:
         os.umask(mask)
     assert (p.stat().st_mode & 0o777) == 0o644
+
+
+def test_the_passage_solver_table_fixes_the_bottom_by_default():
+    from vtts_jax.soil.run_config import PassageSolverTable, SolverTable, parse_run
+
+    assert SolverTable.parse({}).fixed_bottom is False
+    assert parse_run({}, PassageSolverTable)["solver"].fixed_bottom is True
+    assert parse_run({"solver": {"fixed_bottom": False}}, PassageSolverTable)[
+        "solver"].fixed_bottom is False
+    with pytest.raises(ConfigError, match="solver.fixed_bottom"):
+        parse_run({"solver": {"fixed_bottom": "yes"}}, PassageSolverTable)

@@ -38,11 +38,11 @@ class SoilModel:
 def parse_soil(rc: RunConfig) -> tuple[Any, dict[str, Any]]:
     """Validated geometry spec and run tables (no meshing)."""
     from vtts_jax.soil.mesh.config import parse_geometry
-    from vtts_jax.soil.run_config import parse_run
+    from vtts_jax.soil.run_config import PassageSolverTable, parse_run
 
     spec = parse_geometry(rc.soil_cfg, base_dir=rc.base_dir)
     run = parse_run({k: v for k, v in rc.soil_cfg.items()
-                     if k in ("absorbing", "solver", "time")})
+                     if k in ("absorbing", "solver", "time")}, PassageSolverTable)
     return spec, run
 
 
@@ -89,15 +89,8 @@ def build_soil(rc: RunConfig, sample_interval: float,
     # Green's run's own (GreensSetup)
     solver = {k: v for k, v in solver_options(run).items()
               if k not in ("dt", "absorbing", "chunk_steps")}
-    solver.update({
-        "time_stepping": sv.time_stepping,
-        "symmetry_x0": False,
-        # a train's weight is a static load: with dashpots alone (no static stiffness) the
-        # whole model sinks under it, and the truncated Green's functions turn that drift into
-        # a mean acceleration over the passage; a fixed bottom face behind the absorbing layer
-        # carries it (docs/response.md). A config that sets solver.fixed_bottom keeps its value.
-        "fixed_bottom": rc.soil_cfg.get("solver", {}).get("fixed_bottom", True),
-    })
+    solver.update({"time_stepping": sv.time_stepping, "symmetry_x0": False})
+    # fixed_bottom: PassageSolverTable's default (true) unless the config sets it
     if sv.symmetry_x0:
         raise ConfigError(
             "config key 'solver.symmetry_x0' = true is not allowed for vtts run: a train "
@@ -110,7 +103,6 @@ def build_soil(rc: RunConfig, sample_interval: float,
         max_record=r["max_record"], chunk_steps=run["time"].chunk_steps,
     )
     run = dict(run)
-    run["solver"] = run["solver"].replace(fixed_bottom=solver["fixed_bottom"])
     run["_extra"] = extra
     run["_response"] = r
     if planes.size < 3:

@@ -103,6 +103,17 @@ class SolverTable(ConfigTable):
 
 
 @dataclass(frozen=True)
+class PassageSolverTable(SolverTable):
+    """``[solver]`` of ``vtts run`` and ``vtts sweep``: the bottom face is fixed by default. A
+    train's weight is a static load: with dashpots alone (no static stiffness) the whole model
+    sinks under it, and the truncated Green's functions turn that drift into a mean
+    acceleration over the passage; a fixed bottom face behind the absorbing layer carries it
+    (docs/response.md)."""
+
+    fixed_bottom: bool = option(True)
+
+
+@dataclass(frozen=True)
 class OutputTable(ConfigTable):
     """``[output]`` of ``vtts soil``."""
 
@@ -194,11 +205,14 @@ def make_time_function(tf: Mapping[str, Any]):
     return Sampled(tf["times"], tf["values"], tf["amplitude"])
 
 
-def parse_run(cfg: Mapping[str, Any]) -> dict[str, Any]:
-    """Validate the run tables of ``cfg`` and fill their defaults (plain Python values, SI)."""
+def parse_run(cfg: Mapping[str, Any], solver_table: type[SolverTable] | None = None
+              ) -> dict[str, Any]:
+    """Validate the run tables of ``cfg`` and fill their defaults (plain Python values, SI).
+    ``solver_table``: the ``[solver]`` table's class (default :class:`SolverTable`; a stage
+    with other defaults passes its subclass)."""
     absorbing = AbsorbingSpec.parse(cfg.get("absorbing"))
     time_ = TimeTable.parse(cfg.get("time"))
-    solver = SolverTable.parse(cfg.get("solver"))
+    solver = (SolverTable if solver_table is None else solver_table).parse(cfg.get("solver"))
 
     loads_raw = cfg.get("loads", {})
     if not isinstance(loads_raw, Mapping):
