@@ -18,10 +18,10 @@ import numpy as np
 import pytest
 
 from vtts_jax.config import SimulationError
+from vtts_jax.soil.factory import solver_from_run
 from vtts_jax.soil.mesh.build import build_mesh
 from vtts_jax.soil.mesh.config import parse_geometry
-from vtts_jax.soil.run_config import build_loads, parse_run, receiver_points, solver_options
-from vtts_jax.soil.solver.simulate import SoilSolver
+from vtts_jax.soil.run_config import parse_run
 
 ROOT = Path(__file__).resolve().parents[2]
 #: the coarse step `auto` takes on the benchmark's bare ring (configs/paper/mfs_benchmark.toml)
@@ -45,10 +45,7 @@ def ring_model():
 
 def _solver(ring_model, **kw):
     mesh, materials, run = ring_model
-    pts, names, keys = receiver_points(run)
-    opts = {**solver_options(run), **kw}
-    return SoilSolver(mesh, materials, loads=build_loads(mesh, run), receivers=pts,
-                      receiver_names=names, receiver_keys=keys, dtype=jnp.float32, **opts)
+    return solver_from_run(mesh, materials, run, **{"dtype": jnp.float32, **kw})
 
 
 def test_the_stretched_lining_grows_and_auto_falls_back_to_single_rate(ring_model):

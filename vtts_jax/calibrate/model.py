@@ -52,15 +52,10 @@ class FRFModel:
     def __init__(self, cfg: Mapping[str, Any], params: Sequence[Parameter], freqs: np.ndarray,
                  *, base_dir: str | Path | None = None, duration: float | None = None,
                  extra_tables: Sequence[str] = ("calibration",), progress: bool = False):
+        from vtts_jax.soil.factory import solver_from_run
         from vtts_jax.soil.mesh.build import build_mesh
         from vtts_jax.soil.mesh.config import parse_geometry
-        from vtts_jax.soil.run_config import (
-            build_loads,
-            parse_run,
-            receiver_points,
-            solver_options,
-        )
-        from vtts_jax.soil.solver.simulate import SoilSolver
+        from vtts_jax.soil.run_config import parse_run
 
         check_keys(cfg, SOIL_TABLES + tuple(extra_tables))
         soil_cfg = {k: v for k, v in cfg.items() if k in SOIL_TABLES}
@@ -112,8 +107,6 @@ class FRFModel:
                 raise ConfigError(
                     f"config key 'calibration.parameters[{i}].material' = {p.material!r} is "
                     f"not in the meshed model; its materials are: {', '.join(sorted(used))}")
-        pts, rnames, keys = receiver_points(run)
-        self.receiver_names = rnames
         corner = self.transform.corner()
         corner_vals = {n: dict(v) for n, v in self.base.items()}
         for m, vals in corner.items():
@@ -126,12 +119,8 @@ class FRFModel:
                 corner_vals[m]["cp"] = b["cp"] / b["cs"] * vals["cs"]
         self.corner_materials = self._table(corner_vals)
         with jax.enable_x64(self.float64):
-            opts = solver_options(run)
-            opts.pop("chunk_steps")
-            self.solver = SoilSolver(
-                mesh, self.corner_materials, loads=build_loads(mesh, run), receivers=pts,
-                receiver_keys=keys, receiver_names=rnames, dtype=self.dtype, **opts,
-            )
+            self.solver = solver_from_run(mesh, self.corner_materials, run)
+            self.receiver_names = list(self.solver.receiver_names)
             self.duration = float(run["time"].duration if duration is None else duration)
             self.n_steps = self.solver.n_steps_for(self.duration)
             self.dt = self.solver.dt

@@ -38,6 +38,8 @@ _EXPORTS = {
     "MaterialTable": ("fem.materials", "MaterialTable"),
     "rayleigh_coefficients": ("fem.materials", "rayleigh_coefficients"),
     "SoilSolver": ("solver.simulate", "SoilSolver"),
+    "from_config": ("factory", "from_config"),
+    "solver_from_run": ("factory", "solver_from_run"),
     "SimulationResult": ("solver.simulate", "SimulationResult"),
     "constraint_mask": ("solver.explicit", "constraint_mask"),
     "discrete_energy": ("solver.explicit", "discrete_energy"),

@@ -135,23 +135,17 @@ def run_soil(config_path: str | Path, out_dir: str | Path, progress: bool = True
         raise ConfigError("config has no receivers: add [[receivers]] or a [receivers] line")
     _check_mesh_size(spec)
     import jax
-    import jax.numpy as jnp
 
+    from vtts_jax.soil.factory import solver_from_run
     from vtts_jax.soil.fem.materials import rayleigh_coefficients
     from vtts_jax.soil.mesh.build import build_mesh
     from vtts_jax.soil.mesh.config import resolved_geometry
-    from vtts_jax.soil.run_config import (
-        build_loads,
-        receiver_points,
-        resolved_run,
-        solver_options,
-    )
-    from vtts_jax.soil.solver.simulate import SoilSolver
+    from vtts_jax.soil.run_config import build_loads, resolved_run
+
     float64 = run["time"].dtype == "float64"
     with jax.enable_x64(float64), run_folder(out_dir) as out:
         t_setup = time.perf_counter()
         mesh, materials, report = build_mesh(spec)
-        dtype = jnp.float64 if float64 else jnp.float32
         loads = build_loads(mesh, run)
         train_info = None
         if run["train_loads"] is not None:
@@ -163,19 +157,12 @@ def run_soil(config_path: str | Path, out_dir: str | Path, progress: bool = True
             )
             loads.append(train.load)
             train_info = train.info()
-        pts, names, keys = receiver_points(run)
         sv = run["solver"]
-        solver = SoilSolver(
-            mesh,
-            materials,
-            loads=loads,
-            receivers=pts,
-            receiver_keys=keys,
-            receiver_names=names,
-            dtype=dtype,
+        solver = solver_from_run(
+            mesh, materials, run, loads=loads,
             snapshot_every=run["output"].snapshot_interval if run["output"].snapshots else 0,
-            **solver_options(run),
         )
+        names = solver.receiver_names
         setup_time = time.perf_counter() - t_setup
         n_steps = solver.n_steps_for(run["time"].duration)
         _check_run_size(solver, n_steps, len(names), run)

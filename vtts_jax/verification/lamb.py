@@ -666,28 +666,17 @@ def solve_config(
     import copy
 
     import jax
-    import jax.numpy as jnp
 
-    from vtts_jax.soil.mesh.build import build_mesh
-    from vtts_jax.soil.mesh.config import parse_geometry
-    from vtts_jax.soil.run_config import build_loads, parse_run, receiver_points, solver_options
-    from vtts_jax.soil.solver.simulate import SoilSolver
+    from vtts_jax.soil.factory import from_config
+    from vtts_jax.soil.run_config import parse_run
 
     cfg = copy.deepcopy(cfg)
     if element_size is not None:
         cfg.setdefault("mesh", {})["element_size"] = float(element_size)
-    spec = parse_geometry(cfg)
-    run = parse_run(cfg)
-    float64 = run["time"].dtype == "float64"
+    float64 = parse_run(cfg)["time"].dtype == "float64"
     with jax.enable_x64(float64):
-        mesh, materials, _ = build_mesh(spec)
-        pts, names, keys = receiver_points(run)
-        solver = SoilSolver(
-            mesh, materials, loads=build_loads(mesh, run), receivers=pts, receiver_keys=keys,
-            receiver_names=names, dtype=jnp.float64 if float64 else jnp.float32,
-            **solver_options(run),
-        )
+        solver, run, _ = from_config(cfg)
         res = solver.run(solver.n_steps_for(run["time"].duration), progress=progress)
-    res.info["mesh"] = mesh
-    res.info["names"] = names
+    res.info["mesh"] = solver.mesh
+    res.info["names"] = list(solver.receiver_names)
     return res
