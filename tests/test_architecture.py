@@ -106,3 +106,12 @@ def test_calibration_keyword_defaults_are_the_config_table():
     assert params["misfit_kind"].default == table.misfit
     for name in ("band", "phase_weight", "uncertainty", "gradient", "point_weights"):
         assert params[name].default == getattr(table, name), name
+
+
+def test_every_lazy_export_resolves():
+    import importlib
+
+    for pkg in ("vtts_jax.soil", "vtts_jax.soil.mesh", "vtts_jax.soil.fem", "vtts_jax.track"):
+        mod = importlib.import_module(pkg)
+        for name in mod.__all__:
+            assert getattr(mod, name) is not None, (pkg, name)

@@ -14,8 +14,10 @@ config parser such as ``vtts_jax.soil.mesh.config`` does not import JAX):
 * geometry and materials: :class:`ExtrudedMesh`, :func:`box_mesh` (mesh.types),
   :class:`MaterialTable`, :func:`rayleigh_coefficients` (fem.materials);
 * the solver: :class:`SoilSolver`, :class:`SimulationResult` (solver.simulate),
-  :class:`AbsorbingSpec` (boundary.spec), :func:`constraint_mask`, :func:`discrete_energy`
-  (solver.explicit);
+  :func:`solve`, :class:`Problem`, :class:`Solution` (solver.solve: the differentiable entry
+  point), :class:`AbsorbingSpec` (boundary.spec), :func:`constraint_mask`,
+  :func:`discrete_energy` (solver.explicit);
+* from a config: :func:`from_config`, :func:`solver_from_run` (factory);
 * loads and receivers: :class:`PointLoad`, :class:`MovingLoad`, :class:`NodalSeries`,
   :class:`LoadSet`, :class:`Ricker`, :class:`SmoothedStep`, :class:`Sampled`
   (sources.loads), :func:`locate_points`, :func:`line_receivers` (mesh.receivers);
@@ -41,6 +43,9 @@ _EXPORTS = {
     "from_config": ("factory", "from_config"),
     "solver_from_run": ("factory", "solver_from_run"),
     "SimulationResult": ("solver.simulate", "SimulationResult"),
+    "solve": ("solver.solve", "solve"),
+    "Problem": ("solver.solve", "Problem"),
+    "Solution": ("solver.solve", "Solution"),
     "constraint_mask": ("solver.explicit", "constraint_mask"),
     "discrete_energy": ("solver.explicit", "discrete_energy"),
     "LoadSet": ("sources.loads", "LoadSet"),
