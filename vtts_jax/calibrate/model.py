@@ -52,7 +52,7 @@ class FRFModel:
     def __init__(self, cfg: Mapping[str, Any], params: Sequence[Parameter], freqs: np.ndarray,
                  *, base_dir: str | Path | None = None, duration: float | None = None,
                  extra_tables: Sequence[str] = ("calibration",), progress: bool = False):
-        from vtts_jax.soil.factory import solver_from_run
+        from vtts_jax.soil.factory import solver_dtype, solver_from_run
         from vtts_jax.soil.mesh.build import build_mesh
         from vtts_jax.soil.mesh.config import parse_geometry
         from vtts_jax.soil.run_config import parse_run
@@ -90,7 +90,7 @@ class FRFModel:
         self.params = list(params)
         self.transform = Transform(self.params)
         self.float64 = run["time"].dtype == "float64"
-        self.dtype = jnp.float64 if self.float64 else jnp.float32
+        self.dtype = solver_dtype(run)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             mesh, base_table, self.report = build_mesh(spec)

@@ -15,8 +15,10 @@ from typing import Any
 import jax.numpy as jnp
 
 from vtts_jax.soil.fem.materials import MaterialTable
+from vtts_jax.soil.mesh.build import build_mesh
+from vtts_jax.soil.mesh.config import parse_geometry
 from vtts_jax.soil.mesh.types import ExtrudedMesh
-from vtts_jax.soil.run_config import build_loads, receiver_points, solver_options
+from vtts_jax.soil.run_config import build_loads, parse_run, receiver_points, solver_options
 from vtts_jax.soil.solver.simulate import SoilSolver
 
 
@@ -47,10 +49,6 @@ def from_config(cfg: dict[str, Any], base_dir: str | Path | None = None, **overr
     (:func:`~vtts_jax.soil.mesh.build.build_mesh`), its run tables parsed and wired by
     :func:`solver_from_run`. ``base_dir``: where the config's relative paths (a user
     cross-section) are found."""
-    from vtts_jax.soil.mesh.build import build_mesh
-    from vtts_jax.soil.mesh.config import parse_geometry
-    from vtts_jax.soil.run_config import parse_run
-
     spec = parse_geometry(cfg, base_dir=base_dir)
     run = parse_run(cfg)
     mesh, materials, report = build_mesh(spec)

@@ -205,14 +205,14 @@ def make_time_function(tf: Mapping[str, Any]):
     return Sampled(tf["times"], tf["values"], tf["amplitude"])
 
 
-def parse_run(cfg: Mapping[str, Any], solver_table: type[SolverTable] | None = None
+def parse_run(cfg: Mapping[str, Any], solver_table: type[SolverTable] = SolverTable
               ) -> dict[str, Any]:
     """Validate the run tables of ``cfg`` and fill their defaults (plain Python values, SI).
     ``solver_table``: the ``[solver]`` table's class (default :class:`SolverTable`; a stage
     with other defaults passes its subclass)."""
     absorbing = AbsorbingSpec.parse(cfg.get("absorbing"))
     time_ = TimeTable.parse(cfg.get("time"))
-    solver = (SolverTable if solver_table is None else solver_table).parse(cfg.get("solver"))
+    solver = solver_table.parse(cfg.get("solver"))
 
     loads_raw = cfg.get("loads", {})
     if not isinstance(loads_raw, Mapping):

@@ -52,6 +52,23 @@ class StiffnessDamping:
     fraction: dict[str, float]
 
 
+def check_stiffness_damping(mode, n_quads: int):
+    """``mode`` of :func:`stiffness_damping_policy` checked: "auto", "all", "none", or an
+    (n_quads,) array of fractions in [0, 1] (returned as float64); ValueError otherwise."""
+    if isinstance(mode, str):
+        if mode not in ("auto", "all", "none"):
+            raise ValueError(f"stiffness_damping must be auto, all or none, got {mode!r}")
+        return mode
+    keep = np.asarray(mode, np.float64)
+    if keep.shape != (n_quads,) or not (np.all(keep >= 0.0) and np.all(keep <= 1.0)):
+        raise ValueError(
+            "stiffness_damping as an array must have one fraction in [0, 1] per section quad, "
+            f"shape ({n_quads},); got shape {keep.shape}, range [{keep.min():g}, "
+            f"{keep.max():g}]"
+        )
+    return keep
+
+
 def stiffness_damping_policy(mesh: ExtrudedMesh, names, beta_all_q: np.ndarray,
                              omega_q: np.ndarray, mode, xi_max: float) -> StiffnessDamping:
     """The elements that carry beta K: "all", "none" or "auto" (those whose highest element

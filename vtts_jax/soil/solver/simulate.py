@@ -69,6 +69,7 @@ from vtts_jax.soil.solver.lts import (
 )
 from vtts_jax.soil.solver.setup import (
     check_pml_strength,
+    check_stiffness_damping,
     choose_time_step,
     lts_fine_beta_keep,
     lts_unstretched_quads,
@@ -296,21 +297,7 @@ class SoilSolver:
         used = np.unique(mesh.section_material)
         self.n_used_materials = int(used.size)
         self.materials = materials
-        if isinstance(stiffness_damping, str):
-            if stiffness_damping not in ("auto", "all", "none"):
-                raise ValueError(
-                    f"stiffness_damping must be auto, all or none, got {stiffness_damping!r}"
-                )
-        else:
-            stiffness_damping = np.asarray(stiffness_damping, np.float64)
-            if stiffness_damping.shape != (mesh.n_section_quads,) or not (
-                    np.all(stiffness_damping >= 0.0) and np.all(stiffness_damping <= 1.0)):
-                raise ValueError(
-                    "stiffness_damping as an array must have one fraction in [0, 1] per "
-                    f"section quad, shape ({mesh.n_section_quads},); got shape "
-                    f"{stiffness_damping.shape}, range [{stiffness_damping.min():g}, "
-                    f"{stiffness_damping.max():g}]"
-                )
+        stiffness_damping = check_stiffness_damping(stiffness_damping, mesh.n_section_quads)
         self.stiffness_damping = stiffness_damping
         self.stiffness_xi_max = float(stiffness_xi_max)
 
