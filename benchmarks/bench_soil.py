@@ -136,7 +136,7 @@ def main(argv: list[str] | None = None) -> dict:
         t_setup = time.perf_counter() - t1
         rss_setup = peak_rss_gb()
         chunk = jax.jit(make_chunk(solver.step, solver.chunk_steps))
-        sys = solver._sys0
+        sys = solver.arrays
         state = solver.zero_state()
         t2 = time.perf_counter()
         if args.const_system:

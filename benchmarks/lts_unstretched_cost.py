@@ -78,7 +78,7 @@ def main(argv=None) -> None:
     full_s, full_l = single.arrays, lts.arrays
     scaling = []
     for f in (1.0, 0.5, 0.25, 0.0):
-        single._sys0 = single.arrays = scaled(single, full_s, f)
+        single.arrays = scaled(single, full_s, f)
         single._compiled = {}
         e = err(run(single), ref)
         est = spectral_radius(lts._forced_step, scaled(lts, full_l, f), lts.zero_state(),

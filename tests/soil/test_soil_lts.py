@@ -246,15 +246,15 @@ def test_fine_concrete_gets_its_beta_back_within_the_substeps_bound(short_tunnel
     np.testing.assert_array_equal(lv.fine_quads, plain.lts_levels.fine_quads)
     got = np.flatnonzero(s.lts_fine_beta_q > 0)
     assert np.all(np.isin(got, lv.fine_quads)) and np.all(plain.beta_keep[got] == 0.0)
-    beta_material = s._beta_material_q[got]
+    beta_material = s.bounds.beta_material_q[got]
     total = np.asarray(s.lts_beta_q)
     kappa = chebyshev_parameters(lv.p, 0.9)[2]
     fine = np.asarray(lv.fine_quads)
-    bound = quad_stable_steps(s._omega_q[fine], total[fine], lv.p * math.sqrt(kappa))
+    bound = quad_stable_steps(s.bounds.omega_q[fine], total[fine], lv.p * math.sqrt(kappa))
     assert np.all(bound >= lv.dt * (1.0 - 1e-9))
     # the quads with room (not those that set p) get a large part of their beta back
     assert s.beta_keep[got].max() > 0.5
-    np.testing.assert_allclose(np.asarray(s.arrays.beta_q), s.beta_keep * s._beta_material_q,
+    np.testing.assert_allclose(np.asarray(s.arrays.beta_q), s.beta_keep * s.bounds.beta_material_q,
                                rtol=1e-5, atol=1e-12)
     np.testing.assert_allclose(total[got] - np.asarray(plain.lts_beta_q)[got],
                                s.lts_fine_beta_q[got] * beta_material, rtol=1e-9)

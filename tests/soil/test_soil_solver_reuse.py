@@ -49,3 +49,29 @@ def test_run_with_other_materials_runs_and_with_the_same_ones_matches_the_defaul
     other = s.run(n, progress=False, materials=softer)
     assert np.all(np.isfinite(other.velocity))
     assert np.linalg.norm(other.velocity - ref.velocity) > 1e-3 * np.linalg.norm(ref.velocity)
+
+
+def test_equal_set_ups_share_one_compiled_chunk_and_unequal_ones_do_not():
+    """The Problem is hashed by value: a second solver with the same set-up (another mesh
+    object with the same arrays) runs the first one's compiled chunk, with the same records; a
+    solver with another PML face set or another step gets its own."""
+    from vtts_jax.soil.solver import solve as core
+
+    mesh, mat = _model()
+    pml = AbsorbingSpec(kind="pml", thickness=3.0)
+    rec = np.array([[4.0, 2.0, 0.0]])
+    kw = dict(absorbing=pml, stability_check="off", receivers=rec, chunk_steps=20)
+    load = lambda m: PointLoad(m, (4.0, 0.0, 0.0), "z", Ricker(-1e3, 30.0))  # noqa: E731
+    one = SoilSolver(mesh, mat, loads=load(mesh), **kw)
+    mesh2 = box_mesh(8.0, 8.0, 8.0, 1.0)
+    two = SoilSolver(mesh2, mat, loads=load(mesh2), **kw)
+    assert one.problem == two.problem and hash(one.problem) == hash(two.problem)
+    r1 = one.run(40, progress=False)
+    n_chunks = len(core._CHUNKS)
+    r2 = two.run(40, progress=False)
+    assert len(core._CHUNKS) == n_chunks  # no new compile
+    np.testing.assert_array_equal(r1.displacement, r2.displacement)
+    assert np.abs(r1.displacement).max() > 0
+    faces = SoilSolver(mesh, mat, pml_faces=("x_min", "x_max"), **kw)
+    step = SoilSolver(mesh, mat, dt=0.5 * one.dt, **kw)
+    assert len({one.problem, faces.problem, step.problem}) == 3

@@ -343,15 +343,17 @@ def make_chunk(
 def trailing_means(first: np.ndarray, rest: np.ndarray, k: int) -> np.ndarray:
     """Box means over the k steps (t_j - k dt, t_j] from :func:`make_chunk`'s ``record_mean``
     records (time on axis 0): record j is ``(first_j + rest_{j-1}) / k`` with ``rest_{-1} = 0``
-    (a run from rest: nothing happened before t = 0).
+    (a run from rest: nothing happened before t = 0). numpy in, numpy out; JAX in (also traced,
+    in :func:`~vtts_jax.soil.solver.solve.solve`), JAX out.
 
     Why: a record of every k-th sample aliases whatever the model carries above 1 / (2 k dt)
     into the band; the k-step mean is a box filter whose zeros sit at the multiples of
     1 / (k dt), exactly the frequencies that alias to near zero, at the price of a delay of
     (k - 1) dt / 2 and sinc(f k dt) in the band (-0.09 dB at 80 Hz for k dt = 1 ms).
     """
-    first, rest = np.asarray(first), np.asarray(rest)
-    shifted = np.concatenate([np.zeros_like(rest[:1]), rest[:-1]], axis=0)
+    xp = jnp if isinstance(first, jax.Array) or isinstance(rest, jax.Array) else np
+    first, rest = xp.asarray(first), xp.asarray(rest)
+    shifted = xp.concatenate([xp.zeros_like(rest[:1]), rest[:-1]], axis=0)
     return (first + shifted) / k
 
 
@@ -366,34 +368,6 @@ def balanced_chunk_steps(n_steps: int, chunk_max: int, group: int = 1) -> int:
     n_chunks = -(-n_steps // chunk_max)
     steps = -(-n_steps // n_chunks)
     return min(chunk_max, -(-steps // group) * group)
-
-
-def run_checkpointed(
-    step: Callable,
-    sys: SystemArrays,
-    state: State,
-    n_steps: int,
-    chunk_steps: int,
-    checkpoint: bool = True,
-) -> tuple[State, tuple]:
-    """Run ``n_steps`` steps as a scan over chunks of ``chunk_steps`` (pure, differentiable).
-
-    With ``checkpoint`` each chunk is a ``jax.checkpoint``: reverse mode stores the state at
-    every chunk boundary and recomputes one chunk at a time, so its memory grows like
-    ``n_steps / chunk_steps + chunk_steps`` states (smallest near chunk_steps = sqrt(n_steps))
-    instead of ``n_steps``. The last chunk is padded; records beyond n_steps are dropped (the
-    returned state is then the state after the padded steps).
-    """
-    n_chunks = -(-n_steps // chunk_steps)
-
-    def chunk(s, n0):
-        return jax.lax.scan(lambda c, n: step(sys, c, n), s, n0 + jnp.arange(chunk_steps))
-
-    if checkpoint:
-        chunk = jax.checkpoint(chunk)
-    state, recs = jax.lax.scan(chunk, state, chunk_steps * jnp.arange(n_chunks))
-    recs = jax.tree_util.tree_map(lambda a: a.reshape((-1,) + a.shape[2:])[:n_steps], recs)
-    return state, recs
 
 
 def discrete_energy(

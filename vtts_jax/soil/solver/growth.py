@@ -16,9 +16,12 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+import jax.numpy as jnp
 import numpy as np
 
 from vtts_jax.config import SimulationError
+from vtts_jax.soil.solver.explicit import State
+from vtts_jax.soil.solver.solve import SaveAt, compiled_chunk
 
 #: Energy growth over the window that stops a run (orders of magnitude, not a drift).
 GROWTH_FACTOR = 1e4
@@ -92,3 +95,55 @@ def growth_error(g: Growth, mesh, u: np.ndarray, scheme: str) -> SimulationError
         f"the node (x, y, z) = ({mesh.x_nodes[ix]:.3g}, {y:.3g}, {z:.3g}) m ({scheme}): the "
         "run was stopped before it diverged (docs/soil_lts.md, \"Growth watch\")"
     )
+
+
+def nonfinite_error(mesh, u: np.ndarray, recs: list, done: int, take: int, dt: float,
+                    dt_stable: float, record_every: int,
+                    receiver_names: list[str] | None) -> SimulationError:
+    """The SimulationError of a run whose field ``u`` (3, n2, nxn) is NaN/Inf after the chunk of
+    ``take`` steps that ended at step ``done``: when (the first receiver sample, else the chunk)
+    and where (the first receiver, and the field node with a NaN/Inf) it stopped being finite.
+    ``recs``: the run's per-chunk records (time first); ``receiver_names``: None without
+    receivers."""
+    bad = ~np.isfinite(u)
+    comp, sec, ix = (int(i[0]) for i in np.nonzero(bad))
+    y, z = mesh.section_nodes[sec]
+    where = (f"at the chunk's end {int(bad.sum())} of {u.size} displacement values are "
+             f"NaN/Inf, e.g. at the node (x, y, z) = ({mesh.x_nodes[ix]:.3g}, {y:.3g}, "
+             f"{z:.3g}) m, component {'xyz'[comp]}")
+    t0, t1 = (done - take) * dt, done * dt
+    when = f"between t = {t0:.6g} s and {t1:.6g} s (steps {done - take}..{done})"
+    if recs and receiver_names is not None:
+        rec_u = recs[-1][0]  # (n_t_chunk, n_rec, 3) of the last chunk
+        rbad = ~np.isfinite(rec_u)
+        if rbad.any():
+            k, r = (int(i[0]) for i in np.nonzero(rbad.any(axis=2)))
+            step = done - take + k * record_every
+            when = (f"at t = {step * dt:.6g} s (step {step}) at receiver "
+                    f"{receiver_names[r]!r}")
+    return SimulationError(
+        f"the soil solution became NaN/Inf {when}; {where} (dt = {dt:.4g} s, stable "
+        f"step {dt_stable:.4g} s): the run diverged"
+    )
+
+
+def noise_energy_history(problem, arrays, mask, loads, steps: int, chunk: int = 1000,
+                         seed: int = 0, amplitude: float = 1e-6, on_chunk=None,
+                         stop_above: float = 1e3) -> np.ndarray:
+    """Energy / initial energy after every ``chunk`` steps of ``problem`` (a
+    :class:`~vtts_jax.soil.solver.solve.Problem` with its ``arrays``, constraint ``mask`` and
+    ``loads``) from a random initial displacement: ``SoilSolver.noise_energy_history``."""
+    u0 = amplitude * np.random.default_rng(seed).standard_normal(problem.field_shape)
+    rest = problem.zero_state()
+    state = State(jnp.asarray(u0, problem.dtype) * mask, rest.v, rest.pml)
+    e0 = float(problem.energy(arrays, state))
+    run, _ = compiled_chunk(problem, SaveAt(), chunk, arrays, loads, state)
+    ratios = []
+    for i in range(steps // chunk):
+        state = run(arrays, loads, SaveAt(), state, jnp.asarray(i * chunk, jnp.int32))[0]
+        ratios.append(float(problem.energy(arrays, state)) / e0)
+        if on_chunk is not None:
+            on_chunk((i + 1) * chunk, ratios[-1])
+        if not np.isfinite(ratios[-1]) or ratios[-1] > stop_above:
+            break
+    return np.array(ratios)

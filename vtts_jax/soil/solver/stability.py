@@ -17,11 +17,14 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from functools import partial
 from typing import Any
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+
+from vtts_jax.soil.solver.solve import Problem
 
 #: Power-iteration steps of the check: the estimate is the mean growth per step over the second
 #: half, when the dominant mode has taken over (the growing splits measured, 1.039 and 1.105 per
@@ -80,41 +83,47 @@ def _random_like(key, state, mask):
     return type(state)(state.u * mask, state.v * mask, state.pml)
 
 
+def _norm(x):
+    return jnp.sqrt(sum(jnp.sum(jnp.square(a)) for a in jax.tree_util.tree_leaves(x)))
+
+
+@partial(jax.jit, static_argnums=(0, 1))
+def _advance(step, block, arrays, x):
+    """``block`` steps from x (unit norm), renormalised: (x', the norm before)."""
+    fn = step.step if isinstance(step, Problem) else step
+
+    def body(s, n):
+        return fn(arrays, None, None, s, n)[0], None
+
+    x, _ = jax.lax.scan(body, x, jnp.arange(block))
+    nrm = _norm(x)
+    return jax.tree_util.tree_map(lambda a: a / nrm.astype(a.dtype), x), nrm
+
+
 def spectral_radius(
-    step: Callable, arrays, zero_state, mask: jax.Array, dt: float, *,
+    step: Callable | Problem, arrays, zero_state, mask: jax.Array, dt: float, *,
     steps: int = CHECK_STEPS, block: int = 20, seed: int = 0,
     tolerance: float = CHECK_TOLERANCE,
 ) -> StabilityEstimate:
     """Estimate the spectral radius of ``state -> step(arrays, None, None, state, n)[0]``.
 
-    ``step``: a forced step of :func:`~vtts_jax.soil.solver.explicit.make_forced_step` (called
-    without loads and receivers); ``zero_state``: its state at rest (the shapes); ``mask``: the
-    constraint mask (3, n2, nxn). The state is renormalised every ``block`` steps; the estimate
+    ``step``: a :class:`~vtts_jax.soil.solver.solve.Problem` (its step; the iteration's program
+    is then shared by every equal problem) or a forced step of
+    :func:`~vtts_jax.soil.solver.explicit.make_forced_step` (called without loads and
+    receivers); ``zero_state``: its state at rest (the shapes); ``mask``: the constraint mask
+    (3, n2, nxn). The state is renormalised every ``block`` steps; the estimate
     is the mean growth per step over the second half of the ``steps``.
     """
     t0 = time.perf_counter()
     block = max(1, min(block, steps // 2))
     n_blocks = max(2, steps // block)
 
-    def norm(x):
-        return jnp.sqrt(sum(jnp.sum(jnp.square(a)) for a in jax.tree_util.tree_leaves(x)))
-
-    @jax.jit
-    def advance(arrays, x):
-        """``block`` steps from x (unit norm), renormalised: (x', the norm before)."""
-        def body(s, n):
-            return step(arrays, None, None, s, n)[0], None
-
-        x, _ = jax.lax.scan(body, x, jnp.arange(block))
-        nrm = norm(x)
-        return jax.tree_util.tree_map(lambda a: a / nrm.astype(a.dtype), x), nrm
-
     x = _random_like(jax.random.PRNGKey(seed), zero_state, mask)
-    n0 = norm(x)
+    n0 = _norm(x)
     x = jax.tree_util.tree_map(lambda a: a / n0.astype(a.dtype), x)
     logs = []
     for _ in range(n_blocks):
-        x, nrm = advance(arrays, x)
+        x, nrm = _advance(step, block, arrays, x)
         nrm = float(nrm)
         if not math.isfinite(nrm) or nrm == 0.0:
             logs.append(math.inf if not math.isfinite(nrm) else -math.inf)
