@@ -100,9 +100,11 @@ def test_beta_of_the_stiff_inclusion_is_bounded_so_the_step_is_shortened_only_so
     mat = _materials()
     # no dashpots: then the concrete governs the step (with them the soil at the outer faces
     # does, and its beta is paid for in dt by design)
+    # the bound and the stable step are the set-up's first pass: no scheme choice, no check
+    kw = dict(time_stepping="single", stability_check="off")
     bare = SoilSolver(mesh, mat, absorbing=AbsorbingSpec(kind="pml", pml_stiffness_xi=0.0,
-                                                         dashpots=False))
-    s = SoilSolver(mesh, mat, absorbing=AbsorbingSpec(kind="pml", dashpots=False))
+                                                         dashpots=False), **kw)
+    s = SoilSolver(mesh, mat, absorbing=AbsorbingSpec(kind="pml", dashpots=False), **kw)
     cap = s.pml_beta_cap
     stiff = mesh.section_material == 1
     assert np.all(np.isfinite(cap[stiff])) and np.all(np.isinf(cap[~stiff]))
@@ -114,5 +116,5 @@ def test_beta_of_the_stiff_inclusion_is_bounded_so_the_step_is_shortened_only_so
     assert beta[~stiff].max() > 0
     # without the bound the concrete's beta would shorten the step
     free = SoilSolver(mesh, mat, absorbing=AbsorbingSpec(kind="pml", dashpots=False),
-                      cap_pml_beta=False)
+                      cap_pml_beta=False, **kw)
     assert free.dt_stable < 0.95 * s.dt_stable

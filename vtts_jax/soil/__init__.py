@@ -13,9 +13,10 @@ config parser such as ``vtts_jax.soil.mesh.config`` does not import JAX):
 
 * geometry and materials: :class:`ExtrudedMesh`, :func:`box_mesh` (mesh.types),
   :class:`MaterialTable`, :func:`rayleigh_coefficients` (fem.materials);
-* the solver: :class:`SoilSolver`, :class:`SimulationResult` (solver.simulate),
-  :func:`solve`, :class:`Problem`, :class:`Solution` (solver.solve: the differentiable entry
-  point), :class:`AbsorbingSpec` (boundary.spec), :func:`constraint_mask`,
+* the solver: :class:`SoilSolver` (solver.simulate), :class:`SimulationResult`
+  (solver.result), :func:`solve`, :class:`Problem`, :class:`SaveAt`, :class:`Solution`
+  (solver.solve: the differentiable entry point), :func:`stream` (solver.stream),
+  :class:`AbsorbingSpec` (boundary.spec), :func:`constraint_mask`,
   :func:`discrete_energy` (solver.explicit);
 * from a config: :func:`from_config`, :func:`solver_from_run` (factory);
 * loads and receivers: :class:`PointLoad`, :class:`MovingLoad`, :class:`NodalSeries`,
@@ -42,10 +43,12 @@ _EXPORTS = {
     "SoilSolver": ("solver.simulate", "SoilSolver"),
     "from_config": ("factory", "from_config"),
     "solver_from_run": ("factory", "solver_from_run"),
-    "SimulationResult": ("solver.simulate", "SimulationResult"),
+    "SimulationResult": ("solver.result", "SimulationResult"),
     "solve": ("solver.solve", "solve"),
     "Problem": ("solver.solve", "Problem"),
     "Solution": ("solver.solve", "Solution"),
+    "SaveAt": ("solver.solve", "SaveAt"),
+    "stream": ("solver.stream", "stream"),
     "constraint_mask": ("solver.explicit", "constraint_mask"),
     "discrete_energy": ("solver.explicit", "discrete_energy"),
     "LoadSet": ("sources.loads", "LoadSet"),

@@ -290,7 +290,7 @@ def solve_config(
     """Run a loaded soil config through the Python API (optionally at another element size).
 
     Builds the mesh, loads and receivers as ``vtts soil`` does and returns the
-    :class:`~vtts_jax.soil.solver.simulate.SimulationResult` (plus ``info['mesh']``). Used by the
+    :class:`~vtts_jax.soil.solver.result.SimulationResult` (plus ``info['mesh']``). Used by the
     Lamb verification test and benchmarks/lamb_study.py for the convergence study.
     """
     import copy

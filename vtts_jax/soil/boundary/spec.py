@@ -63,8 +63,8 @@ class AbsorbingSpec(ConfigTable):
     pml_stiffness_power: float = option(1.0, lo=0.0, hi=8.0)
 
     def pml_spec(self):
-        """The :class:`vtts_jax.soil.boundary.pml.PMLSpec` of these settings."""
-        from vtts_jax.soil.boundary.pml import PMLSpec
+        """The :class:`vtts_jax.soil.boundary.pml_geometry.PMLSpec` of these settings."""
+        from vtts_jax.soil.boundary.pml_geometry import PMLSpec
 
         return PMLSpec(
             self.thickness, self.pml_reflection, self.pml_power, self.pml_alpha_hz,

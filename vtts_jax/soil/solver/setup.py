@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from vtts_jax.config import ConfigError
-from vtts_jax.soil.boundary.pml import (
+from vtts_jax.soil.boundary.pml_geometry import (
     STABLE_STRENGTH,
     min_stable_reflection,
     pml_strength,

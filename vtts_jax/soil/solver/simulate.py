@@ -33,7 +33,8 @@ from vtts_jax.soil.boundary.absorbing import (
     warn_receivers_in_layer,
 )
 from vtts_jax.soil.boundary.base import AbstractBoundary, DiagonalBoundary
-from vtts_jax.soil.boundary.pml import PML, pml_geometry
+from vtts_jax.soil.boundary.pml import PML
+from vtts_jax.soil.boundary.pml_geometry import pml_geometry
 from vtts_jax.soil.fem.materials import MaterialTable
 from vtts_jax.soil.fem.operator import make_internal_force
 from vtts_jax.soil.mesh.receivers import PointWeights, locate_points
