@@ -49,13 +49,11 @@ def _without_stretching(s, quads):
     import jax.numpy as jnp
     import numpy as np
 
-    pml = dict(s.arrays.pml)
     groups = []
-    for g, ga in zip(s.pml.geom.groups, pml["groups"], strict=True):
+    for g, ga in zip(s.pml.geom.groups, s.arrays.boundary.groups, strict=True):
         keep = jnp.asarray(~np.isin(g.quads, quads), jnp.float64)[:, None]
-        groups.append({**ga, "d": {k: v * keep for k, v in ga["d"].items()}})
-    pml["groups"] = tuple(groups)
-    return eqx.tree_at(lambda a: a.pml, s.arrays, pml)
+        groups.append(eqx.tree_at(lambda a: a.d, ga, {k: v * keep for k, v in ga.d.items()}))
+    return eqx.tree_at(lambda a: a.boundary.groups, s.arrays, tuple(groups))
 
 
 def main(argv=None) -> None:

@@ -67,13 +67,11 @@ def main(argv=None) -> None:
     single = _solver(cfg(14.0), time_stepping="single")
 
     def scaled(s, full, f):
-        pml = dict(full.pml)
         groups = []
-        for g, ga in zip(s.pml.geom.groups, pml["groups"], strict=True):
+        for g, ga in zip(s.pml.geom.groups, full.boundary.groups, strict=True):
             keep = jnp.asarray(np.where(np.isin(g.quads, quads), f, 1.0), s.dtype)[:, None]
-            groups.append({**ga, "d": {k: v * keep for k, v in ga["d"].items()}})
-        pml["groups"] = tuple(groups)
-        return eqx.tree_at(lambda a: a.pml, full, pml)
+            groups.append(eqx.tree_at(lambda a: a.d, ga, {k: v * keep for k, v in ga.d.items()}))
+        return eqx.tree_at(lambda a: a.boundary.groups, full, tuple(groups))
 
     full_s, full_l = single.arrays, lts.arrays
     scaling = []

@@ -85,7 +85,7 @@ def main(argv: list[str] | None = None) -> dict:
     for name, (s, step) in steps.items():
         st = s.zero_state()
         # a non-zero state, so that nothing is trivially zero
-        st = type(st)(st.u + 1e-6 * s.mask, st.v, st.pml)
+        st = type(st)(st.u + 1e-6 * s.mask, st.v, st.memory)
 
         chunk = jax.jit(make_chunk(step, n))
         zero = jnp.asarray(0, jnp.int32)
@@ -96,7 +96,7 @@ def main(argv: list[str] | None = None) -> dict:
         jax.block_until_ready(fn(s.arrays, st))
         runs[name] = (fn, s.arrays, st)
 
-    mem_leaves = jax.tree_util.tree_leaves(s_pml.zero_state().pml)
+    mem_leaves = jax.tree_util.tree_leaves(s_pml.zero_state().memory)
     mem_bytes = int(sum(x.size * x.dtype.itemsize for x in mem_leaves))
     # in place (donated), as the scan reuses its buffers: a fresh 29 MB output each call was
     # 1.3-2.4 ms or, when its pages were new, 13-22 ms

@@ -110,7 +110,7 @@ def test_soil_nan_stops_the_run_naming_time_and_place():
     state = solver.zero_state()
     u = np.zeros(state.u.shape, np.float32)
     u[2, 3, 1] = np.nan  # a corrupted value in the field, away from the receiver
-    state = state.__class__(u=jnp.asarray(u), v=state.v, pml=state.pml)
+    state = state.__class__(u=jnp.asarray(u), v=state.v, memory=state.memory)
     with pytest.raises(SimulationError, match=r"became NaN/Inf at t = .* s \(step \d+\) at "
                                               r"receiver .R1.*e.g. at the node \(x, y, z\)"):
         solver.run(100, state=state, progress=False)

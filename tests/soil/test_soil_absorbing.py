@@ -104,7 +104,7 @@ def test_absorbing_boundary_removes_the_energy_of_a_pulse():
         s = SoilSolver(mesh, mat, absorbing=spec, dt=6e-4)
         sys = s.arrays
         st = State(jnp.asarray(mesh.flat_to_field(u0), jnp.float32), jnp.zeros(mesh.field_shape),
-                   s.zero_state().pml)
+                   s.zero_state().memory)
 
         @jax.jit
         def _energy(sys, st, s=s):

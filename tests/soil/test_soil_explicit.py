@@ -197,5 +197,6 @@ def test_centred_diagonal_damping_does_not_limit_the_step():
     assert s.dt_stable == s.dt_undamped
     sys = s.arrays
     c = 10.0 * sys.mass[None] / s.dt * sys.mask
-    strong = type(sys)(sys.ke, sys.beta_q, sys.beta, sys.inv_mass, c, sys.mass, sys.mask, sys.pml)
+    strong = type(sys)(sys.ke, sys.beta_q, sys.beta, sys.inv_mass, c, sys.mass, sys.mask,
+                       sys.boundary)
     assert _blow_up_ratio(s, strong, s.dt, 500) < 1.0

@@ -70,7 +70,7 @@ def test_groups_cover_the_layer_once_and_the_correction_vanishes_with_d():
         for cp, nonzero in ((0.0, False), (CP, True)):
             arr = arrays(cp)
             f = np.asarray(force(arr, mem))
-            k1 = np.asarray(arr["k1"])
+            k1 = np.asarray(arr.k1)
             if nonzero:
                 assert np.abs(f).max() > 1e3 and np.abs(k1).max() > 0
                 # none outside the layer's elements' nodes
@@ -78,7 +78,7 @@ def test_groups_cover_the_layer_once_and_the_correction_vanishes_with_d():
                 far = (np.abs(ys) < 2.0 - 1e-9) & (zs > -5.0 + 1e-9)
                 assert np.all(f[:, far][:, :, 4:7] == 0)
             else:
-                assert np.all(f == 0) and np.all(k1 == 0) and np.all(np.asarray(arr["e1"]) == 0)
+                assert np.all(f == 0) and np.all(k1 == 0) and np.all(np.asarray(arr.e1) == 0)
 
 
 def _column(comp: int, spec: PMLSpec | None, n_steps: int, h: float = 0.5, length: float = 60.0):

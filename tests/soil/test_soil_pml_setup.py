@@ -83,10 +83,10 @@ def test_d0_in_a_stiff_inclusion_is_the_host_soils():
     stiff = np.flatnonzero(mesh.section_material == 1)
     assert stiff.size == 4
     seen = 0
-    for g, ga in zip(geom.groups, arr["groups"], strict=True):
+    for g, ga in zip(geom.groups, arr.groups, strict=True):
         if g.active != ("x",):
             continue
-        d = np.asarray(ga["d"]["x"])  # (nq_g, ns_g)
+        d = np.asarray(ga.d["x"])  # (nq_g, ns_g)
         for k in np.flatnonzero(np.isin(g.quads, stiff)):
             want = spec.d0_factor() * SOIL[0] * g.prof_x
             np.testing.assert_allclose(d[k], want, rtol=1e-6)

@@ -8,10 +8,12 @@ Rayleigh ``alpha M``) is in ``SystemArrays.damping`` and centred in the step
   the step takes its fast path (the few loaded dofs added in place);
 * :class:`~vtts_jax.soil.boundary.pml.PML`: explicit element and memory forces at t_n, a
   centred diagonal damping ``m e1`` and an averaged diagonal stiffness ``m k1``
-  (docs/soil_pml.md, "Time stepping"), and memory variables carried in ``State.pml``.
+  (docs/soil_pml.md, "Time stepping"), and memory variables carried in ``State.memory``.
 
 The instances are static (numpy geometry and settings); the material-dependent arrays are
-``SystemArrays.pml`` and the memory ``State.pml``, so the step stays a pure function of them.
+``SystemArrays.boundary`` and the memory ``State.memory``, so the step stays a pure function of
+them. A new boundary is one class: its terms here, its arrays from the set-up's assembly
+(:mod:`vtts_jax.soil.solver.assemble`), its memory from :meth:`AbstractBoundary.zero_memory`.
 """
 
 from __future__ import annotations
@@ -24,9 +26,9 @@ import jax
 class AbstractBoundary:
     """The boundary terms of the explicit step beyond the centred diagonal damping.
 
-    ``explicit_terms`` False: the boundary adds nothing (:meth:`subtract_forces` and
-    :meth:`diagonal` are not called). Otherwise, per step with ``arrays`` (``SystemArrays.pml``)
-    and ``memory`` (``State.pml``) at t_n:
+    ``explicit_terms`` False: the boundary adds nothing (the step's fast path does not call it;
+    with local time stepping its defaults return ``r`` unchanged and ``(0, 0)``). Per step, with
+    ``arrays`` (``SystemArrays.boundary``) and ``memory`` (``State.memory``) at t_n:
     ``r <- subtract_forces(arrays, memory, r, u, v, mass)``, then the update
     ``v_{n+1/2} (1 + g + kk) = v_{n-1/2} (1 - g + kk) + dt a`` with
     ``(g_b, kk) = diagonal(arrays, dt)`` and ``g = g_b + g_damping``, and finally

@@ -31,6 +31,7 @@ Geometry is numpy at setup; the coefficients are JAX functions of the material t
 
 from __future__ import annotations
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -51,13 +52,62 @@ from vtts_jax.soil.boundary.pml_geometry import (  # noqa: F401  (the layout's n
 from vtts_jax.soil.mesh.types import ExtrudedMesh, node_average
 
 
-def cap_beta(groups: tuple, geom: PMLGeometry, cap_q) -> tuple:
+class PMLGroupArrays(eqx.Module):
+    """The material-dependent arrays of one PML element group (:class:`PMLGroup`).
+
+    Attributes:
+        mats: the quad matrices [N/m] by block name (``K``, ``T_x`` .. ``zz``), each
+            (nq_g, 24, 24).
+        d: the stretching [1/s] of the group's elements by active direction: ``x`` (nq_g, ns_g),
+            ``y`` and ``z`` (nq_g, 1).
+        beta: (nq_g, ns_g) the stabilising beta [s] of its elements, or None (stiffness_xi = 0).
+    """
+
+    mats: dict[str, jax.Array]
+    d: dict[str, jax.Array]
+    beta: jax.Array | None = None
+
+
+class PMLArrays(eqx.Module):
+    """The PML's material-dependent arrays (``SystemArrays.boundary``; a pytree, differentiable).
+
+    Attributes:
+        groups: per element group, its :class:`PMLGroupArrays`.
+        e1: (n2, nxn) [1/s], k1 [1/s^2], k2 [1/s^3]: the nodal mass-side coefficients
+            (multiplied by the nodal mass in the step).
+        k3: [1/s^4] on ``geom.memory_rows[0]`` (n_rows, nxn), or None; k4 [1/s^5] on
+            ``memory_rows[1]``, or None.
+    """
+
+    groups: tuple[PMLGroupArrays, ...]
+    e1: jax.Array
+    k1: jax.Array
+    k2: jax.Array
+    k3: jax.Array | None = None
+    k4: jax.Array | None = None
+
+
+class PMLMemory(eqx.Module):
+    """The PML's memory variables at t_n (``State.memory``).
+
+    Attributes:
+        U: nodal ``U1 = G u`` (3, n2, nxn), ``U2``, ``U3`` on ``geom.memory_rows``
+            (3, n_rows, nxn), as many as the groups' largest number of stretched directions.
+        psi: per group, per active direction j, the element memory ``psi_j`` (nq_g, 24, ns_g).
+    """
+
+    U: tuple[jax.Array, ...]
+    psi: tuple[tuple[jax.Array, ...], ...]
+
+
+def cap_beta(groups: tuple[PMLGroupArrays, ...], geom: PMLGeometry, cap_q,
+             ) -> tuple[PMLGroupArrays, ...]:
     """The groups' stabilising beta [s] limited to ``cap_q`` (nq,) [s] per section quad."""
     out = []
     for g, ga in zip(geom.groups, groups, strict=True):
-        if "beta" in ga:
-            cap = jnp.asarray(cap_q, ga["beta"].dtype)[g.quads][:, None]
-            ga = {**ga, "beta": jnp.minimum(ga["beta"], cap)}
+        if ga.beta is not None:
+            cap = jnp.asarray(cap_q, ga.beta.dtype)[g.quads][:, None]
+            ga = PMLGroupArrays(ga.mats, ga.d, jnp.minimum(ga.beta, cap))
         out.append(ga)
     return tuple(out)
 
@@ -73,19 +123,16 @@ def pml_arrays(
     dtype,
     beta_cap_q: np.ndarray | None = None,
     unstretched_q: np.ndarray | None = None,
-) -> dict:
-    """Material-dependent PML arrays (a pytree; differentiable in lam_q, mu_q, cp_q).
+) -> PMLArrays:
+    """Material-dependent PML arrays (:class:`PMLArrays`; differentiable in lam_q, mu_q, cp_q).
 
-    ``lam_q, mu_q`` [Pa], ``cp_q`` [m/s], ``rho_q`` [kg/m^3] per section quad. Returns
-    ``groups``: per group the quad matrices [N/m] and the stretching d of its elements [1/s];
-    ``e1`` [1/s], ``k1`` [1/s^2], ``k2`` [1/s^3] (n2, nxn), ``k3`` [1/s^4], ``k4`` [1/s^5] (on
-    ``geom.memory_rows``, (n_rows, nxn)): the nodal mass-side coefficients
-    (multiplied by the nodal mass in the step). ``beta_cap_q`` (nq,) [s]: an upper bound of the
-    stabilising beta per section quad (the solver's, so that the structural concrete inside the
-    layer does not shorten the stable step; None: no bound). ``unstretched_q`` (nq,) bool: section
-    quads whose elements get no stretching (d_0 = 0; their nodes' mass-side d is the average
-    over the adjacent quads as everywhere): the structural concrete on the fine level of local
-    time stepping, where the stretched concrete grows (docs/soil_lts.md, "Why it diverged").
+    ``lam_q, mu_q`` [Pa], ``cp_q`` [m/s], ``rho_q`` [kg/m^3] per section quad. ``beta_cap_q``
+    (nq,) [s]: an upper bound of the stabilising beta per section quad (the solver's, so that
+    the structural concrete inside the layer does not shorten the stable step; None: no bound).
+    ``unstretched_q`` (nq,) bool: section quads whose elements get no stretching (d_0 = 0;
+    their nodes' mass-side d is the average over the adjacent quads as everywhere): the
+    structural concrete on the fine level of local time stepping, where the stretched concrete
+    grows (docs/soil_lts.md, "Why it diverged").
     """
     a = spec.alpha
     # d_0 from each element's Cp, but not above the host soil's largest (the quads on the outer
@@ -114,12 +161,12 @@ def pml_arrays(
             "y": (d0 * jnp.asarray(g.prof_y, dtype))[:, None],  # (nq_g, 1)
             "z": (d0 * jnp.asarray(g.prof_z, dtype))[:, None],
         }
-        ga = {"mats": mats, "d": {m: d[m] for m in g.active}}
+        beta = None
         if spec.stiffness_xi > 0:
             # beta_e = 2 xi_h / omega_h, omega_h = 2 Cp / h: xi_h at the element's grid frequency
             bq = spec.stiffness_xi * jnp.asarray(g.h, dtype) / cp_q[g.quads].astype(dtype)
-            ga["beta"] = bq[:, None] * jnp.asarray(g.beta_prof, dtype)  # (nq_g, ns_g) [s]
-        groups.append(ga)
+            beta = bq[:, None] * jnp.asarray(g.beta_prof, dtype)  # (nq_g, ns_g) [s]
+        groups.append(PMLGroupArrays(mats, {m: d[m] for m in g.active}, beta))
     groups = tuple(groups)
     if beta_cap_q is not None:
         groups = cap_beta(groups, geom, beta_cap_q)
@@ -135,18 +182,10 @@ def pml_arrays(
     e1 = jnp.broadcast_to(dx_ + dy_ + dz_, shape)
     e2 = jnp.broadcast_to(dx_ * dy_ + dx_ * dz_ + dy_ * dz_, shape)
     e3 = jnp.broadcast_to(dx_ * dy_ * dz_, shape)
-    out = {
-        "groups": groups,
-        "e1": e1,
-        "k1": e2 - a * e1,
-        "k2": a * a * e1 - 2 * a * e2 + e3,
-    }
     rows = geom.memory_rows
-    if len(rows) >= 1:
-        out["k3"] = (a * a * e2 - 2 * a * e3)[jnp.asarray(rows[0])]
-    if len(rows) >= 2:
-        out["k4"] = (a * a * e3)[jnp.asarray(rows[1])]
-    return out
+    k3 = (a * a * e2 - 2 * a * e3)[jnp.asarray(rows[0])] if len(rows) >= 1 else None
+    k4 = (a * a * e3)[jnp.asarray(rows[1])] if len(rows) >= 2 else None
+    return PMLArrays(groups, e1, e2 - a * e1, a * a * e1 - 2 * a * e2 + e3, k3, k4)
 
 
 def _slab_runs(g: PMLGroup) -> list[tuple[int, int, int]]:
@@ -200,33 +239,33 @@ class PML(AbstractBoundary):
         self.mesh, self.spec, self.geom = mesh, spec, geom
         self.order = max(geom.order, 1)
 
-    def subtract_forces(self, arrays: dict, memory: dict, r: jax.Array, u: jax.Array,
+    def subtract_forces(self, arrays: PMLArrays, memory: PMLMemory, r: jax.Array, u: jax.Array,
                         v: jax.Array, mass: jax.Array) -> jax.Array:
         """``r`` less the element, memory and diagonal-stiffness forces ``m k1 u_n`` at t_n."""
         r = r - self.force(arrays, memory, v) - self.nodal_force(arrays, memory, mass)
-        return r - (mass * arrays["k1"])[None] * u
+        return r - (mass * arrays.k1)[None] * u
 
-    def diagonal(self, arrays: dict, dt) -> tuple[jax.Array, jax.Array]:
+    def diagonal(self, arrays: PMLArrays, dt) -> tuple[jax.Array, jax.Array]:
         """(e1 dt / 2, k1 dt^2 / 4) per node, (1, n2, nxn): the centred damping and the
         averaged stiffness of the stretching."""
-        return (0.5 * dt * arrays["e1"])[None], (0.25 * dt * dt * arrays["k1"])[None]
+        return (0.5 * dt * arrays.e1)[None], (0.25 * dt * dt * arrays.k1)[None]
 
-    def update_memory(self, arrays: dict, memory: dict, u: jax.Array, u_new: jax.Array,
-                      dt: float) -> dict:
+    def update_memory(self, arrays: PMLArrays, memory: PMLMemory, u: jax.Array, u_new: jax.Array,
+                      dt: float) -> PMLMemory:
         """:meth:`update`."""
         return self.update(arrays, memory, u, u_new, dt)
 
-    def beta_per_quad(self, arrays: dict, n_quads: int) -> np.ndarray:
+    def beta_per_quad(self, arrays: PMLArrays, n_quads: int) -> np.ndarray:
         """(nq,) largest stabilising beta [s] of each section quad over its PML slabs (numpy,
         not traced; zeros without it): what :func:`explicit.damped_stable_time_step` needs."""
         out = np.zeros(n_quads)
-        for g, ga in zip(self.geom.groups, arrays["groups"], strict=True):
-            if "beta" in ga:
-                b = np.asarray(ga["beta"], dtype=np.float64).max(axis=1)
+        for g, ga in zip(self.geom.groups, arrays.groups, strict=True):
+            if ga.beta is not None:
+                b = np.asarray(ga.beta, dtype=np.float64).max(axis=1)
                 out[g.quads] = np.maximum(out[g.quads], b)
         return out
 
-    def zero_memory(self, dtype) -> dict:
+    def zero_memory(self, dtype) -> PMLMemory:
         """Memory variables at rest: nodal U1 (3, n2, nxn), U2, U3 on ``geom.memory_rows``
         (3, n_rows, nxn), per group psi_j."""
         z = jnp.zeros(self.mesh.field_shape, dtype)
@@ -236,27 +275,27 @@ class PML(AbstractBoundary):
             tuple(jnp.zeros((g.quads.size, 24, g.slabs.size), dtype) for _ in g.active)
             for g in self.geom.groups
         )
-        return {"U": nodal, "psi": psi}
+        return PMLMemory(nodal, psi)
 
-    def force(self, arrays: dict, mem: dict, v: jax.Array | None = None) -> jax.Array:
+    def force(self, arrays: PMLArrays, mem: PMLMemory, v: jax.Array | None = None) -> jax.Array:
         """Element part of the PML force, sum of f_e (3, n2, nxn) [N] at the current step.
 
         With ``stiffness_xi > 0`` it includes the stabilising ``beta_e K_e v_e`` of the PML
         elements (``v`` the lagged velocity v_{n-1/2}, like the interior Rayleigh term).
         """
-        U = mem["U"]
+        U = mem.U
         out = jnp.zeros(self.mesh.field_shape, U[0].dtype)
-        for g, ga, psi in zip(self.geom.groups, arrays["groups"], mem["psi"], strict=True):
-            mats, d = ga["mats"], ga["d"]
+        for g, ga, psi in zip(self.geom.groups, arrays.groups, mem.psi, strict=True):
+            mats, d = ga.mats, ga.d
             u1 = _gather(g, U[0])
             # the per-element coefficients scale the products' outputs, not their inputs: a dot's
             # operand is materialised, so scaling it first cost one more pass over every gathered
             # column array; scaled outputs fuse into the one sum below
             fe = None
-            if "beta" in ga:
+            if ga.beta is not None:
                 if v is None:
                     raise ValueError("PML with stiffness_xi > 0: force() needs the velocity v")
-                fe = ga["beta"][:, None, :] * _mv(mats["K"], _gather(g, v))
+                fe = ga.beta[:, None, :] * _mv(mats["K"], _gather(g, v))
             for m in g.active:
                 t = d[m][:, None, :] * _mv(mats[f"T_{m}"], u1)
                 fe = t if fe is None else fe + t
@@ -271,17 +310,18 @@ class PML(AbstractBoundary):
             out = _scatter(g, fe, out)
         return out
 
-    def nodal_force(self, arrays: dict, mem: dict, mass: jax.Array) -> jax.Array:
+    def nodal_force(self, arrays: PMLArrays, mem: PMLMemory, mass: jax.Array) -> jax.Array:
         """Mass-side memory terms ``m (k2 U1 + k3 U2 + k4 U3)`` (3, n2, nxn) [N]."""
-        U = mem["U"]
-        f = arrays["k2"][None] * U[0]
-        for k, key in ((1, "k3"), (2, "k4")):
+        U = mem.U
+        f = arrays.k2[None] * U[0]
+        for k, coef in ((1, arrays.k3), (2, arrays.k4)):
             if k < len(U):
                 rows = jnp.asarray(self.geom.memory_rows[k - 1])
-                f = f.at[:, rows, :].add(arrays[key][None] * U[k])
+                f = f.at[:, rows, :].add(coef[None] * U[k])
         return mass[None] * f
 
-    def update(self, arrays: dict, mem: dict, u0: jax.Array, u1: jax.Array, dt: float) -> dict:
+    def update(self, arrays: PMLArrays, mem: PMLMemory, u0: jax.Array, u1: jax.Array,
+               dt: float) -> PMLMemory:
         """Memory at t_{n+1} from memory at t_n and u_n, u_{n+1} (trapezoidal rule).
 
         ``y' + c y = z``: ``y_{n+1} = ((1 - c dt/2) y_n + dt (z_n + z_{n+1})/2) / (1 + c dt/2)``,
@@ -291,7 +331,7 @@ class PML(AbstractBoundary):
         h = jnp.asarray(dt, dtype)
         a = jnp.asarray(self.spec.alpha, dtype)
         ca, cb = 1.0 - a * h / 2, 1.0 / (1.0 + a * h / 2)
-        U_old = mem["U"]
+        U_old = mem.U
         U_new = []
         src_old, src_new = u0, u1
         rows_prev = None  # U1 is a full field; U2, U3 live on memory_rows (U3's within U2's)
@@ -309,8 +349,8 @@ class PML(AbstractBoundary):
         ubar = 0.5 * (u0 + u1)
         Ubar = [0.5 * (U_old[k] + U_new[k]) for k in range(self.order)]
         psi_new = []
-        for g, ga, psi in zip(self.geom.groups, arrays["groups"], mem["psi"], strict=True):
-            d = ga["d"]
+        for g, ga, psi in zip(self.geom.groups, arrays.groups, mem.psi, strict=True):
+            d = ga.d
             zu = _gather(g, ubar)
             z1 = _gather(g, Ubar[0]) if len(g.active) > 1 else None
             z2 = _gather(g, Ubar[1], g.u2_local) if len(g.active) > 2 else None
@@ -325,4 +365,4 @@ class PML(AbstractBoundary):
                 c = (a + d[j])[:, None, :] * h
                 new.append(((1.0 - c / 2) * p + h * z) / (1.0 + c / 2))
             psi_new.append(tuple(new))
-        return {"U": U_new, "psi": tuple(psi_new)}
+        return PMLMemory(U_new, tuple(psi_new))

@@ -62,8 +62,9 @@ class SystemArrays(eqx.Module):
         damping: (3, n2, nxn) diagonal damping C_d [N s/m] (alpha M + layer + dashpots).
         mass: (n2, nxn) lumped nodal mass [kg].
         mask: (3, n2, nxn) 1 for a free dof, 0 for a fixed one.
-        pml: the PML's material-dependent arrays
-            (:func:`vtts_jax.soil.boundary.pml.pml_arrays`) or None.
+        boundary: the boundary's material-dependent arrays (the PML's
+            :class:`~vtts_jax.soil.boundary.pml.PMLArrays`), or None for a boundary without
+            explicit terms.
     """
 
     ke: jax.Array
@@ -73,17 +74,17 @@ class SystemArrays(eqx.Module):
     damping: jax.Array
     mass: jax.Array
     mask: jax.Array
-    pml: Any = None
+    boundary: Any = None
 
 
 class State(eqx.Module):
     """Displacement u_n [m] and the velocity v_{n-1/2} [m/s], canonical layout (3, n2, nxn);
-    ``pml``: the PML memory variables at t_n (:meth:`vtts_jax.soil.boundary.pml.PML.zero_memory`) or
-    None without a PML."""
+    ``memory``: the boundary's memory variables at t_n (the PML's
+    :class:`~vtts_jax.soil.boundary.pml.PMLMemory`), or None for a boundary without memory."""
 
     u: jax.Array
     v: jax.Array
-    pml: Any = None
+    memory: Any = None
 
 
 def zero_state(mesh: ExtrudedMesh, dtype=jnp.float32,
@@ -195,11 +196,12 @@ def make_forced_step(
 
     ``boundary`` (:class:`~vtts_jax.soil.boundary.base.AbstractBoundary`; default
     :class:`~vtts_jax.soil.boundary.base.DiagonalBoundary`, all in ``sys.damping``): a boundary
-    with explicit terms, the :class:`~vtts_jax.soil.boundary.pml.PML` (arrays in ``sys.pml``,
-    memory in ``state.pml``), has its element and memory forces explicit at t_n, its diagonal
-    damping ``m e1`` centred (``(v_{n-1/2} + v_{n+1/2}) / 2``) and its diagonal stiffness
-    ``m k1`` averaged ``(u_{n+1} + 2 u_n + u_{n-1}) / 4`` (Newmark beta = 1/4), both solved per
-    dof, so neither shortens the stable step (docs/soil_pml.md, "Time stepping"):
+    with explicit terms, the :class:`~vtts_jax.soil.boundary.pml.PML` (arrays in
+    ``sys.boundary``, memory in ``state.memory``), has its element and memory forces explicit at
+    t_n, its diagonal damping ``m e1`` centred (``(v_{n-1/2} + v_{n+1/2}) / 2``) and its
+    diagonal stiffness ``m k1`` averaged ``(u_{n+1} + 2 u_n + u_{n-1}) / 4`` (Newmark
+    beta = 1/4), both solved per dof, so neither shortens the stable step (docs/soil_pml.md,
+    "Time stepping"):
 
         v_{n+1/2} (1 + g + h) = v_{n-1/2} (1 - g + h) + dt/m (r_n - m k1 u_n),
         g = e1 dt / 2,  h = k1 dt^2 / 4.
@@ -238,21 +240,20 @@ def make_forced_step(
                     h * sys.inv_mass.reshape(-1)[idx] * vals.astype(dtype) / (1.0 + gi))
                 v_new = v_new.reshape(v.shape)
         else:
+            # the one update (the path above is it with g_b = kk = 0 and the loads in place): a
+            # boundary without explicit terms returns r unchanged and (0, 0), which leave the
+            # arithmetic bit for bit as without them
             if loads is not None:
                 r = r.reshape(-1).at[idx].add(vals.astype(dtype)).reshape(r.shape)
-            if explicit_terms:
-                r = boundary.subtract_forces(sys.pml, state.pml, r, u, v, sys.mass)
+            r = boundary.subtract_forces(sys.boundary, state.memory, r, u, v, sys.mass)
             acc = sys.inv_mass * r
             if lts is not None:
                 acc = lts(acc, sys.ke, sys.inv_mass)
-            if explicit_terms:
-                gb, kk = boundary.diagonal(sys.pml, h)
-                g = gb + gd
-                v_new = ((1.0 - g + kk) * v + h * acc) / (1.0 + g + kk)
-            else:
-                v_new = ((1.0 - gd) * v + h * acc) / (1.0 + gd)
+            gb, kk = boundary.diagonal(sys.boundary, h)
+            g = gb + gd
+            v_new = ((1.0 - g + kk) * v + h * acc) / (1.0 + g + kk)
         u_new = u + h * v_new
-        mem_new = boundary.update_memory(sys.pml, state.pml, u, u_new, dt)
+        mem_new = boundary.update_memory(sys.boundary, state.memory, u, u_new, dt)
         if receivers is None:
             rec = ()
         else:

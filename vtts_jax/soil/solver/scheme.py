@@ -95,13 +95,13 @@ def step_bounds(mesh: ExtrudedMesh, materials: MaterialTable, raw: SystemArrays,
     if pml is not None and pml.spec.stiffness_xi > 0:
         cap = (pml_beta_cap(mesh, pml, ke, mass, beta_q, rho_q, omega_q) if cap_pml_beta
                else np.full(mesh.n_section_quads, np.inf))
-        arrays = eqx.tree_at(lambda s: s.pml["groups"], arrays,
-                             cap_beta(arrays.pml["groups"], pml.geom, cap))
+        arrays = eqx.tree_at(lambda s: s.boundary.groups, arrays,
+                             cap_beta(arrays.boundary.groups, pml.geom, cap))
     # the PML's stabilising beta K acts on the lagged velocity like the Rayleigh term, so it
     # enters the same bound; per quad its largest value over the slabs (conservative)
     beta_dt = beta_q
     if pml is not None:
-        beta_dt = beta_q + pml.beta_per_quad(arrays.pml, mesh.n_section_quads)
+        beta_dt = beta_q + pml.beta_per_quad(arrays.boundary, mesh.n_section_quads)
     dt_stable, dt_undamped = damped_stable_time_step(mesh, ke, mass, beta_dt, rho_q=rho_q)
     return StepBounds(omega_q, policy, beta_material_q, uniform, cap, beta_dt, dt_stable,
                       dt_undamped, arrays)

@@ -310,7 +310,8 @@ class SoilSolver:
             sys0 = eqx.tree_at(lambda s: s.beta_q, sys0,
                                jnp.asarray(sc.beta_keep, self.dtype) * self._raw_beta_q)
         if self.pml_unstretched_q is not None:
-            sys0 = eqx.tree_at(lambda s: s.pml, sys0, jax.jit(self._pml_arrays)(self.materials))
+            sys0 = eqx.tree_at(lambda s: s.boundary, sys0,
+                               jax.jit(self._pml_arrays)(self.materials))
         if record_every is None:
             record_every = int(round(float(dt_divides) / self.dt)) if dt_divides else 1
         self.record_every = int(record_every)
