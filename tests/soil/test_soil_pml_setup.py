@@ -111,7 +111,7 @@ def test_beta_of_the_stiff_inclusion_is_bounded_so_the_step_is_shortened_only_so
     # the concrete governs the step, shortened only to the set fraction; the soil's beta does
     # not reach it
     assert s.dt_stable == pytest.approx(PML_STIFF_STEP_FRACTION * bare.dt_stable, rel=1e-3)
-    beta = s.pml.beta_per_quad(s.arrays.pml, mesh.n_section_quads)
+    beta = s.pml.beta_per_quad(s.arrays.boundary, mesh.n_section_quads)
     assert np.all(beta[stiff] <= cap[stiff] * (1 + 1e-6))
     assert beta[~stiff].max() > 0
     # without the bound the concrete's beta would shorten the step

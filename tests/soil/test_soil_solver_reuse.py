@@ -30,7 +30,7 @@ def test_solvers_on_one_mesh_with_other_pml_faces_get_their_own_pml_arrays():
     fresh = SoilSolver(box_mesh(8.0, 8.0, 8.0, 1.0), mat, absorbing=pml,
                        pml_faces=("y_max", "z_min"), stability_check="off")
     assert two.pml.geom.faces == ("y_max", "z_min")
-    got, want = (jax.tree_util.tree_flatten(x.arrays.pml) for x in (two, fresh))
+    got, want = (jax.tree_util.tree_flatten(x.arrays.boundary) for x in (two, fresh))
     assert got[1] == want[1]
     for g, w in zip(got[0], want[0], strict=True):
         np.testing.assert_array_equal(np.asarray(g), np.asarray(w))
