@@ -127,8 +127,10 @@ def test_float32_time_axis_and_a_short_soil_run():
     t, ff, sx = _series(n_t=201)
     t32 = np.asarray(jnp.arange(t.size, dtype=jnp.float32) * jnp.float32(1e-3) + 0.5)
     tl = fastener_loads(mesh, t32, ff, sx, x_offset=7.3, t_start=0.5, duration=0.1)
+    # single rate: what is checked is the loads' time axis, not the scheme (no LTS check)
     solver = SoilSolver(mesh, mesh_materials(), loads=[tl.load],
-                        receivers=np.array([[6.0, 0.0, 0.0]]), chunk_steps=20)
+                        receivers=np.array([[6.0, 0.0, 0.0]]), chunk_steps=20,
+                        time_stepping="single")
     res = solver.run(40, progress=False)
     assert np.all(np.isfinite(res.acceleration)) and np.abs(res.displacement).max() > 0
     np.testing.assert_allclose(res.load, tl.total_vertical_force(res.t), rtol=1e-5)
