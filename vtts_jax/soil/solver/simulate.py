@@ -25,7 +25,6 @@ import jax.numpy as jnp
 import numpy as np
 
 from vtts_jax.config import ConfigError, SimulationError
-from vtts_jax.progress import Progress
 from vtts_jax.soil.boundary.absorbing import (
     AbsorbingSpec,
     absorbing_faces,
@@ -556,7 +555,7 @@ class SoilSolver:
         run = stream(self.problem, sys, self.loads, saveat, n_steps, chunk_steps=chunk_steps,
                      state=state, check=check, save=save if out is not None else None,
                      write_every_s=write_every_s, callback=callback, stop_when=stop_when,
-                     progress=Progress(n_steps, "vtts soil", enabled=progress))
+                     progress=progress)
         res = result(run, run.complete)
         if out is not None:
             self.write_records(out, res)

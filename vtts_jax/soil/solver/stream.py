@@ -71,18 +71,23 @@ def stream(
     write_every_s: float = 2.0,
     callback: Callable[[dict[str, Any]], None] | None = None,
     stop_when: Callable[[State, int], bool] | None = None,
-    progress: Progress | None = None,
+    progress: bool = False,
+    progress_label: str = "vtts soil",
 ) -> Streamed:
     """Run ``n_steps`` steps in chunks of ``chunk_steps`` (see the module docstring).
 
     After every chunk: ``check(state, records, steps_done, steps_of_chunk)`` (raises to stop the
     run), the progress bar, ``save(partial)`` (at most every ``write_every_s`` [s]),
     ``callback({"chunk", "steps_done", "n_steps", "t"})`` and ``stop_when(state, steps_done)``.
+    The progress line (``progress``; its elapsed time counts from the end of compilation) is
+    updated after every chunk whether shown or not: the update is the run's safe point for a
+    deferred Ctrl-C (:func:`vtts_jax.progress.check_interrupt`).
     """
     state = problem.zero_state() if state is None else state
     t0 = time.perf_counter()
     compiled, _ = compiled_chunk(problem, saveat, chunk_steps, system, forcing, state)
     compile_time = time.perf_counter() - t0
+    bar = Progress(n_steps, progress_label, enabled=progress)
     every, snap_every = int(saveat.every), int(saveat.snapshot_every)
     out = Streamed([], [], 0, int(n_steps), False, 0.0, compile_time, int(chunk_steps), state)
     n_chunks = -(-out.n_steps // chunk_steps)
@@ -101,8 +106,7 @@ def stream(
             out.steps_done += take
             if check is not None:
                 check(out.state, out.records, out.steps_done, take)
-            if progress is not None:
-                progress.update(take)
+            bar.update(take)
             if save is not None and time.perf_counter() - last_save >= write_every_s:
                 out.wall_time = time.perf_counter() - t_start
                 save(out)
