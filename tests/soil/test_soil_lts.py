@@ -15,7 +15,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from vtts_jax.config import ConfigError
+from vtts_jax.config import ConfigError, SimulationError
 from vtts_jax.soil.boundary.absorbing import AbsorbingSpec
 from vtts_jax.soil.solver.explicit import State
 from vtts_jax.soil.solver.lts import chebyshev_parameters, quad_stable_steps
@@ -222,12 +222,17 @@ def test_lts_is_stable_over_50000_coarse_steps_with_the_pml_and_a_control_above_
     e = s.noise_energy_history(50000, chunk=5000, seed=1)
     assert np.all(np.isfinite(e)) and e[-1] < e[0] and e[-1] < 1e-3
     # control: the plain LTS-LF polynomial (cfl = 1 in the substeps: fine modes reach the
-    # boundary dt^2 lambda = 4) grows from the same noise
+    # boundary dt^2 lambda = 4) grows from the same noise; the set-up's stability check would
+    # refuse it (spectral radius 1.14 per step), so it is off for the control
     bare = SoilSolver(mesh, mat, absorbing=AbsorbingSpec(kind="pml"), dtype=jnp.float32,
-                      cfl=0.9, time_stepping="lts", lts_substep_cfl=1.0)
+                      cfl=0.9, time_stepping="lts", lts_substep_cfl=1.0, stability_check="off")
     assert bare.dt == s.dt  # the same levels and coarse step; only the polynomial differs
     e_bare = bare.noise_energy_history(20000, chunk=2000, seed=1)
     assert not np.all(np.isfinite(e_bare)) or e_bare[-1] > 1e3 * e_bare[0]
+    # and the check, on, refuses it before any run
+    with pytest.raises(SimulationError, match="a run would grow"):
+        SoilSolver(mesh, mat, absorbing=AbsorbingSpec(kind="pml"), dtype=jnp.float32,
+                   cfl=0.9, time_stepping="lts", lts_substep_cfl=1.0)
 
 
 def test_fine_concrete_gets_its_beta_back_within_the_substeps_bound(short_tunnel):
