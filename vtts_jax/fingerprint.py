@@ -14,6 +14,7 @@ from __future__ import annotations
 import enum
 import functools
 import hashlib
+import sys
 import types
 from typing import Any
 
@@ -110,7 +111,7 @@ def _feed(h, obj: Any, seen: dict[int, int]) -> None:
 
 
 def _is_jax_array(obj: Any) -> bool:
-    jax = __import__("sys").modules.get("jax")
+    jax = sys.modules.get("jax")  # not imported here: a digest of numpy values needs no JAX
     return jax is not None and isinstance(obj, jax.Array)
 
 

@@ -251,7 +251,6 @@ class SoilSolver:
         self.stiffness_xi_max = float(stiffness_xi_max)
 
         # One compiled call (all betas, per element) gives everything the setup needs.
-        self.uniform_beta = False
         raw = self._system_jit()(materials)
         #: the first pass of the set-up (:class:`~vtts_jax.soil.solver.scheme.StepBounds`)
         self.bounds = step_bounds(
@@ -420,12 +419,7 @@ class SoilSolver:
         stiffness (for a noise field about twice the scheme's energy; tests/soil/test_soil_lts.py).
         """
         state = self.last_state if state is None else state
-        return float(self._energy_jit()(self.arrays, state))
-
-    def _energy_jit(self) -> Callable:
-        """``e(system, state) -> energy`` [J] of :meth:`energy` (:meth:`Problem.energy
-        <vtts_jax.soil.solver.solve.Problem.energy>`: one compile per problem)."""
-        return self.problem.energy
+        return float(self.problem.energy(self.arrays, state))
 
     def _load_peak(self, t0: float, t1: float) -> float:
         """The loads' largest absolute amplitude [N] at 16 times in [t0, t1] (0 without loads)."""

@@ -187,8 +187,8 @@ def compiled_chunk(problem: Problem, saveat: SaveAt, chunk_steps: int, system: S
     """(the compiled :func:`chunk_function` for these arguments' shapes, whether it was
     compiled now): ``f(system, forcing, saveat, state, n0)`` with ``n0`` an int32 scalar."""
     n0 = jnp.asarray(0, jnp.int32)
-    key = (problem, int(saveat.every), bool(saveat.mean), int(saveat.snapshot_every),
-           int(chunk_steps), _signature((system, forcing, saveat, state, n0)))
+    # saveat's static fields (every, mean, snapshot_every) are in its tree structure
+    key = (problem, int(chunk_steps), _signature((system, forcing, saveat, state, n0)))
     hit = _CHUNKS.get(key)
     if hit is not None:
         _CHUNKS.move_to_end(key)
