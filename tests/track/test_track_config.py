@@ -109,3 +109,62 @@ def test_cli_bad_config_exits_2(tmp_path, capsys):
     cfgfile.write_text("[scenario]\ntrack_class = 9\n")
     assert vtts_main(["forces", str(cfgfile), "--out", str(tmp_path / "o")]) == 2
     assert "scenario.track_class" in capsys.readouterr().err
+
+
+def test_defaults_are_the_tables():
+    """DEFAULTS (and so the pytrees' defaults) are the typed tables' defaults, written once."""
+    from vtts_jax.track.params import Settings, TrackParams, VehicleParams
+
+    assert [t.TABLE for t in tc.TABLES] == list(tc.DEFAULTS)
+    for table in tc.TABLES:
+        assert tc.DEFAULTS[table.TABLE] == table.defaults() == table().resolved()
+        assert tc.parse_tables()[table.TABLE] == table()
+    # the pytrees hold the resolved defaults ("auto" and max_speed_kmh = 0 filled in)
+    cfg = tc.resolve()
+    assert VehicleParams().car_body_mass == cfg["vehicle"]["car_body_mass"]
+    assert TrackParams().elements_per_span == cfg["track"]["elements_per_span"]
+    s = Settings()
+    assert s.rail_mass == cfg["simulation"]["rail_mass"] == "consistent"
+    assert s.max_speed == cfg["scenario"]["speed_kmh"] / 3.6
+    assert (s.dt, s.n_cars, s.contact) == (cfg["simulation"]["dt"], cfg["train"]["n_cars"],
+                                           cfg["contact"]["model"])
+
+
+@pytest.mark.parametrize(
+    "table, key, value, allowed",
+    [
+        ("scenario", "speed_kmh", 250.0, "(0, 200]"),
+        ("scenario", "track_class", 0, "1..6"),
+        ("train", "n_cars", 101, "1..100"),
+        ("train", "n_cars", 0, "1..100"),
+        ("vehicle", "car_body_mass", 0.0, "[1000, 200000]"),
+        ("vehicle", "wheel_radius", 1.0, "[0.2, 0.75]"),
+        ("track", "fastener_spacing", 5.0, "[0.1, 2]"),
+        ("track", "elements_per_span", 17, "1..16"),
+        ("contact", "model", "spring", "linear, hertz"),
+        ("irregularity", "k", -1.0, "> 0"),
+        ("irregularity", "wavelength_max", 0.0, "> 0"),
+        ("simulation", "duration", 700.0, "(0, 600]"),
+        ("simulation", "gravity", 0.5, "[1, 20]"),
+        ("simulation", "inverse_tolerance", 0.1, "(0, 0.001]"),
+        ("simulation", "stats_start", 10.0, "[0, 10)"),
+    ],
+)
+def test_table_out_of_range_names_key_value_and_range(table, key, value, allowed):
+    with pytest.raises(ConfigError) as exc:
+        tc.resolve({table: {key: value}})
+    msg = str(exc.value)
+    assert f"'{table}.{key}' = {value!r}" in msg and allowed in msg
+    # the typed table alone refuses it with the same message
+    cls = {t.TABLE: t for t in tc.TABLES}[table]
+    with pytest.raises(ConfigError, match="range|choose one of"):
+        cls.parse({key: value})
+
+
+def test_ranges_are_the_tables_bounds():
+    assert tc.RANGES["scenario.speed_kmh"] == (0.0, tc.MAX_SPEED_KMH)
+    assert tc.RANGES["vehicle.car_body_mass"] == (1e3, 2e5)
+    assert tc.RANGES["simulation.duration"] == (0.0, tc.MAX_DURATION)
+    opts = tc.VehicleTable.options()
+    assert all(f"vehicle.{k}" in tc.RANGES for k in opts)
+    assert opts["car_body_mass"].unit == "kg"

@@ -14,8 +14,8 @@ Defaults and where they come from (see docs/track.md for the full statement):
 - Fasteners: 0.6 m spacing, 60 MN/m and 50 kN*s/m per fastener per rail: typical metro values
   (not published in the paper).
 
-The values are written once, in :data:`vtts_jax.track.config.DEFAULTS` (the config tables'
-defaults, JAX-free); the pytrees' defaults here are read from it.
+The values are written once, in the config tables (:mod:`vtts_jax.track.tables`, JAX-free); the
+pytrees' defaults here are what an empty config resolves to (:func:`vtts_jax.track.config.resolve`).
 """
 
 from __future__ import annotations
@@ -25,10 +25,14 @@ from typing import Any
 import equinox as eqx
 import jax.numpy as jnp
 
-from vtts_jax.track.config import DEFAULTS
+from vtts_jax.track.config import resolve
 from vtts_jax.track.irregularity import IrregularityParams
 
-_VEHICLE, _TRACK, _SIM = DEFAULTS["vehicle"], DEFAULTS["track"], DEFAULTS["simulation"]
+# the resolved defaults, not the tables' raw ones: Settings holds rail_mass and max_speed with
+# "auto" and max_speed_kmh = 0 resolved (the Newmark method's consistent mass, the scenario's
+# speed), as build_model fills them
+_DEFAULT = resolve()
+_VEHICLE, _TRACK, _SIM = _DEFAULT["vehicle"], _DEFAULT["track"], _DEFAULT["simulation"]
 
 
 class VehicleParams(eqx.Module):
@@ -99,15 +103,15 @@ class Settings(eqx.Module):
         profile_dx: irregularity grid spacing [m]. record_fasteners: keep fastener forces.
     """
 
-    n_cars: int = eqx.field(static=True, default=DEFAULTS["train"]["n_cars"])
+    n_cars: int = eqx.field(static=True, default=_DEFAULT["train"]["n_cars"])
     dt: float = eqx.field(static=True, default=_SIM["dt"])
     duration: float = eqx.field(static=True, default=_SIM["duration"])
     output_interval: float = eqx.field(static=True, default=_SIM["output_interval"])
     method: str = eqx.field(static=True, default=_SIM["method"])
-    contact: str = eqx.field(static=True, default=DEFAULTS["contact"]["model"])
-    rail_mass: str = eqx.field(static=True, default="consistent")
+    contact: str = eqx.field(static=True, default=_DEFAULT["contact"]["model"])
+    rail_mass: str = eqx.field(static=True, default=_SIM["rail_mass"])
     margin: float = eqx.field(static=True, default=_SIM["margin"])
-    max_speed: float = eqx.field(static=True, default=80.0 / 3.6)
+    max_speed: float = eqx.field(static=True, default=_SIM["max_speed_kmh"] / 3.6)
     stats_start: float = eqx.field(static=True, default=_SIM["stats_start"])
     gravity: float = eqx.field(static=True, default=_SIM["gravity"])
     inverse_halfband: int = eqx.field(static=True, default=0)
