@@ -11,14 +11,17 @@ A table is declared once::
 :meth:`ConfigTable.parse` refuses unknown keys, fills the defaults and checks every value with
 the :mod:`vtts_jax.config` checks, so a bad value raises a :class:`~vtts_jax.config.ConfigError`
 naming the dotted key, the value and the allowed range; :meth:`ConfigTable.resolved` is the
-table as ``config.resolved.json`` lists it. Nothing here imports JAX.
+table as ``config.resolved.json`` lists it. A key without a default is declared with
+:func:`required`; an entry of an array of tables (``[[layers]]``) is parsed with
+``where="layers[2]"``, so its errors name ``layers[2].top``. Nothing here imports JAX.
 """
 
 from __future__ import annotations
 
 import dataclasses
+from collections import ChainMap
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from dataclasses import MISSING, dataclass
 from typing import Any, ClassVar
 
 from vtts_jax.config import (
@@ -40,7 +43,8 @@ class Option:
     Attributes:
         unit: SI unit of the value ("" when dimensionless), for docs and messages.
         lo, hi: bounds; a string names an earlier field of the table whose parsed value is the
-            bound (``time.dt <= time.duration``); None: unbounded.
+            bound (``time.dt <= time.duration``), or one of the ``bounds`` given to
+            :meth:`ConfigTable.parse` (``layers[i].bottom <= domain.depth``); None: unbounded.
         lo_open, hi_open: that bound excluded.
         choices: the allowed strings of a choice value.
         auto: a string also accepted in place of a number (``dt = "auto"``).
@@ -49,6 +53,11 @@ class Option:
             the default's first element); parsed to a list.
         parse: ``parse(key, value) -> value`` for a value no check above describes (an array
             of tables); it replaces them.
+        kind: the type whose checks apply (float, int, str, bool) where the default does not
+            show it: a :func:`required` key's, or a None default's (None: the key was not
+            given; a value given is checked as ``kind``, a number when kind is None).
+        missing: what the error for a missing :func:`required` key says after "is missing",
+            in brackets.
         doc: one line on what the value sets.
     """
 
@@ -62,12 +71,19 @@ class Option:
     positive: bool = False
     sequence: bool = False
     parse: Callable[[str, Any], Any] | None = None
+    kind: type | None = None
+    missing: str = ""
     doc: str = ""
 
     def check(self, key: str, value: Any, default: Any, parsed: Mapping[str, Any]) -> Any:
-        """``value`` checked against this option (its kind from the type of ``default``)."""
+        """``value`` checked against this option (its kind from ``kind``, else from the type of
+        ``default``; ``parsed`` holds the earlier fields and the named bounds)."""
         if self.parse is not None:
             return self.parse(key, value)
+        if value is None and default is None:
+            return None
+        if self.kind is not None:
+            default = self.kind()
         if self.sequence:
             if not isinstance(value, list | tuple) or not value:
                 raise ConfigError(f"config key {key!r} must be a non-empty list, got {value!r}")
@@ -101,6 +117,13 @@ def option(default: Any, **check: Any) -> Any:
     return dataclasses.field(default=default, metadata={"option": Option(**check)})
 
 
+def required(kind: type = float, **check: Any) -> Any:
+    """A dataclass field without a default: the key must be given, its value checked as
+    ``kind`` (float, int, str, bool) with the :class:`Option` of ``check``. Declare these
+    before a table's defaulted fields (a dataclass rule)."""
+    return dataclasses.field(metadata={"option": Option(kind=kind, **check)})
+
+
 @dataclass(frozen=True)
 class ConfigTable:
     """Base of the typed tables: subclasses are frozen dataclasses of :func:`option` fields
@@ -109,20 +132,29 @@ class ConfigTable:
     TABLE: ClassVar[str] = ""
 
     @classmethod
-    def parse(cls, user: Any = None, where: str | None = None):
+    def parse(cls, user: Any = None, where: str | None = None,
+              bounds: Mapping[str, Any] | None = None):
         """The table of the TOML ``user`` table (a mapping, or None for all defaults): unknown
-        keys and values out of range are a ConfigError naming ``where.key``."""
+        keys, missing :func:`required` keys and values out of range, in that order, are a
+        ConfigError naming ``where.key``. ``bounds`` names values from outside the table that
+        an :class:`Option` bound may name (``{"depth": domain.depth}``)."""
         where = cls.TABLE if where is None else where
         user = {} if user is None else user
         if not isinstance(user, Mapping):
             raise ConfigError(f"config key {where!r} must be a table, got {user!r}")
         fields = dataclasses.fields(cls)
         check_keys(user, [f.name for f in fields], where)
+        for f in fields:
+            if f.default is MISSING and f.name not in user:
+                hint = f.metadata["option"].missing
+                raise ConfigError(f"config key '{where}.{f.name}' is missing"
+                                  + (f" ({hint})" if hint else ""))
         parsed: dict[str, Any] = {}
+        scope = ChainMap(parsed, dict(bounds or {}))
         for f in fields:
             opt: Option = f.metadata["option"]
             parsed[f.name] = opt.check(f"{where}.{f.name}", user.get(f.name, f.default),
-                                       f.default, parsed)
+                                       f.default, scope)
         table = cls(**parsed)
         table.check(where)
         return table
@@ -132,8 +164,9 @@ class ConfigTable:
 
     @classmethod
     def defaults(cls) -> dict[str, Any]:
-        """Every key's default (what an empty table resolves to)."""
-        return {f.name: f.default for f in dataclasses.fields(cls)}
+        """Every key's default (what an empty table resolves to; :func:`required` keys have
+        none and are left out)."""
+        return {f.name: f.default for f in dataclasses.fields(cls) if f.default is not MISSING}
 
     @classmethod
     def options(cls) -> dict[str, Option]:

@@ -24,6 +24,11 @@ belong to :mod:`vtts_jax.soil.mesh.config`; this module owns
 * ``[output]``: snapshots (surface displacement field on/off), snapshot_interval [steps],
   figure (PNG of the receiver histories on/off).
 
+Each entry of ``[[loads.point]]``, ``[[loads.moving]]`` and ``[[receivers]]`` is a typed table
+(:class:`PointLoadTable`, :class:`MovingLoadTable`, :class:`ReceiverTable`; the line form
+:class:`ReceiverLineTable`) parsed with ``where = "loads.point[2]"``, and a load's time-function
+keys are the table of its kind (:data:`TIME_FUNCTION_TABLES`); the parsed run keeps plain dicts.
+
 :func:`parse_run` validates everything and raises a :class:`~vtts_jax.config.ConfigError` naming
 the dotted key, the value and the allowed range; nothing is compiled before it returns.
 """
@@ -37,14 +42,8 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from vtts_jax.config import (
-    ConfigError,
-    check_keys,
-    require_choice,
-    require_int_range,
-    require_range,
-)
-from vtts_jax.config_schema import ConfigTable, option
+from vtts_jax.config import ConfigError, check_keys, require_range
+from vtts_jax.config_schema import ConfigTable, option, required
 from vtts_jax.soil.boundary.spec import AbsorbingSpec  # noqa: F401  (the [absorbing] table)
 from vtts_jax.soil.mesh.types import ExtrudedMesh
 
@@ -124,11 +123,9 @@ class OutputTable(ConfigTable):
 
 
 TIME_FUNCTIONS = ("ricker", "smoothed_step", "sampled")
-_TF_KEYS = ("time_function", "amplitude", "f0", "t0", "rise_time", "times", "values")
-POINT_LOAD_KEYS = ("position", "component") + _TF_KEYS
-MOVING_LOAD_KEYS = ("x0", "y", "z", "speed", "speed_kmh", "component") + _TF_KEYS
+COMPONENTS = ("x", "y", "z")
+#: The output order of a [[receivers]] entry in config.resolved.json.
 RECEIVER_KEYS = ("name", "x", "y", "z")
-RECEIVER_LINE_KEYS = ("start", "stop", "n", "prefix", "points")
 
 #: Largest load amplitude accepted [N] (a typo guard: a metro axle load is ~1.4e5 N).
 MAX_AMPLITUDE = 1e9
@@ -142,6 +139,25 @@ def _vec3(key: str, value: Any) -> list[float]:
     return [require_range(f"{key}[{i}]", v) for i, v in enumerate(value)]
 
 
+def _vec3_or_none(key: str, value: Any) -> list[float] | None:
+    return None if value is None else _vec3(key, value)
+
+
+def _points(key: str, value: Any) -> list[list[float]]:
+    if not isinstance(value, list | tuple):
+        raise ConfigError(f"config key {key!r} must be a list of [x, y, z] points in m, "
+                          f"got {value!r}")
+    return [_vec3(f"{key}[{k}]", p) for k, p in enumerate(value)]
+
+
+def _as_given(key: str, value: Any) -> Any:
+    return value
+
+
+def _name_or_none(key: str, value: Any) -> str | None:
+    return None if value is None else str(value)
+
+
 def _tables(key: str, value: Any) -> list[Mapping[str, Any]]:
     if isinstance(value, Mapping):
         value = [value]
@@ -150,24 +166,62 @@ def _tables(key: str, value: Any) -> list[Mapping[str, Any]]:
     return value
 
 
-def _time_function(key: str, t: Mapping[str, Any]) -> dict[str, Any]:
-    kind = require_choice(f"{key}.time_function", t.get("time_function", "ricker"), TIME_FUNCTIONS)
-    out: dict[str, Any] = {"time_function": kind}
-    if kind == "ricker":
-        out["amplitude"] = require_range(f"{key}.amplitude", t.get("amplitude", -1.0e4),
-                                         -MAX_AMPLITUDE, MAX_AMPLITUDE)
-        out["f0"] = require_range(f"{key}.f0", t.get("f0", 20.0), 0.0, MAX_F0_HZ, lo_open=True)
-        out["t0"] = require_range(
-            f"{key}.t0", t.get("t0", 1.5 / out["f0"]), 0.0, MAX_DURATION
-        )
-    elif kind == "smoothed_step":
-        out["amplitude"] = require_range(f"{key}.amplitude", t.get("amplitude", -1.0e4),
-                                         -MAX_AMPLITUDE, MAX_AMPLITUDE)
-        out["rise_time"] = require_range(f"{key}.rise_time", t.get("rise_time", 0.02), 0.0,
-                                         MAX_DURATION, lo_open=True)
-        out["t0"] = require_range(f"{key}.t0", t.get("t0", 0.0), 0.0, MAX_DURATION)
-    else:
-        times, values = t.get("times"), t.get("values")
+# -- time functions: their keys sit in the load's own table, beside position / component --------
+@dataclass(frozen=True)
+class _PulseTable(ConfigTable):
+    """The peak force of a Ricker wavelet or a smoothed step."""
+
+    amplitude: float = option(-1.0e4, unit="N", lo=-MAX_AMPLITUDE, hi=MAX_AMPLITUDE,
+                              doc="peak force (negative: downwards for component z)")
+
+
+@dataclass(frozen=True)
+class RickerTable(_PulseTable):
+    """``time_function = "ricker"`` (:class:`~vtts_jax.soil.sources.loads.Ricker`)."""
+
+    f0: float = option(20.0, unit="Hz", lo=0.0, hi=MAX_F0_HZ, lo_open=True,
+                       doc="peak frequency of the spectrum")
+    t0: float | None = option(None, unit="s", lo=0.0, hi=MAX_DURATION,
+                              doc="centre; not given: 1.5 / f0")
+
+    @classmethod
+    def parse(cls, user: Any = None, where: str | None = None,
+              bounds: Mapping[str, Any] | None = None) -> RickerTable:
+        table = super().parse(user, where, bounds)
+        if table.t0 is None:
+            # 1.5 periods after t = 0 the wavelet starts from rest (f(0)/A = -1e-8); a tiny f0
+            # puts that past the longest run, refused as the key's value
+            where = cls.TABLE if where is None else where
+            table = table.replace(t0=require_range(f"{where}.t0", 1.5 / table.f0, 0.0,
+                                                   MAX_DURATION))
+        return table
+
+
+@dataclass(frozen=True)
+class SmoothedStepTable(_PulseTable):
+    """``time_function = "smoothed_step"`` (:class:`~vtts_jax.soil.sources.loads.SmoothedStep`):
+    a step of height ``amplitude`` [N]."""
+
+    rise_time: float = option(0.02, unit="s", lo=0.0, hi=MAX_DURATION, lo_open=True,
+                              doc="half-cosine rise")
+    t0: float = option(0.0, unit="s", lo=0.0, hi=MAX_DURATION, doc="start of the rise")
+
+
+@dataclass(frozen=True)
+class SampledTable(ConfigTable):
+    """``time_function = "sampled"`` (:class:`~vtts_jax.soil.sources.loads.Sampled`): ``values``
+    [N] at ``times`` [s] (at least two, increasing), linear between, zero outside."""
+
+    times: list | None = option(None, unit="s", parse=_as_given)
+    values: list | None = option(None, unit="N", parse=_as_given)
+    amplitude: float = option(1.0, doc="factor on the values")
+
+    @classmethod
+    def parse(cls, user: Any = None, where: str | None = None,
+              bounds: Mapping[str, Any] | None = None) -> SampledTable:
+        table = super().parse(user, where, bounds)
+        key = cls.TABLE if where is None else where
+        times, values = table.times, table.values
         if not isinstance(times, list) or not isinstance(values, list) or len(times) < 2:
             raise ConfigError(
                 f"config keys '{key}.times' and '{key}.values' must be lists of >= 2 numbers "
@@ -181,16 +235,129 @@ def _time_function(key: str, t: Mapping[str, Any]) -> dict[str, Any]:
         tt = [require_range(f"{key}.times[{i}]", v) for i, v in enumerate(times)]
         if np.any(np.diff(tt) <= 0):
             raise ConfigError(f"config key '{key}.times' = {times!r} must be strictly increasing")
-        out["times"] = tt
-        out["values"] = [require_range(f"{key}.values[{i}]", v) for i, v in enumerate(values)]
-        out["amplitude"] = require_range(f"{key}.amplitude", t.get("amplitude", 1.0))
-    unused = [k for k in ("f0", "rise_time", "times", "values", "t0") if k in t and k not in out]
+        vv = [require_range(f"{key}.values[{i}]", v) for i, v in enumerate(values)]
+        return table.replace(times=tt, values=vv)
+
+
+TIME_FUNCTION_TABLES: dict[str, type[ConfigTable]] = {
+    "ricker": RickerTable, "smoothed_step": SmoothedStepTable, "sampled": SampledTable,
+}
+#: every time function's keys, in the order a stray one is reported
+_TF_PARAMS = tuple(dict.fromkeys(k for t in TIME_FUNCTION_TABLES.values() for k in t.options()))
+
+
+def _time_function(kind: str, t: Mapping[str, Any], key: str) -> dict[str, Any]:
+    """The parameters of time function ``kind`` from a load's table ``t`` (its ``key``)."""
+    table = TIME_FUNCTION_TABLES[kind]
+    own = table.options()
+    unused = [k for k in _TF_PARAMS if k in t and k not in own]
     if unused:
         raise ConfigError(
             f"config key '{key}.{unused[0]}' is not a parameter of time_function = {kind!r}; "
-            f"its keys are: {', '.join(k for k in out if k != 'time_function')}"
+            f"its keys are: {', '.join(own)}"
         )
-    return out
+    return table.parse({k: v for k, v in t.items() if k in own}, key).resolved()
+
+
+# -- loads and receivers --------------------------------------------------------------------------
+# the keys every load table has (a dataclass field cannot be shared between two classes)
+_COMPONENT = dict(default="z", choices=COMPONENTS, doc="direction of the force")
+_TIME_FUNCTION = dict(default="ricker", choices=TIME_FUNCTIONS,
+                      doc="its keys: TIME_FUNCTION_TABLES[time_function]")
+
+
+@dataclass(frozen=True)
+class PointLoadTable(ConfigTable):
+    """One ``[[loads.point]]`` entry: a force at a fixed point, its history set by
+    ``time_function`` and that function's keys (:data:`TIME_FUNCTION_TABLES`) in the same
+    table."""
+
+    TABLE: ClassVar[str] = "loads.point"
+    position: list = required(list, unit="m", parse=_vec3, missing="give [x, y, z] in m")
+    component: str = option(**_COMPONENT)
+    time_function: str = option(**_TIME_FUNCTION)
+
+
+@dataclass(frozen=True)
+class MovingLoadTable(ConfigTable):
+    """One ``[[loads.moving]]`` entry: a force moving along x at constant speed (exactly one of
+    ``speed``, ``speed_kmh``) from (x0, y, z); ``time_function`` and its keys as for a point
+    load. :meth:`resolved` gives the speed in m/s only."""
+
+    TABLE: ClassVar[str] = "loads.moving"
+    x0: float = required(unit="m", missing="a number in m", doc="x at t = 0")
+    y: float = required(unit="m", missing="a number in m")
+    z: float = required(unit="m", missing="a number in m")
+    speed: float | None = option(None, unit="m/s", lo=-500.0, hi=500.0)
+    speed_kmh: float | None = option(None, unit="km/h", lo=-1800.0, hi=1800.0)
+    component: str = option(**_COMPONENT)
+    time_function: str = option(**_TIME_FUNCTION)
+
+    def check(self, where: str) -> None:
+        if (self.speed is None) == (self.speed_kmh is None):
+            raise ConfigError(f"give exactly one of '{where}.speed' [m/s] or '{where}.speed_kmh'")
+
+    def resolved(self) -> dict[str, Any]:
+        out = super().resolved()
+        kmh = out.pop("speed_kmh")
+        if kmh is not None:
+            out["speed"] = kmh / 3.6
+        return out
+
+
+def _load(table: type[ConfigTable], t: Mapping[str, Any], key: str) -> dict[str, Any]:
+    """One load entry as the run stores it: the table's keys, then its time function's."""
+    own = table.options()
+    check_keys(t, [*own, *_TF_PARAMS], key)
+    load = table.parse({k: v for k, v in t.items() if k in own}, key)
+    return {**load.resolved(), **_time_function(load.time_function, t, key)}
+
+
+@dataclass(frozen=True)
+class ReceiverTable(ConfigTable):
+    """One ``[[receivers]]`` entry: a point whose history is recorded."""
+
+    TABLE: ClassVar[str] = "receivers"
+    x: float = required(unit="m", missing="a number in m")
+    y: float = required(unit="m", missing="a number in m")
+    z: float = required(unit="m", missing="a number in m")
+    name: str | None = option(None, parse=_name_or_none, doc='any value, as text; default "r<i>"')
+
+
+@dataclass(frozen=True)
+class ReceiverLineTable(ConfigTable):
+    """``[receivers]`` as one table: ``n`` points evenly from ``start`` to ``stop`` (both
+    included), named ``<prefix>0``, ``<prefix>1``, ...; and/or extra ``points`` named p0, p1,
+    ...."""
+
+    TABLE: ClassVar[str] = "receivers"
+    start: list | None = option(None, unit="m", parse=_vec3_or_none, doc="[x, y, z]")
+    stop: list | None = option(None, unit="m", parse=_vec3_or_none, doc="[x, y, z]")
+    n: int | None = option(None, kind=int, lo=1, hi=100000)
+    prefix: str = option("r")
+    points: tuple = option((), unit="m", parse=_points, doc="[[x, y, z], ...]")
+
+    def check(self, where: str) -> None:
+        line = (self.start, self.stop, self.n)
+        if any(v is not None for v in line):
+            for k, v in zip(("start", "stop", "n"), line, strict=True):
+                if v is None:
+                    raise ConfigError(
+                        f"config key '{where}.{k}' is missing: a receiver line needs start, "
+                        "stop ([x, y, z] in m) and n"
+                    )
+
+    def receivers(self) -> list[dict[str, Any]]:
+        """The line's points, then the extra points (name, x, y, z [m], key)."""
+        out = []
+        if self.n is not None:
+            for k, p in enumerate(np.linspace(self.start, self.stop, self.n)):
+                out.append({"name": f"{self.prefix}{k}", "x": p[0], "y": p[1], "z": p[2],
+                            "key": f"receivers (line point {k})"})
+        for k, v in enumerate(self.points):
+            out.append({"name": f"p{k}", "x": v[0], "y": v[1], "z": v[2],
+                        "key": f"receivers.points[{k}]"})
+        return out
 
 
 def make_time_function(tf: Mapping[str, Any]):
@@ -220,34 +387,10 @@ def parse_run(cfg: Mapping[str, Any], solver_table: type[SolverTable] = SolverTa
             "config key 'loads' must be a table with [[loads.point]] / [[loads.moving]]"
         )
     check_keys(loads_raw, ("point", "moving"), "loads")
-    points = []
-    for i, t in enumerate(_tables("loads.point", loads_raw.get("point", []))):
-        key = f"loads.point[{i}]"
-        check_keys(t, POINT_LOAD_KEYS, key)
-        if "position" not in t:
-            raise ConfigError(f"config key '{key}.position' is missing: give [x, y, z] in m")
-        p = {"position": _vec3(f"{key}.position", t["position"])}
-        p["component"] = require_choice(f"{key}.component", t.get("component", "z"), "xyz")
-        p.update(_time_function(key, t))
-        points.append(p)
-    moving = []
-    for i, t in enumerate(_tables("loads.moving", loads_raw.get("moving", []))):
-        key = f"loads.moving[{i}]"
-        check_keys(t, MOVING_LOAD_KEYS, key)
-        m: dict[str, Any] = {}
-        for k in ("x0", "y", "z"):
-            if k not in t:
-                raise ConfigError(f"config key '{key}.{k}' is missing (a number in m)")
-            m[k] = require_range(f"{key}.{k}", t[k])
-        if ("speed" in t) == ("speed_kmh" in t):
-            raise ConfigError(f"give exactly one of '{key}.speed' [m/s] or '{key}.speed_kmh'")
-        if "speed" in t:
-            m["speed"] = require_range(f"{key}.speed", t["speed"], -500.0, 500.0)
-        else:
-            m["speed"] = require_range(f"{key}.speed_kmh", t["speed_kmh"], -1800.0, 1800.0) / 3.6
-        m["component"] = require_choice(f"{key}.component", t.get("component", "z"), "xyz")
-        m.update(_time_function(key, t))
-        moving.append(m)
+    points = [_load(PointLoadTable, t, f"loads.point[{i}]")
+              for i, t in enumerate(_tables("loads.point", loads_raw.get("point", [])))]
+    moving = [_load(MovingLoadTable, t, f"loads.moving[{i}]")
+              for i, t in enumerate(_tables("loads.moving", loads_raw.get("moving", [])))]
 
     receivers = _parse_receivers(cfg.get("receivers", []))
     train = None
@@ -269,40 +412,16 @@ def parse_run(cfg: Mapping[str, Any], solver_table: type[SolverTable] = SolverTa
 
 
 def _parse_receivers(raw: Any) -> list[dict[str, Any]]:
-    out: list[dict[str, Any]] = []
-    if isinstance(raw, Mapping):  # a line spec
-        check_keys(raw, RECEIVER_LINE_KEYS, "receivers")
-        if "start" in raw or "stop" in raw or "n" in raw:
-            for k in ("start", "stop", "n"):
-                if k not in raw:
-                    raise ConfigError(
-                        f"config key 'receivers.{k}' is missing: a receiver line needs start, "
-                        "stop ([x, y, z] in m) and n"
-                    )
-            a = _vec3("receivers.start", raw["start"])
-            b = _vec3("receivers.stop", raw["stop"])
-            n = require_int_range("receivers.n", raw["n"], 1, 100000)
-            prefix = raw.get("prefix", "r")
-            if not isinstance(prefix, str):
-                raise ConfigError(f"config key 'receivers.prefix' must be a string, got {prefix!r}")
-            for k, p in enumerate(np.linspace(a, b, n)):
-                out.append({"name": f"{prefix}{k}", "x": p[0], "y": p[1], "z": p[2],
-                            "key": f"receivers (line point {k})"})
-        for k, p in enumerate(raw.get("points", [])):
-            v = _vec3(f"receivers.points[{k}]", p)
-            out.append({"name": f"p{k}", "x": v[0], "y": v[1], "z": v[2],
-                        "key": f"receivers.points[{k}]"})
+    if isinstance(raw, Mapping):
+        out = ReceiverLineTable.parse(raw).receivers()
     else:
+        out = []
         for i, t in enumerate(_tables("receivers", raw) if raw else []):
             key = f"receivers[{i}]"
-            check_keys(t, RECEIVER_KEYS, key)
-            r = {"name": str(t.get("name", f"r{i}"))}
-            for k in ("x", "y", "z"):
-                if k not in t:
-                    raise ConfigError(f"config key '{key}.{k}' is missing (a number in m)")
-                r[k] = require_range(f"{key}.{k}", t[k])
-            r["key"] = f"{key} ({r['name']!r})"
-            out.append(r)
+            rec = ReceiverTable.parse(t, key)
+            name = f"r{i}" if rec.name is None else rec.name
+            out.append({"name": name, "x": rec.x, "y": rec.y, "z": rec.z,
+                        "key": f"{key} ({name!r})"})
     names = [r["name"] for r in out]
     if len(set(names)) != len(names):
         raise ConfigError(f"config key 'receivers': receiver names must be unique, got {names}")

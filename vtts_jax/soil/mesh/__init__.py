@@ -2,7 +2,8 @@
 location.
 
 * :mod:`~vtts_jax.soil.mesh.config`: the ``[domain]``, ``[mesh]``, ``[tunnel]``, ``[[layers]]``
-  and ``[materials.*]`` tables (JAX-free);
+  and ``[materials.*]`` tables (JAX-free; the layer and material entries in
+  :mod:`~vtts_jax.soil.mesh.tables`);
 * :mod:`~vtts_jax.soil.mesh.build`: the extruded tunnel / layered-soil mesh
   (:func:`build_mesh`; ``python -m vtts_jax.soil.mesh`` writes it to a file);
 * :mod:`~vtts_jax.soil.mesh.types`: :class:`ExtrudedMesh`, :func:`box_mesh`, node tables;

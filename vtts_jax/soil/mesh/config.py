@@ -5,7 +5,9 @@ The geometry of a soil model lives in the TOML tables ``[domain]``, ``[mesh]``, 
 defaults (the paper's model: Liang et al. 2026, Section 2.2, Tables 3 and 4), refuses unknown keys
 and out-of-range values with a :class:`~vtts_jax.config.ConfigError` naming the key, the value and
 the allowed range, and returns a :class:`GeometrySpec`. Nothing here touches JAX, so a bad input
-is refused before anything is traced or compiled.
+is refused before anything is traced or compiled. The entries of ``[[layers]]`` and
+``[materials.<name>]`` are typed tables in :mod:`vtts_jax.soil.mesh.tables`; which material
+names exist and which the model uses is decided here.
 
 Of ``[absorbing]`` (owned by the solver) only ``thickness`` [m] is read, for the checks that the
 layer is thinner than the model and that the tunnel lies outside it.
@@ -19,7 +21,6 @@ and the bottom at z = -depth. Depths in the config (layer ``top``/``bottom``, tu
 from __future__ import annotations
 
 import copy
-import math
 import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -28,23 +29,17 @@ from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
-from vtts_jax.config import (
-    ConfigError,
-    check_keys,
-    require_positive,
-    require_range,
-)
+from vtts_jax.config import ConfigError, require_range
 from vtts_jax.config_schema import ConfigTable, option
 from vtts_jax.soil.boundary.spec import AbsorbingSpec
 from vtts_jax.soil.fem.material_params import (
-    MATERIAL_KEYS,
     PAPER_LAYERS,
     PAPER_MATERIALS,
-    e_nu_from_velocities,
     wave_speeds_from_dict,
 )
 from vtts_jax.soil.mesh.quad import edge_lengths
 from vtts_jax.soil.mesh.section_file import UserSection, read_section
+from vtts_jax.soil.mesh.tables import parse_layers, parse_material
 
 if TYPE_CHECKING:
     from vtts_jax.soil.fem.materials import MaterialTable
@@ -122,12 +117,6 @@ class TunnelTable(ConfigTable):
     base_material: str = option("base", doc='"": no base (a bare lining ring)')
 
 
-LAYER_KEYS: tuple[str, ...] = ("top", "bottom", "material")
-_VELOCITY_KEYS = ("p_wave_speed", "shear_wave_speed")
-_MATERIAL_ALLOWED = MATERIAL_KEYS + _VELOCITY_KEYS
-
-
-
 @dataclass(frozen=True, eq=False)
 class GeometrySpec:
     """Validated geometry of a soil model (plain Python values, SI units).
@@ -194,110 +183,10 @@ def element_size_limit(material: Mapping[str, Any], fmax_hz: float) -> float:
 
 
 # ---------------------------------------------------------------------------------------------
-def _require_bool(key: str, value: Any) -> bool:
-    if not isinstance(value, bool):
-        raise ConfigError(f"config key {key!r} must be true or false, got {value!r}")
-    return value
-
-
 def _require_str(key: str, value: Any) -> str:
     if not isinstance(value, str):
         raise ConfigError(f"config key {key!r} must be a string, got {value!r}")
     return value
-
-
-def _parse_material(name: str, user: Mapping[str, Any]) -> dict[str, float]:
-    """One material: defaults from Tables 3-4 when the name is a paper material; velocities
-    (``p_wave_speed``, ``shear_wave_speed`` [m/s]) may replace (E, nu)."""
-    where = f"materials.{name}"
-    if not isinstance(user, Mapping):
-        raise ConfigError(f"config key {where!r} must be a table, got {user!r}")
-    check_keys(user, _MATERIAL_ALLOWED, where)
-    given_v = [k for k in _VELOCITY_KEYS if k in user]
-    given_e = [k for k in ("youngs_modulus", "poisson_ratio") if k in user]
-    if given_v and given_e:
-        raise ConfigError(
-            f"config table [{where}] gives both {given_e} and {given_v}: give either "
-            "youngs_modulus and poisson_ratio, or p_wave_speed and shear_wave_speed"
-        )
-    if given_v and len(given_v) != 2:
-        raise ConfigError(
-            f"config table [{where}] gives {given_v[0]} alone: p_wave_speed and "
-            "shear_wave_speed go together"
-        )
-    base = dict(PAPER_MATERIALS.get(name, {}))
-    if given_v:
-        base.pop("youngs_modulus", None)
-        base.pop("poisson_ratio", None)
-    base.update({k: v for k, v in user.items()})
-    out: dict[str, float] = {}
-    out["density"] = require_positive(f"{where}.density", _need(base, "density", where))
-    if given_v:
-        cp = require_positive(f"{where}.p_wave_speed", base["p_wave_speed"])
-        cs = require_positive(f"{where}.shear_wave_speed", base["shear_wave_speed"])
-        # nu in [0, 0.5) <=> cp >= sqrt(2) cs
-        require_range(f"{where}.p_wave_speed", cp, math.sqrt(2.0) * cs, None)
-        e, nu = e_nu_from_velocities(cp, cs, out["density"])
-        out["youngs_modulus"], out["poisson_ratio"] = e, nu
-    else:
-        out["youngs_modulus"] = require_positive(
-            f"{where}.youngs_modulus", _need(base, "youngs_modulus", where)
-        )
-        out["poisson_ratio"] = require_range(
-            f"{where}.poisson_ratio", _need(base, "poisson_ratio", where), 0.0, 0.5, hi_open=True
-        )
-    out["damping_ratio"] = require_range(
-        f"{where}.damping_ratio", _need(base, "damping_ratio", where), 0.0, 1.0, hi_open=True
-    )
-    return {k: out[k] for k in MATERIAL_KEYS}
-
-
-def _need(table: Mapping[str, Any], key: str, where: str) -> Any:
-    if key not in table:
-        raise ConfigError(
-            f"config key {where}.{key!r} is missing: a new material needs density, "
-            "youngs_modulus and poisson_ratio (or p_wave_speed and shear_wave_speed) and "
-            "damping_ratio"
-        )
-    return table[key]
-
-
-def _parse_layers(raw: Any, depth: float) -> tuple[tuple[float, float, str], ...]:
-    if not isinstance(raw, list) or not raw:
-        raise ConfigError(
-            f"config key 'layers' must be a non-empty array of tables [[layers]], got {raw!r}"
-        )
-    out = []
-    tol = 1e-9 * max(depth, 1.0)
-    prev_bottom = 0.0
-    for i, layer in enumerate(raw):
-        where = f"layers[{i}]"
-        if not isinstance(layer, Mapping):
-            raise ConfigError(f"config key {where!r} must be a table, got {layer!r}")
-        check_keys(layer, LAYER_KEYS, where)
-        for k in LAYER_KEYS:
-            if k not in layer:
-                raise ConfigError(f"config key '{where}.{k}' is missing (keys: top, bottom, "
-                                  "material; depths in m below the surface)")
-        top = require_range(f"{where}.top", layer["top"], 0.0, depth)
-        if abs(top - prev_bottom) > tol:
-            what = "the surface (0 m)" if i == 0 else f"layers[{i - 1}].bottom = {prev_bottom:g}"
-            raise ConfigError(
-                f"config key '{where}.top' = {layer['top']!r} leaves a gap or overlap: layers "
-                f"must be contiguous from 0 to domain.depth = {depth:g} m, so it must equal {what}"
-            )
-        bottom = require_range(f"{where}.bottom", layer["bottom"], top, depth, lo_open=True)
-        name = _require_str(f"{where}.material", layer["material"])
-        out.append((prev_bottom, bottom, name))
-        prev_bottom = bottom
-    if abs(prev_bottom - depth) > tol:
-        raise ConfigError(
-            f"config key 'layers[{len(raw) - 1}].bottom' = {raw[-1]['bottom']!r}: the layers "
-            f"do not cover the depth; the last layer must end at domain.depth = {depth:g} m"
-        )
-    # the last bottom is exactly the depth (no rounding drift)
-    out[-1] = (out[-1][0], depth, out[-1][2])
-    return tuple(out)
 
 
 def _tunnel_layer(layers: tuple[tuple[float, float, str], ...], depth_m: float) -> str:
@@ -350,11 +239,11 @@ def parse_geometry(cfg: Mapping[str, Any], base_dir: str | Path | None = None) -
                 f"config key {key!r} = {name!r} names no material; defined materials are: "
                 f"{', '.join(sorted(available))} (add a [materials.{name}] table)"
             )
-        return _parse_material(name, available[name])
+        return parse_material(name, available[name])
 
     # every material table the user gave is validated, used or not (typos surface early)
     for name in raw_mats:
-        _parse_material(name, raw_mats[name])
+        parse_material(name, raw_mats[name])
 
     section = None
     used: dict[str, dict[str, float]] = {}
@@ -386,7 +275,7 @@ def parse_geometry(cfg: Mapping[str, Any], base_dir: str | Path | None = None) -
         raw_layers = cfg["layers"] if "layers" in cfg else [
             dict(top=t, bottom=b, material=m) for t, b, m in PAPER_LAYERS
         ]
-        layers = _parse_layers(raw_layers, depth)
+        layers = parse_layers(raw_layers, depth)
         for i, (_, _, name) in enumerate(layers):
             used.setdefault(name, material(name, f"layers[{i}].material"))
         tunnel_out = None
