@@ -61,8 +61,10 @@ def _soil(out: dict, duration: float) -> None:
         if rel == "configs/quickstart_soil.toml":
             with jax.enable_x64(True):
                 sol = solver.records(solver.materials, 200)
-            out["solve.displacement"] = np.asarray(sol.displacement)
-            out["solve.velocity"] = np.asarray(sol.velocity)
+            # receivers first (versions before the one result type returned time first)
+            first = (1, 0, 2) if sol.displacement.shape[0] == 200 else (0, 1, 2)
+            out["solve.displacement"] = np.transpose(np.asarray(sol.displacement), first)
+            out["solve.velocity"] = np.transpose(np.asarray(sol.velocity), first)
 
 
 def _main_job(out: dict) -> None:

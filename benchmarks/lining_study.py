@@ -126,7 +126,9 @@ def stable_dt_study(counts: list[int]) -> dict:
         t0 = time.perf_counter()
         s = SoilSolver(mesh, mat)
         setup = time.perf_counter() - t0
-        ke = np.asarray(s._system_jit()(mat).ke, np.float64)
+        # the set-up's first pass: every beta per element, the PML's beta unbounded
+        first = s.system(mat, per_element_beta=True, keep=1.0, uncapped=True)
+        ke = np.asarray(first.ke, np.float64)
         mass = np.asarray(s.arrays.mass, np.float64)
         rho_q = np.asarray(mat.density, np.float64)[mesh.section_material]
         dt_e = 2.0 / element_omega_max(mesh, ke, mass, rho_q)

@@ -78,13 +78,13 @@ def test_soil_solver_keyword_defaults_are_the_config_tables():
     params = inspect.signature(SoilSolver).parameters
     shared = 0
     for table in (TimeTable(), SolverTable()):
-        for name, value in vars(table).items():
-            if name == "dtype":  # a JAX dtype there, None being the table's float32
-                assert params[name].default is None and value == "float32"
-            elif name in params:
-                assert params[name].default == value, (type(table).__name__, name)
+        for name in vars(table):
+            if name in params:  # None: the table's value (each default written once)
+                assert params[name].default is None, (type(table).__name__, name)
                 shared += 1
-    assert shared >= 10
+    assert shared >= 11
+    assert params["rayleigh_hz"].default is None
+    assert params["solver"].default is None and params["time"].default is None
     assert RAYLEIGH_HZ == (SolverTable().rayleigh_f1_hz, SolverTable().rayleigh_f2_hz)
 
 

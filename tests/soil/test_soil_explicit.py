@@ -125,7 +125,7 @@ def test_chunked_run_equals_one_long_scan(tmp_path):
     res = s.run(n, progress=False, out_dir=tmp_path)
     long = jax.jit(lambda m: s.records(m, n, chunk_steps=n, checkpoint=False))(s.materials)
     np.testing.assert_allclose(
-        res.displacement, np.transpose(np.asarray(long.displacement), (1, 0, 2)),
+        res.displacement, np.asarray(long.displacement),
         rtol=1e-5, atol=1e-6 * np.abs(res.displacement).max(),
     )
     assert res.displacement.shape == (3, n, 3) and res.complete

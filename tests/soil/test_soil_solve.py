@@ -10,6 +10,10 @@ from vtts_jax.soil.boundary.absorbing import AbsorbingSpec
 from vtts_jax.soil.fem.materials import MaterialTable
 from vtts_jax.soil.mesh.receivers import locate_points
 from vtts_jax.soil.mesh.types import box_mesh
+from vtts_jax.soil.run_config import SolverTable, TimeTable
+from vtts_jax.soil.solver.model_setup import setup
+from vtts_jax.soil.solver.result import SimulationResult
+from vtts_jax.soil.solver.saveat import SaveAt
 from vtts_jax.soil.solver.simulate import SoilSolver
 from vtts_jax.soil.solver.solve import _solve, solve
 from vtts_jax.soil.sources.loads import PointLoad, Ricker
@@ -57,7 +61,7 @@ def test_another_load_or_receiver_set_runs_the_same_program(model):
             before = size if before is None else before
             assert size == before  # no new compile for the 2nd and 3rd case
             ref = _solver(mesh, mat, load, rec).run(N, progress=False)
-            got = np.transpose(np.asarray(sol.displacement), (1, 0, 2))
+            got = np.asarray(sol.displacement)
             assert np.abs(ref.displacement).max() > 0
             # the same steps; only XLA's fusion of the two programs differs (rounding)
             assert np.linalg.norm(got - ref.displacement) <= 1e-12 * np.linalg.norm(
@@ -73,7 +77,7 @@ def test_solve_is_differentiable_in_the_forcing(model):
     with jax.enable_x64(True):
         s = _solver(mesh, mat, _load(mesh, 3.0))
         sys, pw = s.system(mat), locate_points(mesh, REC)
-        w = np.random.default_rng(0).standard_normal((N, 2, 3))
+        w = np.random.default_rng(0).standard_normal((2, N, 3))
 
         def obj(amp):
             load = PointLoad(mesh, (3.0, 0.0, 0.0), "z", Ricker(1.0, 40.0))
@@ -84,3 +88,29 @@ def test_solve_is_differentiable_in_the_forcing(model):
         unit = obj(jnp.asarray(1.0))
     assert float(g) == pytest.approx(float(unit), rel=1e-10)
     assert abs(float(unit)) > 0
+
+
+def test_the_free_set_up_is_the_solvers_and_its_solve_its_records(model):
+    """setup(mesh, materials, tables) -> (Problem, SetupInfo) without SoilSolver: the same
+    problem (equal by value) and, solved, the solver's records to the last bit; one result
+    type, receivers first."""
+    mesh, mat = model
+    with jax.enable_x64(True):
+        load = _load(mesh, 3.0)
+        s = _solver(mesh, mat, load)
+        problem, info = setup(mesh, mat, SolverTable(), TimeTable(dt=1e-4, dtype="float64"),
+                              AbsorbingSpec(enabled=False))
+        assert problem == s.problem and hash(problem) == hash(s.problem)
+        assert info.dt == s.dt == 1e-4 and info.dt_stable == s.dt_stable
+        assert info.time_stepping_info() == s.time_stepping_info()
+        got = solve(problem, info.system(mat), load, SaveAt(locate_points(mesh, REC)), N)
+        ref = s.records(mat, N)
+        # the solver takes the tables too (its keywords replace their keys)
+        by_tables = SoilSolver(mesh, mat, loads=load, receivers=REC,
+                               solver=SolverTable(), time=TimeTable(dt=1e-4, dtype="float64"),
+                               absorbing=AbsorbingSpec(enabled=False))
+        assert by_tables.problem == s.problem
+    assert isinstance(got, SimulationResult) and isinstance(ref, SimulationResult)
+    assert got.displacement.shape == (2, N, 3) and got.t.shape == (N,)
+    assert np.abs(np.asarray(ref.displacement)).max() > 0
+    np.testing.assert_array_equal(np.asarray(got.displacement), np.asarray(ref.displacement))

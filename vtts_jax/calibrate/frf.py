@@ -57,9 +57,9 @@ class FRFTransform:
         self._inv_im = jnp.asarray(inv.imag, dtype)
 
     def __call__(self, u):
-        """(n_t, P) records -> (re, im) of H, each (P, n_f)."""
-        ur = u.T @ self._c
-        ui = -(u.T @ self._s)
+        """(P, n_t) records -> (re, im) of H, each (P, n_f)."""
+        ur = u @ self._c
+        ui = -(u @ self._s)
         return ur * self._inv_re - ui * self._inv_im, ur * self._inv_im + ui * self._inv_re
 
     def complex(self, u) -> np.ndarray:

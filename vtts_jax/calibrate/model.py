@@ -167,7 +167,7 @@ class FRFModel:
     def predict(self, theta):
         """(re, im) of H [m/N], each (P, n_f), at the receivers; pure, differentiable."""
         rec = self.solver.records(self.materials(theta), self.n_steps)
-        uz = rec.displacement[..., 2]  # (n_t, P)
+        uz = rec.displacement[..., 2]  # (P, n_t)
         return self.frf(uz)
 
     def predict_complex(self, theta) -> np.ndarray:

@@ -13,9 +13,12 @@ config parser such as ``vtts_jax.soil.mesh.config`` does not import JAX):
 
 * geometry and materials: :class:`ExtrudedMesh`, :func:`box_mesh` (mesh.types),
   :class:`MaterialTable`, :func:`rayleigh_coefficients` (fem.materials);
-* the solver: :class:`SoilSolver` (solver.simulate), :class:`SimulationResult`
-  (solver.result), :func:`solve`, :class:`Problem`, :class:`SaveAt`, :class:`Solution`
-  (solver.solve: the differentiable entry point), :func:`stream` (solver.stream),
+* the solver: :func:`setup` and :class:`SetupInfo` (solver.model_setup: ``setup(mesh,
+  materials, solver, time, absorbing) -> (Problem, SetupInfo)``), :class:`Problem`,
+  :func:`solve` (solver.solve: the differentiable entry point), :func:`stream`
+  (solver.stream: the streaming run), :class:`SaveAt` (solver.saveat), the one result type
+  :class:`SimulationResult` (solver.result; ``Solution`` is the same class), the facade
+  :class:`SoilSolver` (solver.simulate),
   :class:`AbsorbingSpec` (boundary.spec), :func:`constraint_mask`,
   :func:`discrete_energy` (solver.explicit);
 * from a config: :func:`from_config`, :func:`solver_from_run` (factory);
@@ -47,7 +50,9 @@ _EXPORTS = {
     "solve": ("solver.solve", "solve"),
     "Problem": ("solver.solve", "Problem"),
     "Solution": ("solver.solve", "Solution"),
-    "SaveAt": ("solver.solve", "SaveAt"),
+    "SaveAt": ("solver.saveat", "SaveAt"),
+    "setup": ("solver.model_setup", "setup"),
+    "SetupInfo": ("solver.model_setup", "SetupInfo"),
     "stream": ("solver.stream", "stream"),
     "constraint_mask": ("solver.explicit", "constraint_mask"),
     "discrete_energy": ("solver.explicit", "discrete_energy"),

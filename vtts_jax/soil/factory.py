@@ -18,7 +18,7 @@ from vtts_jax.soil.fem.materials import MaterialTable
 from vtts_jax.soil.mesh.build import build_mesh
 from vtts_jax.soil.mesh.config import parse_geometry
 from vtts_jax.soil.mesh.types import ExtrudedMesh
-from vtts_jax.soil.run_config import build_loads, parse_run, receiver_points, solver_options
+from vtts_jax.soil.run_config import build_loads, parse_run, receiver_points
 from vtts_jax.soil.solver.simulate import SoilSolver
 
 
@@ -30,13 +30,14 @@ def solver_dtype(run: dict[str, Any]):
 def solver_from_run(mesh: ExtrudedMesh, materials: MaterialTable, run: dict[str, Any],
                     **overrides) -> SoilSolver:
     """The solver of a parsed run (:func:`~vtts_jax.soil.run_config.parse_run`) on ``mesh``:
-    its loads, its receivers (names and config keys for the messages), its dtype and every
-    setting of its ``[time]``, ``[solver]`` and ``[absorbing]`` tables; ``overrides`` are
-    :class:`SoilSolver` keyword arguments that replace them (``loads=...`` for loads built
+    its loads, its receivers (names and config keys for the messages) and its ``[time]``
+    (dtype included), ``[solver]`` and ``[absorbing]`` tables; ``overrides`` are
+    :class:`SoilSolver` keyword arguments that replace their keys (``loads=...`` for loads built
     otherwise, ``time_stepping="single"`` for a reference run, ...)."""
     pts, names, keys = receiver_points(run)
     kw: dict[str, Any] = {"receivers": pts, "receiver_names": names, "receiver_keys": keys,
-                          "dtype": solver_dtype(run), **solver_options(run)}
+                          "solver": run["solver"], "time": run["time"],
+                          "absorbing": run["absorbing"]}
     if "loads" not in overrides:
         kw["loads"] = build_loads(mesh, run)
     kw.update(overrides)

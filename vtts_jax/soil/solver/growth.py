@@ -21,7 +21,8 @@ import numpy as np
 
 from vtts_jax.config import SimulationError
 from vtts_jax.soil.solver.explicit import State
-from vtts_jax.soil.solver.solve import SaveAt, compiled_chunk
+from vtts_jax.soil.solver.saveat import SaveAt
+from vtts_jax.soil.solver.solve import compiled_chunk
 
 #: Energy growth over the window that stops a run (orders of magnitude, not a drift).
 GROWTH_FACTOR = 1e4

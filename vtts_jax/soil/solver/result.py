@@ -1,4 +1,4 @@
-"""The result of a streaming soil run (numpy, SI) and its files.
+"""The result of a soil run and its files.
 
 :func:`simulation_result` turns the per-chunk records of :func:`~vtts_jax.soil.solver.stream.
 stream` into a :class:`SimulationResult` (receivers first: (n_rec, n_t, 3)); :func:`write_records`
@@ -7,10 +7,10 @@ writes it as ``receivers.npz`` (and ``surface_snapshots.npz``), atomically.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -18,38 +18,57 @@ import numpy as np
 from vtts_jax.io import write_npz
 from vtts_jax.soil.mesh.types import ExtrudedMesh
 from vtts_jax.soil.solver.explicit import trailing_means
-from vtts_jax.soil.solver.solve import SaveAt
+from vtts_jax.soil.solver.saveat import SaveAt
 from vtts_jax.soil.sources.loads import Load
 
 
-@dataclass
-class SimulationResult:
-    """Receiver histories and run information (numpy, SI).
+class SimulationResult(eqx.Module):
+    """Receiver histories of a soil run and what the run knows of itself (SI), the result of
+    both :func:`~vtts_jax.soil.solver.solve.solve` (JAX arrays: differentiable, a pytree) and
+    the streaming run (:meth:`SoilSolver.run <vtts_jax.soil.solver.simulate.SoilSolver.run>`,
+    numpy).
 
-    displacement, velocity, acceleration: (n_rec, n_t, 3); t: (n_t,) [s]; coords (n_rec, 3) [m];
-    load: (n_t,) force of the first load [N]; load_xyz: (3,) its point of application at t = 0
-    [m]; loads: (n_loads, n_t); loads_xyz: (n_loads, n_t, 3) (moving loads move).
+    Attributes:
+        t: (n_t,) record times t = k every dt [s].
+        coords: (n_rec, 3) the receivers' points [m].
+        displacement, velocity, acceleration: (n_rec, n_t, 3) [m], [m/s], [m/s^2] (velocity at
+            t_n: the mean of the two staggered ones; acceleration their difference over dt;
+            with box-mean records the means over each record's k steps).
+        dt: the time step [s].
+        load: (n_t,) force of the first load [N]; load_xyz: (3,) its point of application at
+            t = 0 [m]; loads: (n_loads, n_t); loads_xyz: (n_loads, n_t, 3) (moving loads move).
+            None from :func:`~vtts_jax.soil.solver.solve.solve`, whose forcing may be any
+            load pytree.
+        snapshots: u on a node set every few steps, or None: ``{"t": (n_snap,) [s], "u":
+            (n_snap, 3, n_nodes, nxn) [m]}``, and from the streaming run also the nodes'
+            ``section_nodes`` (n_nodes, 2) and ``x_nodes`` (nxn,) [m] (surface_snapshots.npz).
+        info: what a caller adds (``simulate`` adds its solver).
+        dt_stable, dt_undamped: the set-up's stable steps with and without beta K [s] (streaming
+            run; None from ``solve``).
+        n_steps, steps_done: the steps asked for and done; complete: whether the run finished
+            (an interrupted streaming run returns what it had).
+        wall_time, compile_time: [s] of the streaming run (0 from ``solve``).
     """
 
-    t: np.ndarray
-    coords: np.ndarray
-    displacement: np.ndarray
-    velocity: np.ndarray
-    acceleration: np.ndarray
-    load: np.ndarray
-    load_xyz: np.ndarray
-    loads: np.ndarray
-    loads_xyz: np.ndarray
-    dt: float
-    dt_stable: float
-    dt_undamped: float
-    n_steps: int
-    steps_done: int
-    wall_time: float
-    compile_time: float
-    complete: bool
-    snapshots: dict[str, np.ndarray] | None = None
-    info: dict[str, Any] = field(default_factory=dict)
+    t: Any
+    coords: Any
+    displacement: Any
+    velocity: Any
+    acceleration: Any
+    dt: float = eqx.field(static=True)
+    load: Any = None
+    load_xyz: Any = None
+    loads: Any = None
+    loads_xyz: Any = None
+    snapshots: dict[str, Any] | None = None
+    info: dict[str, Any] = eqx.field(default_factory=dict)
+    dt_stable: float | None = eqx.field(static=True, default=None)
+    dt_undamped: float | None = eqx.field(static=True, default=None)
+    n_steps: int = eqx.field(static=True, default=0)
+    steps_done: int = eqx.field(static=True, default=0)
+    wall_time: float = eqx.field(static=True, default=0.0)
+    compile_time: float = eqx.field(static=True, default=0.0)
+    complete: bool = eqx.field(static=True, default=True)
 
 
 def load_histories(loads: Load | None, t: np.ndarray, dtype) -> tuple[np.ndarray, np.ndarray]:

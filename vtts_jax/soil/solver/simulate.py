@@ -1,9 +1,11 @@
-"""The soil model's Python API: set up a mesh + materials + loads + receivers, run it.
+"""The soil model's Python API: a mesh + materials + loads + receivers, set up and run.
 
-:class:`SoilSolver` is the set-up (point location, the absorbing layer, constraint masks, the
-damping policy and the stable step of :func:`~vtts_jax.soil.solver.scheme.step_bounds`, the
-scheme of :func:`~vtts_jax.soil.solver.scheme.choose_scheme`, the stability check); its
-``problem`` (:class:`~vtts_jax.soil.solver.solve.Problem`) is what every run compiles:
+:class:`SoilSolver` is the facade of :func:`~vtts_jax.soil.solver.model_setup.setup` (the
+absorbing layer, the constraint mask, the damping policy and stable step, the scheme, the
+stability check) with the loads and receivers of one model (point location, names); its
+``problem`` (:class:`~vtts_jax.soil.solver.solve.Problem`) is what every run compiles and its
+``info`` (:class:`~vtts_jax.soil.solver.model_setup.SetupInfo`) what the set-up chose, whose
+attributes are the solver's (``solver.dt``, ``solver.scheme``, ``solver.arrays``, ...):
 
 * :meth:`SoilSolver.run` -- the streaming forward run (:func:`~vtts_jax.soil.solver.stream.
   stream`): progress, checks, records written atomically as it goes, interruptible;
@@ -14,63 +16,41 @@ scheme of :func:`~vtts_jax.soil.solver.scheme.choose_scheme`, the stability chec
 
 from __future__ import annotations
 
-import warnings
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from vtts_jax.config import ConfigError, SimulationError
-from vtts_jax.soil.boundary.absorbing import (
-    AbsorbingSpec,
-    absorbing_faces,
-    absorbing_geometry,
-    warn_receivers_in_layer,
-)
-from vtts_jax.soil.boundary.base import AbstractBoundary, DiagonalBoundary
-from vtts_jax.soil.boundary.pml import PML
-from vtts_jax.soil.boundary.pml_geometry import pml_geometry
+from vtts_jax.soil.boundary.absorbing import warn_receivers_in_layer
+from vtts_jax.soil.boundary.spec import AbsorbingSpec
 from vtts_jax.soil.fem.materials import MaterialTable
-from vtts_jax.soil.fem.operator import make_internal_force
 from vtts_jax.soil.mesh.receivers import PointWeights, locate_points
 from vtts_jax.soil.mesh.types import ExtrudedMesh
-from vtts_jax.soil.run_config import STABILITY_CHECK, TIME_STEPPING, SolverTable, TimeTable
-from vtts_jax.soil.solver.assemble import assemble, first_pass_assembly, pml_system_arrays
-from vtts_jax.soil.solver.explicit import (
-    State,
-    SystemArrays,
-    balanced_chunk_steps,
-    constraint_mask,
-    make_step,
-    zero_state,
-)
+from vtts_jax.soil.run_config import SolverTable, TimeTable
+from vtts_jax.soil.solver.explicit import State, SystemArrays, balanced_chunk_steps, make_step
 from vtts_jax.soil.solver.growth import (
     GrowthWatch,
     growth_error,
     noise_energy_history,
     nonfinite_error,
 )
+from vtts_jax.soil.solver.model_setup import setup
 from vtts_jax.soil.solver.result import (
     SimulationResult,
     load_histories,
     simulation_result,
     write_records,
 )
-from vtts_jax.soil.solver.scheme import choose_scheme, scheme_info, step_bounds
-from vtts_jax.soil.solver.setup import check_pml_strength, check_stiffness_damping
-from vtts_jax.soil.solver.solve import Problem, SaveAt, Solution, solve
-from vtts_jax.soil.solver.stability import CHECK_STEPS, StabilityEstimate, spectral_radius
+from vtts_jax.soil.solver.saveat import SaveAt
+from vtts_jax.soil.solver.solve import solve
 from vtts_jax.soil.solver.stream import Streamed, stream
 from vtts_jax.soil.sources.loads import Load, LoadSet
 
-# The keyword defaults are the config tables' (one place for each default)
-_TIME, _SOLVER = TimeTable(), SolverTable()
-#: Default Rayleigh frequencies [Hz] (see docs/soil_solver.md for the choice).
-RAYLEIGH_HZ = (_SOLVER.rayleigh_f1_hz, _SOLVER.rayleigh_f2_hz)
+#: Default Rayleigh frequencies [Hz] (``[solver]``'s; docs/soil_solver.md for the choice).
+RAYLEIGH_HZ = (SolverTable().rayleigh_f1_hz, SolverTable().rayleigh_f2_hz)
 
 @jax.jit
 def _all_finite(u: jax.Array) -> jax.Array:
@@ -87,6 +67,11 @@ def _loads_peak(loads: Load, tt: jax.Array) -> jax.Array:
 class SoilSolver:
     """Static setup of one soil model; see the module docstring.
 
+    The settings of ``[solver]`` and ``[time]`` come from ``solver`` (a
+    :class:`~vtts_jax.soil.run_config.SolverTable`) and ``time`` (a
+    :class:`~vtts_jax.soil.run_config.TimeTable`), by default the tables' defaults; each of the
+    keywords of the same names below that is given (not None) replaces its table's key.
+
     Args:
         mesh: the extruded mesh.
         materials: the material table (concrete values: they set the stable time step).
@@ -102,7 +87,7 @@ class SoilSolver:
         symmetry_x0: quarter model: u_x = 0 on x = x_min (and no absorbing layer there).
         fixed_bottom: u = 0 on the bottom face.
         formulation: element formulation passed to ``operator.section_stiffness``.
-        dtype: float32 (default) or float64 (inside ``jax.enable_x64``).
+        dtype: float32 or float64 (inside ``jax.enable_x64``); default: ``time.dtype``.
         beta_mode: "auto" (one operator call when all materials have the same Rayleigh beta),
             "uniform" or "per_element" (exact for any betas: K_e (u_e + beta_e v_e) per element,
             still one operator call).
@@ -144,8 +129,9 @@ class SoilSolver:
             1.0 is the plain LTS-LF of Diaz & Grote, whose fine modes reach the stability
             boundary (docs/soil_lts.md, "Stabilised polynomial").
         stability_check: "auto" (default): estimate the spectral radius of the one-step map
-            at set-up wherever local time stepping is run (:meth:`check_stability`: a split that
-            can grow falls back to single rate, or is refused under ``time_stepping = "lts"``);
+            at set-up wherever local time stepping is run
+            (:func:`~vtts_jax.soil.solver.model_setup.setup`: a split that can grow falls
+            back to single rate, or is refused under ``time_stepping = "lts"``);
             "always": for single rate too; "off": never (docs/soil_lts.md, "Stability check").
         lts_stretched_concrete: keep the PML's stretching in the stiff concrete of the LTS fine
             level (default False: it crosses the layer unstretched); True is the scheme that
@@ -165,54 +151,50 @@ class SoilSolver:
         receivers: np.ndarray | None = None,
         receiver_keys: Sequence[str] | None = None,
         receiver_names: Sequence[str] | None = None,
-        dt: float | str = _TIME.dt,
-        cfl: float = _TIME.cfl,
+        dt: float | str | None = None,
+        cfl: float | None = None,
         absorbing: AbsorbingSpec | None = None,
-        rayleigh_hz: tuple[float, float] = RAYLEIGH_HZ,
-        symmetry_x0: bool = _SOLVER.symmetry_x0,
-        fixed_bottom: bool = _SOLVER.fixed_bottom,
-        formulation: str = _SOLVER.formulation,
+        rayleigh_hz: tuple[float, float] | None = None,
+        symmetry_x0: bool | None = None,
+        fixed_bottom: bool | None = None,
+        formulation: str | None = None,
         dtype: Any = None,
-        beta_mode: str = _SOLVER.beta_mode,
-        stiffness_damping: str | np.ndarray = _SOLVER.stiffness_damping,
-        stiffness_xi_max: float = _SOLVER.stiffness_xi_max,
-        chunk_steps: int = _TIME.chunk_steps,
+        beta_mode: str | None = None,
+        stiffness_damping: str | np.ndarray | None = None,
+        stiffness_xi_max: float | None = None,
+        chunk_steps: int | None = None,
         snapshot_every: int = 0,
         record_every: int | None = 1,
         record_mean: bool = False,
         dt_divides: float | None = None,
         internal_force: Callable | None = None,
-        time_stepping: str = _SOLVER.time_stepping,
+        time_stepping: str | None = None,
         pml_faces: Sequence[str] | None = None,
         cap_pml_beta: bool = True,
         lts_substep_cfl: float | None = None,
-        stability_check: str = _SOLVER.stability_check,
+        stability_check: str | None = None,
         lts_stretched_concrete: bool = False,
         lts_fine_beta: bool = True,
+        solver: SolverTable | None = None,
+        time: TimeTable | None = None,
     ):
-        self.mesh = mesh
-        self.dtype = jnp.dtype(jnp.float32 if dtype is None else dtype)
-        self.absorbing = absorbing if absorbing is not None else AbsorbingSpec()
-        self.rayleigh_hz = (float(rayleigh_hz[0]), float(rayleigh_hz[1]))
-        self.symmetry_x0 = symmetry_x0
-        self.fixed_bottom = fixed_bottom
-        self.formulation = formulation
-        if time_stepping not in TIME_STEPPING:
-            raise ConfigError(
-                f"config key 'solver.time_stepping' = {time_stepping!r}: allowed "
-                + ", ".join(repr(c) for c in TIME_STEPPING)
-            )
-        self.time_stepping = time_stepping
-        if stability_check not in STABILITY_CHECK:
-            raise ConfigError(
-                f"config key 'solver.stability_check' = {stability_check!r}: allowed "
-                + ", ".join(repr(c) for c in STABILITY_CHECK)
-            )
-        if beta_mode not in ("auto", "uniform", "per_element"):
-            raise ValueError(f"beta_mode must be auto, uniform or per_element, got {beta_mode!r}")
+        solver = SolverTable() if solver is None else solver
+        time = TimeTable() if time is None else time
+        # a keyword given replaces its table's key (None: the table's value)
+        given = {"formulation": formulation, "beta_mode": beta_mode,
+                 "stiffness_damping": stiffness_damping, "stiffness_xi_max": stiffness_xi_max,
+                 "symmetry_x0": symmetry_x0, "fixed_bottom": fixed_bottom,
+                 "time_stepping": time_stepping, "stability_check": stability_check}
+        if rayleigh_hz is not None:
+            given["rayleigh_f1_hz"], given["rayleigh_f2_hz"] = map(float, rayleigh_hz)
+        solver = solver.replace(**{k: v for k, v in given.items() if v is not None})
+        given = {"dt": dt, "cfl": cfl, "chunk_steps": chunk_steps,
+                 "dtype": None if dtype is None else jnp.dtype(dtype).name}
+        time = time.replace(**{k: v for k, v in given.items() if v is not None})
         if isinstance(loads, Load):
             loads = [loads]
         self.loads = LoadSet(list(loads)) if loads else None
+        absorbing = absorbing if absorbing is not None else AbsorbingSpec()
         if receivers is not None:
             pts = np.atleast_2d(np.asarray(receivers, dtype=float))
             keys = receiver_keys or [f"receivers[{i}]" for i in range(len(pts))]
@@ -223,95 +205,25 @@ class SoilSolver:
         self.receiver_names = (
             list(receiver_names) if receiver_names is not None else [f"r{i}" for i in range(n_rec)]
         )
-        self.geom = (absorbing_geometry(mesh, self.absorbing, symmetry_x0)
-                     if self.absorbing.enabled else None)
-        if self.absorbing.enabled and self.receivers is not None:
-            warn_receivers_in_layer(mesh, self.absorbing, self.receivers.coords,
-                                    self.receiver_names, keys, symmetry_x0)
-        self.pml: PML | None = None
-        if self.absorbing.enabled and self.absorbing.kind == "pml":
-            pspec = self.absorbing.pml_spec()
-            faces = absorbing_faces(mesh, symmetry_x0) if pml_faces is None else tuple(pml_faces)
-            self.pml = PML(mesh, pspec, pml_geometry(mesh, pspec, faces))
-            check_pml_strength(mesh, self.pml)
-        self.mask = constraint_mask(
-            mesh, symmetry_x0=symmetry_x0, fixed_bottom=fixed_bottom, dtype=self.dtype
-        )
-        self.internal_force = internal_force or make_internal_force(mesh, dtype=self.dtype)
-        self.chunk_steps = int(chunk_steps)
+        if absorbing.enabled and self.receivers is not None:
+            warn_receivers_in_layer(mesh, absorbing, self.receivers.coords,
+                                    self.receiver_names, keys, solver.symmetry_x0)
+        #: the static part of the model (:class:`~vtts_jax.soil.solver.solve.Problem`) and what
+        #: the set-up chose (:class:`~vtts_jax.soil.solver.model_setup.SetupInfo`; its
+        #: attributes are this solver's: ``dt``, ``dt_stable``, ``scheme``, ``arrays``, ...)
+        self.problem, self.info = setup(
+            mesh, materials, solver, time, absorbing, dt_divides=dt_divides,
+            internal_force=internal_force, pml_faces=pml_faces, cap_pml_beta=cap_pml_beta,
+            lts_substep_cfl=lts_substep_cfl, lts_stretched_concrete=lts_stretched_concrete,
+            lts_fine_beta=lts_fine_beta)
+        dt = self.info.dt
         self.snapshot_every = int(snapshot_every)
+        self.chunk_steps = int(time.chunk_steps)
         if self.snapshot_every:  # whole snapshot groups per chunk
             self.chunk_steps = max(1, round(self.chunk_steps / self.snapshot_every)) * (
                 self.snapshot_every)
-        used = np.unique(mesh.section_material)
-        self.n_used_materials = int(used.size)
-        self.materials = materials
-        stiffness_damping = check_stiffness_damping(stiffness_damping, mesh.n_section_quads)
-        self.stiffness_damping = stiffness_damping
-        self.stiffness_xi_max = float(stiffness_xi_max)
-
-        # One compiled call (all betas, per element) gives everything the setup needs.
-        raw = self._system_jit()(materials)
-        #: the first pass of the set-up (:class:`~vtts_jax.soil.solver.scheme.StepBounds`)
-        self.bounds = step_bounds(
-            mesh, materials, raw, rayleigh_hz=self.rayleigh_hz,
-            stiffness_damping=stiffness_damping, stiffness_xi_max=self.stiffness_xi_max,
-            beta_mode=beta_mode, pml=self.pml, cap_pml_beta=cap_pml_beta, dtype=self.dtype)
-        b = self.bounds
-        #: (nq,) 1 where a section quad carries Rayleigh beta K, 0 where only alpha M
-        self.beta_keep = b.policy.keep
-        self.stiffness_xi_at_omega_max = b.policy.xi_at_omega_max
-        self.stiffness_damping_fraction = b.policy.fraction
-        self.uniform_beta, self.pml_beta_cap = b.uniform_beta, b.pml_beta_cap
-        self.dt_stable, self.dt_undamped = b.dt_stable, b.dt_undamped
-        self._raw_beta_q = raw.beta_q
-        self._fine_beta = bool(lts_fine_beta) and isinstance(stiffness_damping, str) and (
-            stiffness_damping == "auto")
-        self._chunk_steps0 = self.chunk_steps
-        self._scheme_args = (dt, cfl, dt_divides, record_every, record_mean, lts_substep_cfl)
-        self._stretch_concrete = bool(lts_stretched_concrete)
-        self._set_scheme(time_stepping)
-        #: the stability check's estimate (:class:`~vtts_jax.soil.solver.stability.
-        #: StabilityEstimate`) of the scheme run, or None where none was made
-        self.stability: StabilityEstimate | None = None
-        #: why the scheme is not the one ``time_stepping`` chose (a fallback), or None
-        self.fallback: str | None = None
-        #: the estimate of the split that was given up for single rate, or None
-        self.fallback_stability: StabilityEstimate | None = None
-        if stability_check == "always" or (stability_check == "auto" and self.lts is not None):
-            self.check_stability()
-
-    def _set_scheme(self, time_stepping: str, dt_auto: bool = False) -> None:
-        """The step, the LTS levels and the stepping functions for ``time_stepping`` (the
-        materials' arrays as set up); ``dt_auto``: the automatic step whatever was asked."""
-        dt, cfl, dt_divides, record_every, record_mean, lts_substep_cfl = self._scheme_args
-        if dt_auto:
-            dt = "auto"
-        mesh, b = self.mesh, self.bounds
-        self.chunk_steps = self._chunk_steps0
-        #: the scheme run (:class:`~vtts_jax.soil.solver.scheme.Scheme`)
-        self.scheme = choose_scheme(
-            mesh, b.omega_q, b.beta_q, b.dt_stable, b.dt_undamped, dt=dt, cfl=cfl,
-            time_stepping=time_stepping, dt_divides=dt_divides, keep=b.policy.keep,
-            beta_material_q=b.beta_material_q,
-            fine_beta=self._fine_beta and not self.uniform_beta, pml=self.pml,
-            stretch_concrete=self._stretch_concrete,
-            substep_cfl=cfl if lts_substep_cfl is None else float(lts_substep_cfl),
-            dtype=self.dtype)
-        sc = self.scheme
-        self.dt, self.lts_levels, self.lts_predicted_gain, self.lts = (
-            sc.dt, sc.levels, sc.predicted_gain, sc.lts)
-        self.beta_keep, self.lts_beta_q = sc.beta_keep, sc.beta_q
-        self.lts_fine_beta_q, self.pml_unstretched_q = sc.fine_beta_q, sc.unstretched_q
-        sys0 = b.arrays
-        if self.lts_fine_beta_q is not None:
-            sys0 = eqx.tree_at(lambda s: s.beta_q, sys0,
-                               jnp.asarray(sc.beta_keep, self.dtype) * self._raw_beta_q)
-        if self.pml_unstretched_q is not None:
-            sys0 = eqx.tree_at(lambda s: s.boundary, sys0,
-                               jax.jit(self._pml_arrays)(self.materials))
         if record_every is None:
-            record_every = int(round(float(dt_divides) / self.dt)) if dt_divides else 1
+            record_every = int(round(float(dt_divides) / dt)) if dt_divides else 1
         self.record_every = int(record_every)
         self.record_mean = bool(record_mean) and self.record_every > 1
         if self.record_every < 1:
@@ -319,94 +231,26 @@ class SoilSolver:
         if self.record_every > 1:
             self.chunk_steps = max(1, round(self.chunk_steps / self.record_every)) * (
                 self.record_every)
-        #: the SystemArrays of ``materials`` as set up (what :meth:`run` uses by default)
-        self.arrays = sys0
-        #: the boundary's terms of the step (:mod:`vtts_jax.soil.boundary.base`)
-        self.boundary: AbstractBoundary = self.pml if self.pml is not None else DiagonalBoundary()
-        #: the static part of the model for :func:`vtts_jax.soil.solver.solve.solve`
-        self.problem = Problem.build(self.internal_force, self.dt, mesh.field_shape, self.dtype,
-                                     self.boundary, self.lts)
-        self._forced_step = self.problem.step
         #: ``step(system, state, n) -> (state, records)``: one step of this model with its own
-        #: loads and receivers (the building block of :meth:`run`'s chunks)
-        self.step = make_step(self.internal_force, self.dt, self.loads, self.receivers,
+        #: loads and receivers
+        self.step = make_step(self.internal_force, dt, self.loads, self.receivers,
                               boundary=self.boundary, lts=self.lts)
 
-    def check_stability(self, steps: int = CHECK_STEPS) -> StabilityEstimate:
-        """Estimate the spectral radius of this model's one-step map (no load) by power
-        iteration (:mod:`vtts_jax.soil.solver.stability`) and act on it: a local time stepping
-        that can grow falls back to single rate under ``time_stepping = "auto"`` (with a
-        warning that says so) and is refused (SimulationError) under ``"lts"``; a single-rate
-        scheme that can grow is refused. The estimate of the scheme finally run is
-        :attr:`stability` and goes into :meth:`time_stepping_info`."""
-        est = spectral_radius(self.problem, self.arrays, self.zero_state(), self.mask,
-                              self.dt, steps=steps)
-        self.stability = est
-        if est.stable:
-            return est
-        what = (f"the one-step map of this model's scheme ({self._scheme_words()}) has a "
-                f"spectral radius of {est.spectral_radius:.6g} per step (growth "
-                f"{est.growth_rate:.3g} /s), above 1 + {est.tolerance:g}: a run would grow")
-        if self.lts is not None and self.time_stepping == "auto":
-            dt = self._scheme_args[0]
-            too_long = not isinstance(dt, str) and dt > self.dt_stable
-            self.fallback = what + "; fell back to single rate" + (
-                f" at the automatic step (time.dt = {dt:g} s is above its stable limit)"
-                if too_long else "")
-            warnings.warn(f"solver.time_stepping = 'auto': {self.fallback}", RuntimeWarning,
-                          stacklevel=2)
-            self._set_scheme("single", dt_auto=too_long)
-            self.fallback_stability = est
-            self.stability = None  # single rate: the scheme of the rigorous step bound
-            return est
-        raise SimulationError(
-            what + (" (config key 'solver.time_stepping' = 'lts': use 'auto' or 'single')"
-                    if self.lts is not None else "")
-        )
+    def __getattr__(self, name: str) -> Any:
+        # the set-up's choices are the solver's attributes (solver.dt, solver.scheme, ...)
+        if name == "info":
+            raise AttributeError(name)
+        return getattr(self.info, name)
 
-    def _scheme_words(self) -> str:
-        return self.scheme.words()
-
-    def time_stepping_info(self) -> dict[str, Any]:
-        """The scheme as run (``config.resolved.json``'s ``derived.time_stepping``;
-        :func:`~vtts_jax.soil.solver.scheme.scheme_info`)."""
-        return scheme_info(self.scheme, self.mesh, self.time_stepping, self.stability,
-                           self.fallback, self.fallback_stability)
-
-    # -- material-dependent arrays ---------------------------------------------------------
-    def _system_jit(self) -> Callable:
-        return first_pass_assembly(
-            self.mesh, dtype=self.dtype, mask=self.mask, rayleigh_hz=self.rayleigh_hz,
-            formulation=self.formulation, absorbing=self.absorbing if self.geom is not None
-            else None, geom=self.geom, pml=self.pml)
-
-    def system(
-        self, materials: MaterialTable, per_element_beta: bool | None = None, keep=None,
-        uncapped: bool = False,
-    ) -> SystemArrays:
+    def system(self, materials: MaterialTable, per_element_beta: bool | None = None, keep=None,
+               uncapped: bool = False) -> SystemArrays:
         """Stiffness, mass and damping arrays for ``materials`` (pure, differentiable;
-        :func:`~vtts_jax.soil.solver.assemble.assemble` with this set-up's choices).
-
-        ``keep`` (nq,) 0/1 overrides which section quads get beta K (default: the setup's);
-        ``uncapped``: the PML's stabilising beta without the setup's bound (the setup's pass).
-        """
-        per_element = (not self.uniform_beta) if per_element_beta is None else per_element_beta
-        return assemble(
-            self.mesh, materials, dtype=self.dtype, mask=self.mask, rayleigh_hz=self.rayleigh_hz,
-            keep=self.beta_keep if keep is None else keep, formulation=self.formulation,
-            per_element_beta=per_element, absorbing=self.absorbing, geom=self.geom,
-            pml=self.pml, pml_beta_cap=None if uncapped else self.pml_beta_cap,
-            pml_unstretched_q=None if uncapped else self.pml_unstretched_q,
-        )
-
-    def _pml_arrays(self, materials: MaterialTable) -> dict:
-        """The PML's arrays for ``materials`` with the set-up's bound and unstretched quads."""
-        return pml_system_arrays(self.mesh, self.pml, materials, self.dtype, self.pml_beta_cap,
-                                 self.pml_unstretched_q)
+        :meth:`~vtts_jax.soil.solver.model_setup.SetupInfo.system`)."""
+        return self.info.system(materials, per_element_beta, keep, uncapped)
 
     def zero_state(self) -> State:
         """The state at rest (with zero PML memory when the PML is on)."""
-        return zero_state(self.mesh, self.dtype, self.boundary)
+        return self.problem.zero_state()
 
     def energy(self, state: State | None = None) -> float:
         """Kinetic + strain energy [J] of ``state`` (default: the state after the last run).
@@ -452,8 +296,8 @@ class SoilSolver:
         chunk_steps: int | None = None,
         checkpoint: bool = True,
         state: State | None = None,
-    ) -> Solution:
-        """Receiver histories (n_steps, P, 3) as a pure function of ``materials``: the
+    ) -> SimulationResult:
+        """Receiver histories (P, n_steps, 3) as a pure function of ``materials``: the
         :func:`~vtts_jax.soil.solver.solve.solve` of this set-up's problem, loads and receivers.
 
         Differentiable (``jax.grad`` of a misfit of these w.r.t. the material table). The
@@ -532,7 +376,7 @@ class SoilSolver:
                 grown = watch.update(t_b, float(energy(sys, state)), self._load_peak(t_a, t_b))
                 if grown is not None:
                     raise growth_error(grown, self.mesh, np.asarray(state.u),
-                                       f"{self._scheme_words()}, stable step "
+                                       f"{self.scheme.words()}, stable step "
                                        f"{self.dt_stable:.4g} s")
 
         def result(run: Streamed, complete: bool) -> SimulationResult:

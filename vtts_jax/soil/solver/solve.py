@@ -46,6 +46,8 @@ from vtts_jax.soil.solver.explicit import (
     make_forced_step,
     trailing_means,
 )
+from vtts_jax.soil.solver.result import SimulationResult
+from vtts_jax.soil.solver.saveat import SaveAt, as_saveat
 from vtts_jax.soil.sources.loads import Load
 
 
@@ -112,43 +114,6 @@ def _energy(problem: Problem, sys: SystemArrays, st: State) -> jax.Array:
     return 0.5 * jnp.sum(sys.mass[None] * st.v**2) + 0.5 * jnp.sum(st.u * ku)
 
 
-class SaveAt(eqx.Module):
-    """What a run records.
-
-    Attributes:
-        points: the receivers (a :class:`~vtts_jax.soil.mesh.receivers.PointWeights`), or None.
-        every: record every this many steps (t = k every dt); the steps in between are built
-            without receivers and cost nothing extra.
-        mean: with every = k > 1, each record is the mean of the k step samples in
-            (t - k dt, t] (:func:`~vtts_jax.soil.solver.explicit.trailing_means`).
-        snapshot_nodes: section node indices whose u (all x) is recorded every
-            ``snapshot_every`` steps, or None.
-        snapshot_every: 0: no snapshots.
-    """
-
-    points: PointWeights | None = None
-    every: int = eqx.field(static=True, default=1)
-    mean: bool = eqx.field(static=True, default=False)
-    snapshot_nodes: jax.Array | None = None
-    snapshot_every: int = eqx.field(static=True, default=0)
-
-    def __check_init__(self):
-        if int(self.every) < 1:
-            raise ValueError(f"SaveAt.every must be >= 1, got {self.every!r}")
-        if self.snapshot_every and self.snapshot_nodes is None:
-            raise ValueError("SaveAt.snapshot_every needs snapshot_nodes")
-
-    @property
-    def group(self) -> int:
-        """Steps per record group: a chunk's length is a multiple of it."""
-        return max(int(self.every), int(self.snapshot_every) or 1)
-
-
-def as_saveat(saveat: SaveAt | PointWeights | None) -> SaveAt:
-    """A :class:`SaveAt` for a PointWeights (every step) or None (nothing recorded)."""
-    return saveat if isinstance(saveat, SaveAt) else SaveAt(saveat)
-
-
 def chunk_function(problem: Problem, saveat: SaveAt, chunk_steps: int) -> Callable:
     """``chunk(sys, forcing, saveat, state, n0) -> (state', records, snapshots)``: the
     ``chunk_steps`` steps from n0 (:func:`~vtts_jax.soil.solver.explicit.make_chunk`) with the
@@ -201,27 +166,8 @@ def compiled_chunk(problem: Problem, saveat: SaveAt, chunk_steps: int, system: S
     return compiled, True
 
 
-class Solution(eqx.Module):
-    """Receiver histories of one :func:`solve`.
-
-    Attributes:
-        t: (n_t,) record times t = k every dt [s] (numpy, float64).
-        coords: (P, 3) the receivers' points [m] (``saveat.points.coords``).
-        displacement, velocity, acceleration: (n_t, P, 3) [m], [m/s], [m/s^2]
-            (velocity at t_n: the mean of the two staggered ones; acceleration their difference
-            over dt; with ``saveat.mean`` the box means over each record's k steps).
-        dt: the time step [s].
-        snapshots: (n_snap, 3, n_nodes, nxn) u at ``saveat.snapshot_nodes`` every
-            ``saveat.snapshot_every`` steps from t = 0 [m], or None.
-    """
-
-    t: np.ndarray
-    coords: np.ndarray
-    displacement: jax.Array
-    velocity: jax.Array
-    acceleration: jax.Array
-    dt: float = eqx.field(static=True)
-    snapshots: jax.Array | None = None
+#: The result of :func:`solve` (one result type for every soil run; the name stays for users)
+Solution = SimulationResult
 
 
 def solve(
@@ -234,9 +180,11 @@ def solve(
     state: State | None = None,
     chunk_steps: int | None = None,
     checkpoint: bool = True,
-) -> Solution:
+) -> SimulationResult:
     """``n_steps`` steps from ``state`` (default: rest) under ``forcing``, recorded as ``saveat``
-    says (a :class:`SaveAt`, or a PointWeights: those points at every step).
+    says (a :class:`SaveAt`, or a PointWeights: those points at every step): a
+    :class:`~vtts_jax.soil.solver.result.SimulationResult` of JAX arrays, receivers first
+    ((P, n_t, 3)), differentiable.
 
     ``chunk_steps`` (default ~sqrt(n_steps), the memory optimum of checkpointing; rounded up to
     whole record groups): steps per checkpointed chunk; the last chunk is padded and its extra
@@ -253,9 +201,14 @@ def solve(
     state = problem.zero_state() if state is None else state
     u, v, a, snaps = _solve(problem, n_steps, chunk, bool(checkpoint), system, forcing, saveat,
                             state)
+    dt = float(problem.dt)
     # float64 whatever the compute dtype
-    t = np.arange(u.shape[0]) * (int(saveat.every) * float(problem.dt))
-    return Solution(t, saveat.points.coords, u, v, a, float(problem.dt), snaps)
+    t = np.arange(u.shape[0]) * (int(saveat.every) * dt)
+    if snaps is not None:
+        snaps = {"t": np.arange(snaps.shape[0]) * (int(saveat.snapshot_every) * dt), "u": snaps}
+    u, v, a = (jnp.swapaxes(x, 0, 1) for x in (u, v, a))
+    return SimulationResult(t, saveat.points.coords, u, v, a, dt, snapshots=snaps,
+                            n_steps=n_steps, steps_done=n_steps)
 
 
 @partial(jax.jit, static_argnums=(0, 1, 2, 3))

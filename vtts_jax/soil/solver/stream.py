@@ -25,7 +25,8 @@ import numpy as np
 
 from vtts_jax.progress import Progress
 from vtts_jax.soil.solver.explicit import State, SystemArrays
-from vtts_jax.soil.solver.solve import Problem, SaveAt, compiled_chunk
+from vtts_jax.soil.solver.saveat import SaveAt
+from vtts_jax.soil.solver.solve import Problem, compiled_chunk
 from vtts_jax.soil.sources.loads import Load
 
 

@@ -1,0 +1,366 @@
+"""The set-up of a soil model: ``setup(mesh, materials, solver, time, absorbing) -> (Problem,
+SetupInfo)``.
+
+The set-up is numpy (float64) but for one compiled assembly of the materials: the absorbing
+layer's geometry and the PML (:mod:`vtts_jax.soil.boundary`), the constraint mask, the first
+pass (:func:`~vtts_jax.soil.solver.scheme.step_bounds`: element bounds, stiffness-damping
+policy, PML cap, stable step), the scheme (:func:`~vtts_jax.soil.solver.scheme.choose_scheme`:
+step, LTS split, fine-level beta, unstretched PML quads) and the stability check
+(:func:`~vtts_jax.soil.solver.stability.spectral_radius`; a local time stepping that can grow
+falls back to single rate under ``time_stepping = "auto"``, docs/soil_lts.md). Loads and
+receivers are not part of it: they are the forcing and the :class:`~vtts_jax.soil.solver.solve.
+SaveAt` of a run (:func:`~vtts_jax.soil.solver.solve.solve`,
+:func:`~vtts_jax.soil.solver.stream.stream`).
+
+The :class:`~vtts_jax.soil.solver.solve.Problem` is what runs compile (hashed by value); the
+:class:`SetupInfo` is everything the set-up chose, the material arrays as set up and
+:meth:`SetupInfo.system` to assemble other materials with the same choices.
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from functools import partial
+from typing import Any
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from vtts_jax.config import ConfigError, SimulationError
+from vtts_jax.soil.boundary.absorbing import absorbing_faces, absorbing_geometry
+from vtts_jax.soil.boundary.base import AbstractBoundary, DiagonalBoundary
+from vtts_jax.soil.boundary.pml import PML
+from vtts_jax.soil.boundary.pml_geometry import pml_geometry
+from vtts_jax.soil.boundary.spec import AbsorbingSpec
+from vtts_jax.soil.fem.materials import MaterialTable
+from vtts_jax.soil.fem.operator import make_internal_force
+from vtts_jax.soil.mesh.types import ExtrudedMesh
+from vtts_jax.soil.run_config import STABILITY_CHECK, TIME_STEPPING, SolverTable, TimeTable
+from vtts_jax.soil.solver.assemble import assemble, first_pass_assembly, pml_system_arrays
+from vtts_jax.soil.solver.explicit import State, SystemArrays, constraint_mask
+from vtts_jax.soil.solver.scheme import (
+    Scheme,
+    StepBounds,
+    choose_scheme,
+    scheme_info,
+    step_bounds,
+)
+from vtts_jax.soil.solver.setup import check_pml_strength, check_stiffness_damping
+from vtts_jax.soil.solver.solve import Problem
+from vtts_jax.soil.solver.stability import CHECK_STEPS, StabilityEstimate, spectral_radius
+
+BETA_MODES = ("auto", "uniform", "per_element")
+
+
+@dataclass
+class SetupInfo:
+    """What :func:`setup` chose (numpy, SI), and the material arrays as set up.
+
+    Attributes:
+        mesh, materials: the set-up's mesh and the materials its step was chosen for.
+        solver, time, absorbing: the tables it was set up from.
+        dtype: the compute dtype.
+        rayleigh_hz: (f1, f2) [Hz] of the Rayleigh damping.
+        geom: the absorbing layer's geometry, or None.
+        pml: the PML (:class:`~vtts_jax.soil.boundary.pml.PML`), or None.
+        boundary: the boundary terms of the step (the PML, or the diagonal dashpots only).
+        mask: (3, n2, nxn) the constraint mask.
+        internal_force: the matrix-free ``K u``.
+        stiffness_damping: the checked policy ("auto", "all", "none" or an (nq,) array).
+        bounds: the first pass (:class:`~vtts_jax.soil.solver.scheme.StepBounds`).
+        scheme: the scheme run (:class:`~vtts_jax.soil.solver.scheme.Scheme`).
+        arrays: the :class:`~vtts_jax.soil.solver.explicit.SystemArrays` of ``materials`` with
+            the scheme's damping and PML (what a run uses by default).
+        stability: the stability check's estimate of the scheme run, or None where none was
+            made (or where the run fell back to single rate, the scheme of the rigorous bound).
+        fallback: why the scheme is not the one ``solver.time_stepping`` chose, or None.
+        fallback_stability: the estimate of the split given up for single rate, or None.
+    """
+
+    mesh: ExtrudedMesh
+    materials: MaterialTable
+    solver: SolverTable
+    time: TimeTable
+    absorbing: AbsorbingSpec
+    dtype: Any
+    rayleigh_hz: tuple[float, float]
+    geom: Any
+    pml: PML | None
+    boundary: AbstractBoundary
+    mask: jax.Array
+    internal_force: Callable
+    stiffness_damping: Any
+    bounds: StepBounds
+    scheme: Scheme
+    arrays: SystemArrays
+    stability: StabilityEstimate | None = None
+    fallback: str | None = None
+    fallback_stability: StabilityEstimate | None = None
+
+    # -- the choices, by their names in the solver's API and config.resolved.json ------------
+    @property
+    def dt(self) -> float:
+        """The time step [s] (the coarse one with local time stepping)."""
+        return self.scheme.dt
+
+    @property
+    def dt_stable(self) -> float:
+        """The damped stable single-rate step [s]."""
+        return self.bounds.dt_stable
+
+    @property
+    def dt_undamped(self) -> float:
+        """The stable step without beta K [s]."""
+        return self.bounds.dt_undamped
+
+    @property
+    def lts(self):
+        """The LTS filter, or None for single rate."""
+        return self.scheme.lts
+
+    @property
+    def lts_levels(self):
+        """The LTS split, or None for single rate."""
+        return self.scheme.levels
+
+    @property
+    def lts_predicted_gain(self) -> float | None:
+        return self.scheme.predicted_gain
+
+    @property
+    def beta_keep(self) -> np.ndarray:
+        """(nq,) the fraction of its material's beta K each section quad carries."""
+        return self.scheme.beta_keep
+
+    @property
+    def lts_beta_q(self) -> np.ndarray:
+        """(nq,) beta [s] per section quad that the stable steps account for."""
+        return self.scheme.beta_q
+
+    @property
+    def lts_fine_beta_q(self) -> np.ndarray | None:
+        return self.scheme.fine_beta_q
+
+    @property
+    def pml_unstretched_q(self) -> np.ndarray | None:
+        return self.scheme.unstretched_q
+
+    @property
+    def uniform_beta(self) -> bool:
+        """One beta everywhere (the step's single-product path)."""
+        return self.bounds.uniform_beta
+
+    @property
+    def pml_beta_cap(self) -> np.ndarray | None:
+        return self.bounds.pml_beta_cap
+
+    @property
+    def stiffness_xi_at_omega_max(self) -> dict[str, float]:
+        return self.bounds.policy.xi_at_omega_max
+
+    @property
+    def stiffness_damping_fraction(self) -> dict[str, float]:
+        return self.bounds.policy.fraction
+
+    @property
+    def n_used_materials(self) -> int:
+        return int(np.unique(self.mesh.section_material).size)
+
+    @property
+    def time_stepping(self) -> str:
+        """The scheme asked for (``solver.time_stepping``)."""
+        return self.solver.time_stepping
+
+    @property
+    def symmetry_x0(self) -> bool:
+        return self.solver.symmetry_x0
+
+    @property
+    def fixed_bottom(self) -> bool:
+        return self.solver.fixed_bottom
+
+    @property
+    def formulation(self) -> str:
+        return self.solver.formulation
+
+    @property
+    def stiffness_xi_max(self) -> float:
+        return float(self.solver.stiffness_xi_max)
+
+    def time_stepping_info(self) -> dict[str, Any]:
+        """The scheme as run (``config.resolved.json``'s ``derived.time_stepping``;
+        :func:`~vtts_jax.soil.solver.scheme.scheme_info`)."""
+        return scheme_info(self.scheme, self.mesh, self.time_stepping, self.stability,
+                           self.fallback, self.fallback_stability)
+
+    def system(self, materials: MaterialTable, per_element_beta: bool | None = None, keep=None,
+               uncapped: bool = False) -> SystemArrays:
+        """Stiffness, mass and damping arrays for ``materials`` (pure, differentiable;
+        :func:`~vtts_jax.soil.solver.assemble.assemble` with this set-up's choices).
+
+        ``keep`` (nq,) overrides the fraction of its beta K each section quad gets (default:
+        the set-up's); ``uncapped``: the PML's stabilising beta without the set-up's bound.
+        """
+        per_element = (not self.uniform_beta) if per_element_beta is None else per_element_beta
+        return assemble(
+            self.mesh, materials, dtype=self.dtype, mask=self.mask, rayleigh_hz=self.rayleigh_hz,
+            keep=self.beta_keep if keep is None else keep, formulation=self.formulation,
+            per_element_beta=per_element, absorbing=self.absorbing, geom=self.geom,
+            pml=self.pml, pml_beta_cap=None if uncapped else self.pml_beta_cap,
+            pml_unstretched_q=None if uncapped else self.pml_unstretched_q,
+        )
+
+    def zero_state(self) -> State:
+        """The state at rest (with the boundary's zero memory)."""
+        z = jnp.zeros(self.mesh.field_shape, self.dtype)
+        return State(z, z, self.boundary.zero_memory(self.dtype))
+
+
+def _check_choices(solver: SolverTable) -> None:
+    """The choices a table built in code (``replace``, not parsed) may get wrong."""
+    if solver.time_stepping not in TIME_STEPPING:
+        raise ConfigError(
+            f"config key 'solver.time_stepping' = {solver.time_stepping!r}: allowed "
+            + ", ".join(repr(c) for c in TIME_STEPPING))
+    if solver.stability_check not in STABILITY_CHECK:
+        raise ConfigError(
+            f"config key 'solver.stability_check' = {solver.stability_check!r}: allowed "
+            + ", ".join(repr(c) for c in STABILITY_CHECK))
+    if solver.beta_mode not in BETA_MODES:
+        raise ValueError(f"beta_mode must be auto, uniform or per_element, got "
+                         f"{solver.beta_mode!r}")
+
+
+def setup(
+    mesh: ExtrudedMesh,
+    materials: MaterialTable,
+    solver: SolverTable | None = None,
+    time: TimeTable | None = None,
+    absorbing: AbsorbingSpec | None = None,
+    *,
+    dt_divides: float | None = None,
+    internal_force: Callable | None = None,
+    pml_faces: Sequence[str] | None = None,
+    cap_pml_beta: bool = True,
+    lts_substep_cfl: float | None = None,
+    lts_stretched_concrete: bool = False,
+    lts_fine_beta: bool = True,
+    check_steps: int = CHECK_STEPS,
+) -> tuple[Problem, SetupInfo]:
+    """The :class:`~vtts_jax.soil.solver.solve.Problem` of a soil model and what its set-up
+    chose (see the module docstring).
+
+    Args:
+        mesh: the extruded mesh.
+        materials: the material table (concrete values: they set the stable step).
+        solver: ``[solver]`` (formulation, Rayleigh frequencies, damping policy, constraints,
+            time stepping, stability check); ``stiffness_damping`` may also be an (nq,) array
+            of the fraction of its material's beta each section quad carries (the
+            ``beta_keep`` of another set-up).
+        time: ``[time]``: ``dt`` [s] or "auto" (``cfl`` x the stable step; a dt above the
+            stable step is refused with a ConfigError naming ``time.dt``) and ``dtype``.
+        absorbing: ``[absorbing]`` (``AbsorbingSpec(enabled=False)``: none).
+        dt_divides: with dt = "auto", the largest step below ``cfl`` x the stable one that
+            divides this interval [s] a whole number of times.
+        internal_force: another matrix-free ``K u`` (default: the mesh's hex8 operator).
+        pml_faces: the absorbing faces that carry the PML (default: all of them).
+        cap_pml_beta: bound the PML's stabilising beta in the stiff concrete.
+        lts_substep_cfl: the margin of the stabilised substep polynomial (default: ``cfl``).
+        lts_stretched_concrete: keep the PML's stretching in the LTS fine level's concrete.
+        lts_fine_beta: give the fine level's concrete its material's beta back as far as the
+            fine step affords it (with ``stiffness_damping = "auto"``).
+        check_steps: the stability check's power-iteration steps.
+
+    The study options are those of :class:`~vtts_jax.soil.solver.simulate.SoilSolver`
+    (docs/soil_pml.md, docs/soil_lts.md).
+    """
+    solver = SolverTable() if solver is None else solver
+    time = TimeTable() if time is None else time
+    absorbing = AbsorbingSpec() if absorbing is None else absorbing
+    _check_choices(solver)
+    dtype = jnp.dtype(time.dtype)
+    rayleigh_hz = (float(solver.rayleigh_f1_hz), float(solver.rayleigh_f2_hz))
+    geom = (absorbing_geometry(mesh, absorbing, solver.symmetry_x0)
+            if absorbing.enabled else None)
+    pml = None
+    if absorbing.enabled and absorbing.kind == "pml":
+        pspec = absorbing.pml_spec()
+        faces = (absorbing_faces(mesh, solver.symmetry_x0) if pml_faces is None
+                 else tuple(pml_faces))
+        pml = PML(mesh, pspec, pml_geometry(mesh, pspec, faces))
+        check_pml_strength(mesh, pml)
+    mask = constraint_mask(mesh, symmetry_x0=solver.symmetry_x0,
+                           fixed_bottom=solver.fixed_bottom, dtype=dtype)
+    internal_force = internal_force or make_internal_force(mesh, dtype=dtype)
+    stiffness_damping = check_stiffness_damping(solver.stiffness_damping, mesh.n_section_quads)
+
+    # One compiled call (all betas, per element) gives everything the set-up needs.
+    raw = first_pass_assembly(
+        mesh, dtype=dtype, mask=mask, rayleigh_hz=rayleigh_hz, formulation=solver.formulation,
+        absorbing=absorbing if geom is not None else None, geom=geom, pml=pml)(materials)
+    bounds = step_bounds(
+        mesh, materials, raw, rayleigh_hz=rayleigh_hz, stiffness_damping=stiffness_damping,
+        stiffness_xi_max=float(solver.stiffness_xi_max), beta_mode=solver.beta_mode, pml=pml,
+        cap_pml_beta=cap_pml_beta, dtype=dtype)
+    fine_beta = bool(lts_fine_beta) and isinstance(stiffness_damping, str) and (
+        stiffness_damping == "auto") and not bounds.uniform_beta
+    substep_cfl = time.cfl if lts_substep_cfl is None else float(lts_substep_cfl)
+
+    def scheme_for(time_stepping: str, dt) -> tuple[Scheme, SystemArrays]:
+        scheme = choose_scheme(
+            mesh, bounds.omega_q, bounds.beta_q, bounds.dt_stable, bounds.dt_undamped, dt=dt,
+            cfl=time.cfl, time_stepping=time_stepping, dt_divides=dt_divides,
+            keep=bounds.policy.keep, beta_material_q=bounds.beta_material_q,
+            fine_beta=fine_beta, pml=pml, stretch_concrete=bool(lts_stretched_concrete),
+            substep_cfl=substep_cfl, dtype=dtype)
+        arrays = bounds.arrays
+        if scheme.fine_beta_q is not None:
+            arrays = eqx.tree_at(lambda s: s.beta_q, arrays,
+                                 jnp.asarray(scheme.beta_keep, dtype) * raw.beta_q)
+        if scheme.unstretched_q is not None:
+            pml_arrays = jax.jit(partial(pml_system_arrays, mesh, pml, dtype=dtype,
+                                         beta_cap=bounds.pml_beta_cap,
+                                         unstretched_q=scheme.unstretched_q))
+            arrays = eqx.tree_at(lambda s: s.boundary, arrays, pml_arrays(materials))
+        return scheme, arrays
+
+    boundary = pml if pml is not None else DiagonalBoundary()
+    scheme, arrays = scheme_for(solver.time_stepping, time.dt)
+    info = SetupInfo(mesh, materials, solver, time, absorbing, dtype, rayleigh_hz, geom, pml,
+                     boundary, mask, internal_force, stiffness_damping, bounds, scheme, arrays)
+    problem = _problem(info)
+    check = solver.stability_check
+    if not (check == "always" or (check == "auto" and scheme.lts is not None)):
+        return problem, info
+
+    est = spectral_radius(problem, arrays, problem.zero_state(), mask, scheme.dt,
+                          steps=check_steps)
+    info.stability = est
+    if est.stable:
+        return problem, info
+    what = (f"the one-step map of this model's scheme ({scheme.words()}) has a "
+            f"spectral radius of {est.spectral_radius:.6g} per step (growth "
+            f"{est.growth_rate:.3g} /s), above 1 + {est.tolerance:g}: a run would grow")
+    if scheme.lts is None or solver.time_stepping != "auto":
+        raise SimulationError(
+            what + (" (config key 'solver.time_stepping' = 'lts': use 'auto' or 'single')"
+                    if scheme.lts is not None else ""))
+    too_long = not isinstance(time.dt, str) and time.dt > bounds.dt_stable
+    info.fallback = what + "; fell back to single rate" + (
+        f" at the automatic step (time.dt = {time.dt:g} s is above its stable limit)"
+        if too_long else "")
+    warnings.warn(f"solver.time_stepping = 'auto': {info.fallback}", RuntimeWarning,
+                  stacklevel=2)
+    info.scheme, info.arrays = scheme_for("single", "auto" if too_long else time.dt)
+    info.fallback_stability = est
+    info.stability = None  # single rate: the scheme of the rigorous step bound
+    return _problem(info), info
+
+
+def _problem(info: SetupInfo) -> Problem:
+    return Problem.build(info.internal_force, info.dt, info.mesh.field_shape, info.dtype,
+                         info.boundary, info.lts)
