@@ -137,7 +137,6 @@ def run_soil(config_path: str | Path, out_dir: str | Path, progress: bool = True
     import jax
 
     from vtts_jax.soil.factory import solver_from_run
-    from vtts_jax.soil.fem.materials import rayleigh_coefficients
     from vtts_jax.soil.mesh.build import build_mesh
     from vtts_jax.soil.mesh.config import resolved_geometry
     from vtts_jax.soil.run_config import build_loads, resolved_run
@@ -157,7 +156,6 @@ def run_soil(config_path: str | Path, out_dir: str | Path, progress: bool = True
             )
             loads.append(train.load)
             train_info = train.info()
-        sv = run["solver"]
         solver = solver_from_run(
             mesh, materials, run, loads=loads,
             snapshot_every=run["output"].snapshot_interval if run["output"].snapshots else 0,
@@ -167,33 +165,9 @@ def run_soil(config_path: str | Path, out_dir: str | Path, progress: bool = True
         n_steps = solver.n_steps_for(run["time"].duration)
         _check_run_size(solver, n_steps, len(names), run)
         check_interrupt()
-        alpha, beta = rayleigh_coefficients(
-            np.asarray(materials.damping_ratio), sv.rayleigh_f1_hz, sv.rayleigh_f2_hz
-        )
         resolved = resolved_geometry(spec)
         resolved.update(resolved_run(run))
-        resolved["derived"] = {
-            "dt": solver.dt,
-            "dt_stable": solver.dt_stable,
-            "dt_stable_undamped": solver.dt_undamped,
-            "n_steps": n_steps,
-            "beta_uniform": solver.uniform_beta,
-            "rayleigh": {
-                name: {
-                    "alpha": float(a),
-                    "beta": float(b),
-                    "beta_applied_fraction_of_elements": solver.stiffness_damping_fraction.get(
-                        name
-                    ),
-                    "xi_of_beta_at_element_omega_max": solver.stiffness_xi_at_omega_max.get(name),
-                }
-                for name, a, b in zip(
-                    materials.names, np.asarray(alpha), np.asarray(beta), strict=True
-                )
-            },
-            "absorbing_faces": list(solver.geom.faces) if solver.geom is not None else [],
-            "time_stepping": solver.time_stepping_info(),
-        }
+        resolved["derived"] = solver.info.derived(n_steps)
         if train_info is not None:
             resolved["derived"]["train_loads"] = train_info
         write_json(out / "config.resolved.json", resolved)

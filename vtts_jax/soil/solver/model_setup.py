@@ -36,7 +36,7 @@ from vtts_jax.soil.boundary.base import AbstractBoundary, DiagonalBoundary
 from vtts_jax.soil.boundary.pml import PML
 from vtts_jax.soil.boundary.pml_geometry import pml_geometry
 from vtts_jax.soil.boundary.spec import AbsorbingSpec
-from vtts_jax.soil.fem.materials import MaterialTable
+from vtts_jax.soil.fem.materials import MaterialTable, rayleigh_coefficients
 from vtts_jax.soil.fem.operator import make_internal_force
 from vtts_jax.soil.mesh.types import ExtrudedMesh
 from vtts_jax.soil.run_config import STABILITY_CHECK, TIME_STEPPING, SolverTable, TimeTable
@@ -196,6 +196,30 @@ class SetupInfo:
         :func:`~vtts_jax.soil.solver.scheme.scheme_info`)."""
         return scheme_info(self.scheme, self.mesh, self.time_stepping, self.stability,
                            self.fallback, self.fallback_stability)
+
+    def derived(self, n_steps: int | None = None) -> dict[str, Any]:
+        """What the set-up derived, as ``config.resolved.json``'s ``derived`` lists it: the
+        steps [s], the Rayleigh coefficients and the damping policy per material, the absorbing
+        faces, the scheme (:meth:`time_stepping_info`); ``n_steps``: the run's length, listed
+        after the steps."""
+        alpha, beta = rayleigh_coefficients(
+            np.asarray(self.materials.damping_ratio), *self.rayleigh_hz)
+        policy = self.bounds.policy
+        out: dict[str, Any] = {"dt": self.dt, "dt_stable": self.dt_stable,
+                               "dt_stable_undamped": self.dt_undamped}
+        if n_steps is not None:
+            out["n_steps"] = int(n_steps)
+        out["beta_uniform"] = self.uniform_beta
+        out["rayleigh"] = {
+            name: {"alpha": float(a), "beta": float(b),
+                   "beta_applied_fraction_of_elements": policy.fraction.get(name),
+                   "xi_of_beta_at_element_omega_max": policy.xi_at_omega_max.get(name)}
+            for name, a, b in zip(self.materials.names, np.asarray(alpha), np.asarray(beta),
+                                  strict=True)
+        }
+        out["absorbing_faces"] = list(self.geom.faces) if self.geom is not None else []
+        out["time_stepping"] = self.time_stepping_info()
+        return out
 
     def system(self, materials: MaterialTable, per_element_beta: bool | None = None, keep=None,
                uncapped: bool = False) -> SystemArrays:
