@@ -26,7 +26,7 @@ ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "benchmarks" / "results" / "test_suite.json"
 
 
-def measure(rev: str, workers: str) -> dict:
+def measure(rev: str, workers: str, durations: int = 25) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         clone = Path(tmp) / "clone"
         subprocess.run(["git", "clone", "-q", str(ROOT), str(clone)], check=True)
@@ -37,7 +37,7 @@ def measure(rev: str, workers: str) -> dict:
         if shared.exists() and not (Path(tmp) / "shared").exists():
             os.symlink(shared, Path(tmp) / "shared")  # the benchmark data, as beside the repo
         cmd = [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
-               "--durations=10"]
+               f"--durations={durations}"]
         if workers != "auto":
             cmd += ["-n", workers]
         env = {k: v for k, v in os.environ.items() if k != "JAX_COMPILATION_CACHE_DIR"}
@@ -51,7 +51,7 @@ def measure(rev: str, workers: str) -> dict:
     passed = re.search(r"(\d+) passed", out)
     failed = re.search(r"(\d+) failed", out)
     slowest = [line.strip() for line in out.splitlines()
-               if re.match(r"\s*\d+\.\d+s (call|setup|teardown)", line)][:10]
+               if re.match(r"\s*\d+\.\d+s (call|setup|teardown)", line)][:durations]
     return {
         "revision": sha, "workers": workers, "returncode": p.returncode,
         "wall_s": wall, "pytest_reported": (re.findall(r"in ([\d.]+)s", out) or [None])[-1],
@@ -69,8 +69,9 @@ def main(argv: list[str]) -> int:
     ap.add_argument("--rev", default="HEAD")
     ap.add_argument("--workers", default="auto", help="auto (the pyproject's), 0 or N")
     ap.add_argument("--label", default="")
+    ap.add_argument("--durations", type=int, default=25, help="the slowest tests listed")
     args = ap.parse_args(argv)
-    row = {"label": args.label, **measure(args.rev, args.workers),
+    row = {"label": args.label, **measure(args.rev, args.workers, args.durations),
            "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())}
     print(json.dumps(row, indent=1))
     rows = json.loads(OUT.read_text()) if OUT.is_file() else []
