@@ -59,6 +59,7 @@ def measure(rev: str, workers: str, durations: int = 25) -> dict:
         "cpu_system_s": after.ru_stime - before.ru_stime,
         "passed": int(passed.group(1)) if passed else 0,
         "failed": int(failed.group(1)) if failed else 0,
+        "failures": [line for line in out.splitlines() if line.startswith(("FAILED", "ERROR"))],
         "slowest": slowest, "cores": os.cpu_count(),
         "load_average_1min_after": os.getloadavg()[0],
     }
