@@ -1,0 +1,295 @@
+"""The order-N extruded spectral element through the unchanged solver core.
+
+``solve.Problem.build(internal_force, dt, field_shape, dtype)`` wraps any ``internal_force(u,
+ke)`` whose ``ke`` is a pytree: here ``ke = (lam_q, mu_q)`` [Pa] per section element and
+``internal_force(u, ke) = f(u, *ke)`` with ``f`` the sum-factorised operator of
+``sem_extruded.make_internal_force``. With a uniform Rayleigh beta the core calls it on
+``u + beta v`` (``beta_q = None``), so the step, the records, checkpointed reverse mode and the
+energy are the hex8 ones, unchanged. This module gives the rest:
+
+* :func:`sem_problem_parts`: the ``SystemArrays`` (lumped GLL mass, constraint mask, Rayleigh
+  ``alpha M`` as the centred diagonal damping, uniform beta) and the adapter;
+* :func:`sem_constraint_mask`: roller (normal component) and fixed faces of a box-shaped
+  model, by node coordinate;
+* :func:`sem_omega_max` / :func:`sem_stable_step`: the largest stable central-difference step
+  from a power iteration on the masked ``M^-1 K`` (float64);
+* :func:`node_points`: receiver weights (the tensor-product GLL Lagrange basis) as a
+  ``PointWeights`` with k = (N+1)^3 nodes per point; :class:`SemNodalSeries`: the
+  ``NodalSeries`` load with the same consistent weights ``f_a = l_a(p) F``.
+
+Not here (docs/soil_sem.md, "Through the solver core"): PML, damping layer and dashpots, local
+time stepping, per-element beta, curved sections, moving loads.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from vtts_jax.soil.fem import gll
+from vtts_jax.soil.fem.materials import MaterialTable, rayleigh_coefficients
+from vtts_jax.soil.fem.sem_extruded import (
+    ExtrudedSem,
+    ExtrudedSemGeometry,
+    geometry,
+    lumped_mass,
+    make_internal_force,
+)
+from vtts_jax.soil.mesh.receivers import PointWeights, _inverse_bilinear
+from vtts_jax.soil.solver.explicit import SystemArrays
+from vtts_jax.soil.sources.loads import NodalSeries, _component
+
+#: face names of a box-shaped model: (axis, side), axis 0/1/2 = x/y/z, side 0 = min, 1 = max
+FACES = {"x0": (0, 0), "x1": (0, 1), "y0": (1, 0), "y1": (1, 1), "z0": (2, 0), "z1": (2, 1)}
+
+
+def _node_coords(sem: ExtrudedSem) -> list[np.ndarray]:
+    """[x (nxn,), y (n2N,), z (n2N,)] of the nodes [m]."""
+    return [sem.x_nodes, sem.section_nodes[:, 0], sem.section_nodes[:, 1]]
+
+
+def sem_constraint_mask(sem: ExtrudedSem, *, rollers: Sequence[str] = (),
+                        fixed: Sequence[str] = (), dtype=jnp.float32) -> jax.Array:
+    """Per-component mask (3, n2N, nxn): 1 free, 0 fixed.
+
+    ``rollers``: faces (names of :data:`FACES`, e.g. "z0" the bottom z = z_min) on which the
+    normal component is fixed and the tangential ones slide (a symmetry plane, or the sliding
+    walls of a closed box). ``fixed``: faces on which all three components are zero. A face is
+    the set of nodes whose coordinate equals the model's min / max to 1e-9 of its size (the GLL
+    nodes of a straight edge on a face lie on it exactly).
+    """
+    mask = np.ones(sem.field_shape)
+    coords = _node_coords(sem)
+    size = max(float(np.ptp(c)) for c in coords)
+    tol = 1e-9 * max(size, 1.0)
+    for names, roller in ((rollers, True), (fixed, False)):
+        for name in names:
+            if name not in FACES:
+                raise ValueError(f"unknown face {name!r}; faces are {sorted(FACES)}")
+            axis, side = FACES[name]
+            c = coords[axis]
+            on = np.abs(c - (c.max() if side else c.min())) <= tol
+            for comp in ((axis,) if roller else (0, 1, 2)):
+                if axis == 0:
+                    mask[comp, :, on] = 0.0
+                else:
+                    mask[comp, on, :] = 0.0
+    return jnp.asarray(mask, dtype)
+
+
+def _concrete(x) -> np.ndarray | None:
+    """numpy value of ``x``, or None when it is traced (then a set-up check is skipped)."""
+    try:
+        return np.asarray(x)
+    except (jax.errors.TracerArrayConversionError, jax.errors.ConcretizationTypeError):
+        return None
+
+
+def sem_problem_parts(
+    sem: ExtrudedSem,
+    materials: MaterialTable,
+    dtype=jnp.float32,
+    *,
+    rayleigh_hz: tuple[float, float] | None = None,
+    rollers: Sequence[str] = (),
+    fixed: Sequence[str] = (),
+    geom: ExtrudedSemGeometry | None = None,
+    contraction: str = "unrolled",
+) -> tuple[Callable, SystemArrays]:
+    """(``internal_force(u, ke)``, ``SystemArrays``) of the order-N model for the core.
+
+    ``ke = (lam_q, mu_q)`` [Pa], (nq,) each, gathered from ``materials.lame()`` with
+    ``sem.section_material``; ``mass`` (n2N, nxn) [kg] the GLL lumped mass;
+    ``mask`` from :func:`sem_constraint_mask` (``rollers``, ``fixed``); ``inv_mass = mask / m``
+    [1/kg]; ``damping`` = alpha M [N s/m] (Rayleigh alpha per section element, centred in the
+    step as the hex8 path's); ``beta`` [s] the uniform Rayleigh beta, ``beta_q = None``;
+    ``boundary = None``. ``rayleigh_hz = None``: undamped (alpha = beta = 0).
+
+    Differentiable in ``materials`` (the adapter and the arrays; the closure holds geometry
+    only). Raises NotImplementedError when the used materials have different Rayleigh betas:
+    per-element beta needs ``f(u, ke, v, beta_q)`` fused in the kernel (later work).
+    """
+    geom = geometry(sem) if geom is None else geom
+    f = make_internal_force(sem, dtype, geom=geom, contraction=contraction)
+
+    # the core calls internal_force(u + beta v, sys.ke): ke is the pytree (lam_q, mu_q)
+    def internal_force(u, ke):
+        return f(u, *ke)
+
+    q = jnp.asarray(sem.section_material, jnp.int32)
+    lam, mu = materials.lame()
+    lam_q = jnp.asarray(lam)[q].astype(dtype)
+    mu_q = jnp.asarray(mu)[q].astype(dtype)
+    rho_q = jnp.asarray(materials.density)[q].astype(dtype)
+    mass = lumped_mass(sem, rho_q, geom).astype(dtype)
+    mask = sem_constraint_mask(sem, rollers=rollers, fixed=fixed, dtype=dtype)
+    inv_mass = mask / mass[None]
+    if rayleigh_hz is None:
+        damping = jnp.zeros(sem.field_shape, dtype)
+        beta = jnp.zeros((), dtype)
+    else:
+        alpha, beta_m = rayleigh_coefficients(materials.damping_ratio, *rayleigh_hz)
+        alpha_q = jnp.asarray(alpha)[q].astype(dtype)
+        beta_q = jnp.asarray(beta_m)[q].astype(dtype)
+        values = _concrete(beta_q)
+        if values is not None and np.ptp(values) > 1e-12 * max(float(np.abs(values).max()),
+                                                                1e-300):
+            raise NotImplementedError(
+                "the order-N element supports one Rayleigh beta for all section elements; "
+                f"the materials used give beta in [{values.min():g}, {values.max():g}] s "
+                "(per-element beta is not implemented yet)")
+        beta = beta_q[0]
+        # alpha M is diagonal: the mass of rho alpha (alpha per element, as hex8's assemble)
+        damping = jnp.broadcast_to(lumped_mass(sem, rho_q * alpha_q, geom).astype(dtype)[None],
+                                   sem.field_shape)
+    system = SystemArrays(ke=(lam_q, mu_q), beta_q=None, beta=beta, inv_mass=inv_mass,
+                          damping=damping, mass=mass, mask=mask, boundary=None)
+    return internal_force, system
+
+
+def sem_omega_max(sem: ExtrudedSem, system: SystemArrays, *, n_iter: int = 400,
+                  seed: int = 0, geom: ExtrudedSemGeometry | None = None) -> float:
+    """Estimate [rad/s] of the highest circular frequency of the masked ``M^-1 K``.
+
+    Power iteration on the symmetric ``S = P M^-1/2 K M^-1/2 P`` (P the mask) in float64 (a
+    float64 operator is built here, whatever the system's dtype), from a random start; returns
+    ``sqrt`` of the final Rayleigh quotient, a lower bound that converges to omega_max (as
+    ``operator.power_iteration_omega_max``). Not traced.
+    """
+    geom = geometry(sem) if geom is None else geom
+    with jax.enable_x64(True):
+        f = make_internal_force(sem, jnp.float64, geom=geom)
+        lam_q, mu_q = (jnp.asarray(np.asarray(x, np.float64)) for x in system.ke)
+        m = np.broadcast_to(np.asarray(system.mass, np.float64)[None], sem.field_shape)
+        s = jnp.asarray(1.0 / np.sqrt(m))
+        mask = jnp.asarray(np.asarray(system.mask, np.float64))
+
+        @jax.jit
+        def run(v0, lam_q, mu_q, s, mask):
+            def apply(v):
+                return mask * s * f(mask * s * v, lam_q, mu_q)
+
+            def body(_, v):
+                w = apply(v)
+                return w / jnp.linalg.norm(w)
+
+            v = jax.lax.fori_loop(0, n_iter, body, v0 / jnp.linalg.norm(v0))
+            return jnp.vdot(v, apply(v)) / jnp.vdot(v, v)
+
+        v0 = mask * jax.random.normal(jax.random.PRNGKey(seed), sem.field_shape, jnp.float64)
+        return float(np.sqrt(float(run(v0, lam_q, mu_q, s, mask))))
+
+
+def sem_stable_step(sem: ExtrudedSem, system: SystemArrays, *, n_iter: int = 400,
+                    seed: int = 0, geom: ExtrudedSemGeometry | None = None
+                    ) -> tuple[float, float]:
+    """(dt_damped, dt_undamped) [s]: the largest stable central-difference step.
+
+    ``dt_undamped = 2 / omega_max`` (:func:`sem_omega_max`). With a uniform Rayleigh beta on the
+    lagged velocity the condition is ``omega^2 dt^2 + 2 beta omega^2 dt <= 4``
+    (``explicit.py``'s module docstring; the centred diagonal damping drops out), whose root
+    for one beta everywhere is closed form: ``dt = (2 / omega) (sqrt(1 + xi^2) - xi)``,
+    ``xi = beta omega / 2`` (the bisection of ``damped_stable_time_step`` is for per-element
+    beta). The power iteration approaches omega_max from below, so use a safety factor
+    (e.g. 0.9) on the result.
+    """
+    omega = sem_omega_max(sem, system, n_iter=n_iter, seed=seed, geom=geom)
+    dt0 = 2.0 / omega
+    beta = float(np.asarray(system.beta))
+    xi = 0.5 * beta * omega
+    return dt0 * (np.sqrt(1.0 + xi * xi) - xi), dt0
+
+
+def _locate(sem: ExtrudedSem, pts: np.ndarray, keys: Sequence[str]
+            ) -> tuple[np.ndarray, np.ndarray]:
+    """(nodes (P, (N+1)^3) int32, weights (P, (N+1)^3)) of ``pts`` (P, 3) [m]."""
+    n = sem.order
+    p1 = n + 1
+    nxn = sem.n_x_nodes
+    el = sem.section_elements
+    # corners of each (straight-sided) section element at reference (-1,-1), (1,-1), (1,1),
+    # (-1,1): its map is their bilinear one (from_extruded places the GLL nodes by it)
+    corners = sem.section_nodes[np.stack([el[:, 0, 0], el[:, n, 0], el[:, n, n], el[:, 0, n]],
+                                         axis=1)]  # (nq, 4, 2)
+    lo, hi = corners.min(axis=1), corners.max(axis=1)
+    eps = 1e-9 * max(float(np.max(hi - lo)), 1.0)
+    x0, x1 = float(sem.x_nodes[0]), float(sem.x_nodes[-1])
+    nodes_out = np.empty((len(pts), p1**3), np.int32)
+    w_out = np.empty((len(pts), p1**3))
+    for i, (p, key) in enumerate(zip(pts, keys, strict=True)):
+        x, y, z = p
+        if not (x0 - eps <= x <= x1 + eps):
+            raise ValueError(f"{key} = ({x:g}, {y:g}, {z:g}): x outside [{x0:g}, {x1:g}] m")
+        cand = np.flatnonzero(np.all((lo - eps <= [y, z]) & ([y, z] <= hi + eps), axis=1))
+        found = None
+        if cand.size:
+            rs = _inverse_bilinear(corners[cand], np.array([y, z]))
+            ok = np.all(np.abs(rs) <= 1.0 + 1e-9, axis=1)
+            if np.any(ok):
+                k = int(np.flatnonzero(ok)[0])
+                found = int(cand[k]), np.clip(rs[k], -1.0, 1.0)
+        if found is None:
+            raise ValueError(f"{key} = ({x:g}, {y:g}, {z:g}) is not inside any section element")
+        q, (r, s) = found
+        slab = int(np.clip(np.floor((x - x0) / sem.dx), 0, sem.n_slabs - 1))
+        zeta = float(np.clip(2.0 * (x - (x0 + slab * sem.dx)) / sem.dx - 1.0, -1.0, 1.0))
+        la, lb, lc = (gll.lagrange_weights(n, [c])[0] for c in (r, s, zeta))
+        ix = slab * n + np.arange(p1)
+        nodes_out[i] = (el[q][:, :, None] * nxn + ix[None, None, :]).ravel()
+        w_out[i] = (la[:, None, None] * lb[None, :, None] * lc[None, None, :]).ravel()
+    return nodes_out, w_out
+
+
+def node_points(sem: ExtrudedSem, points, keys: Sequence[str] | None = None) -> PointWeights:
+    """Receiver weights of ``points`` (P, 3) [m] in the order-N mesh, as a ``PointWeights``.
+
+    Each point's section element is found by a bounding-box filter and the inverse bilinear
+    map by Newton (``receivers._inverse_bilinear``; exact for straight-sided quads), its slab
+    from the uniform x spacing; the weights are ``l_a(r) l_b(s) l_c(zeta)`` over the element's
+    (N+1)^3 nodes (``gll.lagrange_weights``), flat node index ``j * nxn + ix``. Sampling is
+    exact for fields that are polynomials of degree <= N in each reference coordinate. A point
+    on an element face takes the first element found (the interpolants agree there).
+    """
+    pts = np.atleast_2d(np.asarray(points, dtype=float))
+    if pts.shape[1] != 3:
+        raise ValueError("points must have shape (P, 3)")
+    keys = list(keys) if keys is not None else [f"points[{i}]" for i in range(len(pts))]
+    nodes, weights = _locate(sem, pts, keys)
+    return PointWeights(jnp.asarray(nodes), jnp.asarray(weights), pts.copy())
+
+
+class SemNodalSeries(NodalSeries):
+    """:class:`~vtts_jax.soil.sources.loads.NodalSeries` on the order-N mesh: point forces with
+    sampled histories, spread with the consistent weights ``f_a = l_a(p) F`` of
+    :func:`node_points` over each point's (N+1)^3 element nodes (time interpolation, ``nodal``
+    and the rest inherited)."""
+
+    def __init__(self, sem: ExtrudedSem, points, forces, dt_series, component="z",
+                 t_start=0.0, key="loads.series"):
+        pts = np.atleast_2d(np.asarray(points, float))
+        pw = node_points(sem, pts, [f"{key}.points[{i}]" for i in range(len(pts))])
+        forces = jnp.asarray(forces)
+        if forces.ndim != 2 or forces.shape[0] != len(pts):
+            raise ValueError("forces must have shape (n_points, n_t)")
+        self.nodes = pw.nodes
+        self.weights = pw.weights
+        self.forces = forces
+        self.points = pts
+        self.dt_series = float(dt_series)
+        self.t_start = float(t_start)
+        self.component = _component(component)
+        self.n_field = sem.n_section_nodes * sem.n_x_nodes
+
+
+__all__ = [
+    "FACES",
+    "SemNodalSeries",
+    "node_points",
+    "sem_constraint_mask",
+    "sem_omega_max",
+    "sem_problem_parts",
+    "sem_stable_step",
+]
