@@ -32,7 +32,7 @@ def value_digest(obj: Any) -> str:
     return h.hexdigest()
 
 
-def _feed(h, obj: Any, seen: dict[int, int]) -> None:
+def _feed(h, obj: Any, seen: dict[int, tuple[int, Any]]) -> None:
     if obj is None or obj is Ellipsis or isinstance(obj, bool | int | float | complex | str
                                                        | bytes | range | enum.Enum):
         h.update(f"{type(obj).__name__}:{obj!r};".encode())
@@ -47,9 +47,12 @@ def _feed(h, obj: Any, seen: dict[int, int]) -> None:
         h.update(f"{obj.dtype.str}:{obj.item()!r};".encode())
         return
     if id(obj) in seen:
-        h.update(f"ref:{seen[id(obj)]};".encode())
+        h.update(f"ref:{seen[id(obj)][0]};".encode())
         return
-    seen[id(obj)] = len(seen)
+    # the object is kept alive with its index: a temporary fed here (a closure's cell list, a
+    # sorted set) freed before the walk ends would let a later one reuse its id and be taken
+    # for a reference to it, so that equal values could digest differently
+    seen[id(obj)] = (len(seen), obj)
     if isinstance(obj, np.ndarray) or _is_jax_array(obj):
         a = np.ascontiguousarray(np.asarray(obj))
         h.update(f"array:{a.dtype.str}:{a.shape};".encode())
