@@ -70,6 +70,11 @@ class ExtrudedSem:
         return int(self.x_nodes.shape[0])
 
     @property
+    def n_nodes(self) -> int:
+        """Nodes of the 3D mesh (n2N x nxn), as ``ExtrudedMesh.n_nodes``."""
+        return self.n_section_nodes * self.n_x_nodes
+
+    @property
     def field_shape(self) -> tuple[int, int, int]:
         """Shape of a nodal vector field, (3, n2N, nxn)."""
         return (3, self.n_section_nodes, self.n_x_nodes)

@@ -40,7 +40,7 @@ from vtts_jax.soil.fem.sem_extruded import (
 )
 from vtts_jax.soil.mesh.receivers import PointWeights, _inverse_bilinear
 from vtts_jax.soil.solver.explicit import SystemArrays
-from vtts_jax.soil.sources.loads import NodalSeries, _component
+from vtts_jax.soil.sources.loads import NodalSeries
 
 #: face names of a box-shaped model: (axis, side), axis 0/1/2 = x/y/z, side 0 = min, 1 = max
 FACES = {"x0": (0, 0), "x1": (0, 1), "y0": (1, 0), "y1": (1, 1), "z0": (2, 0), "z1": (2, 1)}
@@ -269,19 +269,8 @@ class SemNodalSeries(NodalSeries):
 
     def __init__(self, sem: ExtrudedSem, points, forces, dt_series, component="z",
                  t_start=0.0, key="loads.series"):
-        pts = np.atleast_2d(np.asarray(points, float))
-        pw = node_points(sem, pts, [f"{key}.points[{i}]" for i in range(len(pts))])
-        forces = jnp.asarray(forces)
-        if forces.ndim != 2 or forces.shape[0] != len(pts):
-            raise ValueError("forces must have shape (n_points, n_t)")
-        self.nodes = pw.nodes
-        self.weights = pw.weights
-        self.forces = forces
-        self.points = pts
-        self.dt_series = float(dt_series)
-        self.t_start = float(t_start)
-        self.component = _component(component)
-        self.n_field = sem.n_section_nodes * sem.n_x_nodes
+        super().__init__(sem, points, forces, dt_series, component, t_start, key,
+                         locate=node_points)
 
 
 __all__ = [

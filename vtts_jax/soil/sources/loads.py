@@ -226,10 +226,14 @@ class NodalSeries(Load):
     n_field: int = eqx.field(static=True)
 
     def __init__(
-        self, mesh, points, forces, dt_series, component="z", t_start=0.0, key="loads.series"
+        self, mesh, points, forces, dt_series, component="z", t_start=0.0, key="loads.series",
+        *, locate=None,
     ):
+        # locate(mesh, points, keys) -> PointWeights: the mesh's own element basis (hex8's
+        # locate_points by default; the order-N mesh passes its node_points)
         pts = np.atleast_2d(np.asarray(points, float))
-        pw = locate_points(mesh, pts, [f"{key}.points[{i}]" for i in range(len(pts))])
+        pw = (locate or locate_points)(mesh, pts,
+                                       [f"{key}.points[{i}]" for i in range(len(pts))])
         forces = jnp.asarray(forces)
         if forces.ndim != 2 or forces.shape[0] != len(pts):
             raise ValueError("forces must have shape (n_points, n_t)")
