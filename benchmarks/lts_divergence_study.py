@@ -84,7 +84,7 @@ def main(argv=None) -> None:
             ("the default (concrete unstretched)", _model(), None),
         ]
         for name, s, arrays in variants:
-            est = spectral_radius(s._forced_step, s.arrays if arrays is None else arrays,
+            est = spectral_radius(s.problem, s.arrays if arrays is None else arrays,
                                   s.zero_state(), s.mask, s.dt, steps=args.steps)
             print(f"{name:46s} p = {s.lts_levels.p:2d}  spectral radius "
                   f"{est.spectral_radius:.5f}", flush=True)

@@ -79,7 +79,7 @@ def main(argv=None) -> None:
         single.arrays = scaled(single, full_s, f)
         single._compiled = {}
         e = err(run(single), ref)
-        est = spectral_radius(lts._forced_step, scaled(lts, full_l, f), lts.zero_state(),
+        est = spectral_radius(lts.problem, scaled(lts, full_l, f), lts.zero_state(),
                               lts.mask, lts.dt)
         scaling.append({"f": f, "single_rate_error": e, "lts_p": lts.lts_levels.p,
                         "lts_spectral_radius": est.spectral_radius})

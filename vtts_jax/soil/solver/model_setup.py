@@ -41,7 +41,7 @@ from vtts_jax.soil.fem.operator import make_internal_force
 from vtts_jax.soil.mesh.types import ExtrudedMesh
 from vtts_jax.soil.run_config import STABILITY_CHECK, TIME_STEPPING, SolverTable, TimeTable
 from vtts_jax.soil.solver.assemble import assemble, first_pass_assembly, pml_system_arrays
-from vtts_jax.soil.solver.explicit import State, SystemArrays, constraint_mask
+from vtts_jax.soil.solver.explicit import SystemArrays, constraint_mask
 from vtts_jax.soil.solver.scheme import (
     Scheme,
     StepBounds,
@@ -237,11 +237,6 @@ class SetupInfo:
             pml=self.pml, pml_beta_cap=None if uncapped else self.pml_beta_cap,
             pml_unstretched_q=None if uncapped else self.pml_unstretched_q,
         )
-
-    def zero_state(self) -> State:
-        """The state at rest (with the boundary's zero memory)."""
-        z = jnp.zeros(self.mesh.field_shape, self.dtype)
-        return State(z, z, self.boundary.zero_memory(self.dtype))
 
 
 def _check_choices(solver: SolverTable) -> None:
