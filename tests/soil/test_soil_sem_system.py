@@ -295,14 +295,94 @@ def test_damped_parts_and_step():
     # the root of omega^2 dt^2 + 2 beta omega^2 dt = 4
     assert omega**2 * dt_d**2 + 2 * beta * omega**2 * dt_d == pytest.approx(4.0, rel=1e-10)
     assert dt_d < dt0
-    two = MaterialTable.from_velocities(("a", "b"), [CP, 2 * CP], [CS, 2 * CS], [RHO, RHO],
-                                        [0.05, 0.02])
+
+
+def _two_material_sem(n: int) -> ExtrudedSem:
     mesh = box_mesh(L, L, L, H)
     mesh = ExtrudedMesh(section_nodes=mesh.section_nodes, section_quads=mesh.section_quads,
                         section_material=np.arange(mesh.n_section_quads) % 2,
                         x_nodes=mesh.x_nodes, material_names=("a", "b"))
-    with pytest.raises(NotImplementedError):
-        ss.sem_problem_parts(ExtrudedSem.from_extruded(mesh, 2), two, rayleigh_hz=(5.0, 50.0))
+    return ExtrudedSem.from_extruded(mesh, n)
+
+
+TWO = dict(names=("a", "b"), cp=[CP, 2 * CP], cs=[CS, 2 * CS], rho=[RHO, 0.8 * RHO],
+           xi=[0.05, 0.02])
+
+
+def _two():
+    return MaterialTable.from_velocities(TWO["names"], TWO["cp"], TWO["cs"], TWO["rho"],
+                                         TWO["xi"])
+
+
+def test_per_element_beta_is_the_sum_of_the_element_parts():
+    # the core's per-element form f(u, ke, v, beta_q) = K u + sum_e beta_e K_e v, against the
+    # operator of each material alone (lam, mu zero elsewhere) times its beta
+    sem = _two_material_sem(3)
+    with jax.enable_x64(True):
+        force, sys1 = ss.sem_problem_parts(sem, _two(), jnp.float64, rayleigh_hz=(5.0, 50.0))
+        assert sys1.beta_q is not None and float(sys1.beta) == 0.0
+        rng = np.random.default_rng(3)
+        u, v = (jnp.asarray(rng.normal(size=sem.field_shape)) for _ in range(2))
+        lam_q, mu_q = sys1.ke
+        got = force(u, sys1.ke, v, sys1.beta_q)
+        want = force(u, sys1.ke)
+        mat = np.asarray(sem.section_material)
+        for k in (0, 1):
+            on = jnp.asarray(mat == k, jnp.float64)
+            b_k = float(np.asarray(sys1.beta_q)[mat == k][0])
+            want = want + b_k * force(v, (lam_q * on, mu_q * on))
+        scale = float(jnp.max(jnp.abs(want)))
+    np.testing.assert_allclose(np.asarray(got), np.asarray(want), atol=1e-12 * scale)
+
+
+@pytest.mark.parametrize("n", [2, 4])
+def test_element_bound_is_above_the_models_highest_frequency(n):
+    sem = _two_material_sem(n)
+    with jax.enable_x64(True):
+        _, sys0 = ss.sem_problem_parts(sem, _two(), jnp.float64)
+        omega_global = ss.sem_omega_max(sem, sys0, n_iter=400)
+        rho_q = np.asarray(TWO["rho"])[sem.section_material]
+        omega_e = ss.sem_element_omega_max(sem, *sys0.ke, rho_q)
+    ratio = omega_e.max() / omega_global
+    # measured 1.111 (N = 2) and 1.029 (N = 4) on this unconstrained two-material box (the
+    # global estimate after 400 iterations is within 0.08 % of that after 1200; the element
+    # iteration after 200 within 2e-7 of that after 1000): the bound is above the assembled
+    # model's and close to it
+    assert 1.0 <= ratio < 1.4, ratio
+
+
+def test_element_step_is_stable_with_per_element_beta():
+    # the element step for two betas: every element's dt_e is the root of its own condition,
+    # and 2000 steps at the bound's step from a random start do not grow
+    sem = _two_material_sem(2)
+    with jax.enable_x64(True):
+        force, sys1 = ss.sem_problem_parts(sem, _two(), jnp.float64, rayleigh_hz=(5.0, 50.0))
+        rho_q = np.asarray(TWO["rho"])[sem.section_material]
+        beta_q = np.asarray(sys1.beta_q)
+        dt_d, dt0 = ss.sem_element_stable_step(sem, *sys1.ke, rho_q, beta_q)
+        omega_e = ss.sem_element_omega_max(sem, *sys1.ke, rho_q)
+        k = int(np.argmin(2.0 / omega_e * (np.sqrt(1 + (0.5 * beta_q * omega_e) ** 2)
+                                           - 0.5 * beta_q * omega_e)))
+        w, b = omega_e[k], beta_q[k]
+        assert w**2 * dt_d**2 + 2 * b * w**2 * dt_d == pytest.approx(4.0, rel=1e-10)
+        assert dt_d < dt0
+        undamped = type(sys1)(ke=sys1.ke, beta_q=sys1.beta_q, beta=sys1.beta,
+                              inv_mass=sys1.inv_mass, damping=0.0 * sys1.damping,
+                              mass=sys1.mass, mask=sys1.mask, boundary=None)
+        problem = Problem.build(force, dt_d, sem.field_shape, jnp.float64)
+        rng = np.random.default_rng(0)
+        state = State(jnp.asarray(rng.normal(size=sem.field_shape)),
+                      jnp.zeros(sem.field_shape))
+        step = problem.step
+
+        @jax.jit
+        def run(s):
+            return jax.lax.fori_loop(0, 2000, lambda i, c: step(undamped, None, None, c, i)[0],
+                                     s)
+
+        u_end = np.asarray(run(state).u)
+    assert np.all(np.isfinite(u_end))
+    assert np.abs(u_end).max() <= np.abs(np.asarray(state.u)).max()
 
 
 # ---------------------------------------------------------------------------------------------
@@ -352,6 +432,6 @@ def test_nodal_load_response_and_grad_wrt_mu():
 
 def _with_mu(system, mu_q):
     """``system`` with ``ke = (lam_q, mu_q)``: the mass, mask and damping do not depend on mu."""
-    return type(system)(ke=(system.ke[0], mu_q), beta_q=None, beta=system.beta,
+    return type(system)(ke=(system.ke[0], mu_q), beta_q=system.beta_q, beta=system.beta,
                         inv_mass=system.inv_mass, damping=system.damping, mass=system.mass,
                         mask=system.mask, boundary=None)

@@ -305,10 +305,15 @@ def make_internal_force(
     geom: ExtrudedSemGeometry | None = None,
     contraction: str = "unrolled",
 ) -> Callable:
-    """``f(u, lam_q, mu_q) -> K u`` [N], matrix-free, sum-factorised, in ``dtype``.
+    """``f(u, lam_q, mu_q, v=None, beta_q=None) -> K u`` [N], matrix-free, sum-factorised.
 
     ``u`` (3, n2N, nxn) [m] in the canonical layout; ``lam_q, mu_q`` (nq,) [Pa] per section
-    element (scalars broadcast; may be traced). Materials are arguments rather than closed
+    element (scalars broadcast; may be traced). With ``v`` (the layout of u) and ``beta_q``
+    (nq,) [s] it returns ``K u + sum_e beta_e K_e v``, evaluated per element as
+    ``K_e (u_e + beta_e v_e)`` (the solver core's per-element Rayleigh beta, ``explicit.py``).
+    ``f.element_forces(ue, lam_q, mu_q)`` is the element part alone, on element arrays
+    (3, nq, N+1, N+1, n_slabs, N+1) (or with 1 in place of n_slabs: one slab of every section
+    element, as the element stable-step bound uses). Materials are arguments rather than closed
     over so that one compiled operator serves a calibration's changing materials (as the
     hex8 ``f(u, Ke)``). Steps, with element values laid out (i, q, a, b, s, c):
 
@@ -361,10 +366,10 @@ def make_internal_force(
         def div_k(x, axis):
             return jnp.einsum(div_spec[axis], dmat, x)
 
-    def internal_force(u, lam_q, mu_q):
+    def element_forces(ue, lam_q, mu_q):
+        """Element forces (i, q, a, b, s, c) of element displacements of the same layout."""
         lam = jnp.broadcast_to(jnp.asarray(lam_q).astype(dtype), (nq,))[:, None, None, None, None]
         mu = jnp.broadcast_to(jnp.asarray(mu_q).astype(dtype), (nq,))[:, None, None, None, None]
-        ue = _split_slabs(jnp.asarray(u).astype(dtype)[:, sec], n, ns)  # (i, q, a, b, s, c)
         g0, g1, g2 = grad_k(ue, 2), grad_k(ue, 3), grad_k(ue, 5)  # along a, b, c
         hxx = hx * g2  # du_i/dx (i = x, y, z along axis 0)
         hy = g0 * g[0, 0] + g1 * g[1, 0]  # du_i/dy
@@ -381,10 +386,22 @@ def make_internal_force(
         f0 = wdet * (s_y * g[0, 0] + s_z * g[0, 1])
         f1 = wdet * (s_y * g[1, 0] + s_z * g[1, 1])
         f2 = wdet * hx * s_x
-        fe = div_k(f0, 2) + div_k(f1, 3) + div_k(f2, 5)  # D^T along a, b, c
+        return div_k(f0, 2) + div_k(f1, 3) + div_k(f2, 5)  # D^T along a, b, c
+
+    def gather(u):
+        return _split_slabs(jnp.asarray(u).astype(dtype)[:, sec], n, ns)  # (i, q, a, b, s, c)
+
+    def internal_force(u, lam_q, mu_q, v=None, beta_q=None):
+        ue = gather(u)
+        if beta_q is not None:
+            # K u + sum_e beta_e K_e v = sum_e K_e (u_e + beta_e v_e): one product per element
+            b = jnp.broadcast_to(jnp.asarray(beta_q).astype(dtype), (nq,))
+            ue = ue + b[:, None, None, None, None] * gather(v)
+        fe = element_forces(ue, lam_q, mu_q)
         fx = _join_slabs(fe, n).reshape(3, nq * (n + 1) ** 2, nxn)
         return jnp.zeros((3, n2, nxn), dtype).at[:, sec_flat].add(fx)
 
+    internal_force.element_forces = element_forces
     return internal_force
 
 

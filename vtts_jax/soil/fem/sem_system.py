@@ -105,19 +105,22 @@ def sem_problem_parts(
     ``sem.section_material``; ``mass`` (n2N, nxn) [kg] the GLL lumped mass;
     ``mask`` from :func:`sem_constraint_mask` (``rollers``, ``fixed``); ``inv_mass = mask / m``
     [1/kg]; ``damping`` = alpha M [N s/m] (Rayleigh alpha per section element, centred in the
-    step as the hex8 path's); ``beta`` [s] the uniform Rayleigh beta, ``beta_q = None``;
-    ``boundary = None``. ``rayleigh_hz = None``: undamped (alpha = beta = 0).
+    step as the hex8 path's); ``beta`` [s] the Rayleigh beta when it is the same for every
+    section element (``beta_q = None``), else ``beta_q`` (nq,) [s] per section element (the
+    kernel's ``K_e (u_e + beta_e v_e)``) and ``beta = 0``; ``boundary = None``.
+    ``rayleigh_hz = None``: undamped (alpha = beta = 0). With traced materials the betas are
+    taken as per element (the uniform test needs values).
 
     Differentiable in ``materials`` (the adapter and the arrays; the closure holds geometry
-    only). Raises NotImplementedError when the used materials have different Rayleigh betas:
-    per-element beta needs ``f(u, ke, v, beta_q)`` fused in the kernel (later work).
+    only).
     """
     geom = geometry(sem) if geom is None else geom
     f = make_internal_force(sem, dtype, geom=geom, contraction=contraction)
 
-    # the core calls internal_force(u + beta v, sys.ke): ke is the pytree (lam_q, mu_q)
-    def internal_force(u, ke):
-        return f(u, *ke)
+    # the core calls internal_force(u + beta v, sys.ke) with one beta, else
+    # internal_force(u, sys.ke, v, sys.beta_q): ke is the pytree (lam_q, mu_q)
+    def internal_force(u, ke, v=None, beta_q=None):
+        return f(u, *ke, v, beta_q)
 
     q = jnp.asarray(sem.section_material, jnp.int32)
     lam, mu = materials.lame()
@@ -127,6 +130,7 @@ def sem_problem_parts(
     mass = lumped_mass(sem, rho_q, geom).astype(dtype)
     mask = sem_constraint_mask(sem, rollers=rollers, fixed=fixed, dtype=dtype)
     inv_mass = mask / mass[None]
+    beta_el = None
     if rayleigh_hz is None:
         damping = jnp.zeros(sem.field_shape, dtype)
         beta = jnp.zeros((), dtype)
@@ -135,17 +139,15 @@ def sem_problem_parts(
         alpha_q = jnp.asarray(alpha)[q].astype(dtype)
         beta_q = jnp.asarray(beta_m)[q].astype(dtype)
         values = _concrete(beta_q)
-        if values is not None and np.ptp(values) > 1e-12 * max(float(np.abs(values).max()),
-                                                                1e-300):
-            raise NotImplementedError(
-                "the order-N element supports one Rayleigh beta for all section elements; "
-                f"the materials used give beta in [{values.min():g}, {values.max():g}] s "
-                "(per-element beta is not implemented yet)")
-        beta = beta_q[0]
+        uniform = values is not None and np.ptp(values) <= 1e-12 * max(
+            float(np.abs(values).max()), 1e-300)
+        # one beta: the core's single product K (u + beta v); else K_e (u_e + beta_e v_e)
+        beta = beta_q[0] if uniform else jnp.zeros((), dtype)
+        beta_el = None if uniform else beta_q
         # alpha M is diagonal: the mass of rho alpha (alpha per element, as hex8's assemble)
         damping = jnp.broadcast_to(lumped_mass(sem, rho_q * alpha_q, geom).astype(dtype)[None],
                                    sem.field_shape)
-    system = SystemArrays(ke=(lam_q, mu_q), beta_q=None, beta=beta, inv_mass=inv_mass,
+    system = SystemArrays(ke=(lam_q, mu_q), beta_q=beta_el, beta=beta, inv_mass=inv_mass,
                           damping=damping, mass=mass, mask=mask, boundary=None)
     return internal_force, system
 
@@ -201,6 +203,73 @@ def sem_stable_step(sem: ExtrudedSem, system: SystemArrays, *, n_iter: int = 400
     beta = float(np.asarray(system.beta))
     xi = 0.5 * beta * omega
     return dt0 * (np.sqrt(1.0 + xi * xi) - xi), dt0
+
+
+def sem_element_omega_max(sem: ExtrudedSem, lam_q, mu_q, rho_q, *, n_iter: int = 200,
+                          seed: int = 0, geom: ExtrudedSemGeometry | None = None
+                          ) -> np.ndarray:
+    """(nq,) [rad/s]: the highest circular frequency of each section element on its own,
+    ``sqrt(lambda_max(M_e^-1 K_e))`` with ``M_e`` its own GLL mass (``rho w det J``).
+
+    The elements' largest one bounds the assembled model's from above (Irons & Treharne 1971:
+    ``lambda_max(K, M) <= max_e lambda_max(K_e, M_e)`` for ``K = sum K_e``, ``M = sum M_e``,
+    M_e > 0; constraints only lower it). Every slab of a section element is the same element,
+    so one slab per section element is iterated: all nq at once, by power iteration on
+    ``M_e^-1/2 K_e M_e^-1/2`` (float64, ``n_iter`` products of the kernel's
+    ``element_forces``), the Rayleigh quotient of the last iterate (it approaches each
+    element's lambda_max from below; its error shrinks like (lambda_2 / lambda_1)^(2 n_iter)).
+    Not traced.
+    """
+    geom = geometry(sem) if geom is None else geom
+    n, nq = sem.order, sem.n_section_elements
+    p = n + 1
+    _, w = gll.nodes_weights(n)
+    rho = np.broadcast_to(np.asarray(rho_q, np.float64), (nq,))
+    # (q, a, b, 1, c): the element's own diagonal mass at each of its nodes [kg]
+    m_e = (rho[:, None, None, None] * geom.wdet)[:, :, :, None, :]
+    with jax.enable_x64(True):
+        f = make_internal_force(sem, jnp.float64, geom=geom)
+        lam = jnp.asarray(np.broadcast_to(np.asarray(lam_q, np.float64), (nq,)))
+        mu = jnp.asarray(np.broadcast_to(np.asarray(mu_q, np.float64), (nq,)))
+        s = jnp.asarray(1.0 / np.sqrt(m_e))[None]
+        shape = (3, nq, p, p, 1, p)
+
+        def norms(v):
+            return jnp.sqrt(jnp.sum(v * v, axis=(0, 2, 3, 4, 5), keepdims=True))
+
+        @jax.jit
+        def run(v0, lam, mu, s):
+            def apply(v):
+                return s * f.element_forces(s * v, lam, mu)
+
+            def body(_, v):
+                w_ = apply(v)
+                return w_ / norms(w_)
+
+            v = jax.lax.fori_loop(0, n_iter, body, v0 / norms(v0))
+            return jnp.sum(v * apply(v), axis=(0, 2, 3, 4, 5))
+
+        v0 = jax.random.normal(jax.random.PRNGKey(seed), shape, jnp.float64)
+        lam_max = np.asarray(run(v0, lam, mu, s))
+    return np.sqrt(np.maximum(lam_max, 0.0))
+
+
+def sem_element_stable_step(sem: ExtrudedSem, lam_q, mu_q, rho_q, beta_q=0.0, *,
+                            n_iter: int = 200, geom: ExtrudedSemGeometry | None = None
+                            ) -> tuple[float, float]:
+    """(dt_damped, dt_undamped) [s] from the element bound (:func:`sem_element_omega_max`).
+
+    The damped condition ``4 M - 2 dt sum_e beta_e K_e - dt^2 K >= 0`` (``explicit.py``) holds
+    when every element's part ``4 M_e - (2 dt beta_e + dt^2) K_e`` is positive semi-definite,
+    i.e. ``dt <= dt_e = (2 / omega_e) (sqrt(1 + xi_e^2) - xi_e)``, ``xi_e = beta_e omega_e /
+    2``: the minimum over elements is stable for per-element beta without a bisection.
+    ``beta_q`` (nq,) or scalar [s].
+    """
+    omega = sem_element_omega_max(sem, lam_q, mu_q, rho_q, n_iter=n_iter, geom=geom)
+    beta = np.broadcast_to(np.asarray(beta_q, np.float64), omega.shape)
+    xi = 0.5 * beta * omega
+    dt_e = (2.0 / omega) * (np.sqrt(1.0 + xi * xi) - xi)
+    return float(dt_e.min()), float((2.0 / omega).min())
 
 
 def _locate(sem: ExtrudedSem, pts: np.ndarray, keys: Sequence[str]
@@ -278,6 +347,8 @@ __all__ = [
     "SemNodalSeries",
     "node_points",
     "sem_constraint_mask",
+    "sem_element_omega_max",
+    "sem_element_stable_step",
     "sem_omega_max",
     "sem_problem_parts",
     "sem_stable_step",
