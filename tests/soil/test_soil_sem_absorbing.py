@@ -22,7 +22,7 @@ from vtts_jax.soil.fem import sem_system as ss
 from vtts_jax.soil.fem.materials import MaterialTable
 from vtts_jax.soil.fem.sem_extruded import ExtrudedSem, lumped_mass
 from vtts_jax.soil.mesh.types import ExtrudedMesh, structured_section
-from vtts_jax.soil.solver.explicit import State
+from vtts_jax.soil.solver.explicit import State, discrete_energy
 from vtts_jax.soil.solver.solve import Problem
 
 RHO = np.array([1800.0, 2000.0, 2200.0])  # [kg/m^3] per material
@@ -61,7 +61,7 @@ def test_dashpot_areas_sum_to_face_areas(n):
     for i, face in enumerate(g.faces):
         rows = g.dp_face == i
         got = g.dp_area[rows].sum() * (1.0 if face.startswith("x") else g.mx.sum())
-        # measured relative error <= 3e-16 (N = 1..5): det J2 of a straight-sided quad and an
+        # measured relative error <= 4.4e-16 (N = 1..5): det J2 of a straight-sided quad and an
         # edge's |d(y, z)/dt| are within the GLL rule's degree 2N - 1
         assert abs(got / want[face] - 1.0) < 1e-13, (n, face, got, want[face])
         # x-face rows sit at one x node, side rows at all of them
@@ -183,8 +183,8 @@ def test_gradient_wrt_rho_matches_central_difference():
         fd = (total(rho + eps * d) - total(rho - eps * d)) / (2.0 * eps)
         ad = jnp.vdot(grad, d)
     assert np.all(np.isfinite(np.asarray(grad)))
-    # measured relative difference 1.4e-15 (the sum is quadratic in rho: the central
-    # difference is exact up to round-off)
+    # measured relative difference 4.8e-11 (the sum is linear in rho, through the mass and the
+    # impedances: the central difference is exact but for round-off / eps)
     assert abs(float(ad - fd)) < 1e-9 * abs(float(fd)), (float(ad), float(fd))
 
 
@@ -199,9 +199,9 @@ def _column_energy_fraction(bottom: str) -> float:
     4875 dofs) with rollers on its four sides, so u_z(z, t) is a plane P wave; free top.
     ``bottom``: "fixed" (all components held) or "dashpot" (free, with Lysmer dashpots on
     z_min only). The start is the exact down-going wave ``u_z = g(z + Cp t)``, a Gaussian of
-    sigma = one element centred 20 m above the bottom (its tail at the surface is e^-72), and
-    the run ends when the centre has gone 5 sigma past the bottom, so the incident pulse has
-    left to e^-12.5 of its amplitude and what remains is the reflection.
+    sigma = one element centred 20 m above the bottom (its tail at the surface, 6 sigma up, is
+    e^-18), and the run ends when the centre has gone 5 sigma past the bottom, so the incident
+    pulse has left to e^-12.5 of its amplitude and what remains is the reflection.
     """
     h, depth, n = 2.0, 32.0, 4
     cp, cs, rho = CP[0], CS[0], RHO[0]
@@ -245,17 +245,25 @@ def _column_energy_fraction(bottom: str) -> float:
 
         return jax.lax.scan(body, st, jnp.arange(n_steps))[0]
 
-    e0 = float(problem.energy(system, state))
-    return float(problem.energy(system, run(state))) / e0
+    def energy(st):
+        # the leapfrog's conserved 1/2 v_{n-1/2} M v_{n+1/2} + 1/2 u K u: exactly constant
+        # without damping, so the fixed bottom's fraction is 1 to round-off
+        nxt = problem.step(system, None, None, st, jnp.asarray(0))[0]
+        ku = force(st.u, system.ke)
+        return float(discrete_energy(system.mass, st.u, st.v, nxt.v, ku))
+
+    return energy(run(state)) / energy(state)
 
 
 def test_p_pulse_absorbed_by_bottom_dashpots():
-    """Measured: the fixed bottom keeps 1.00003 of the energy (all reflected; the 3e-5 is the
-    staggered kinetic energy's O(dt) offset); the dashpots leave 4.5e-4 of it, an amplitude
-    reflection of 2.1 % for a pulse of one element's sigma (wavelength ~ 2 pi sigma = 3 elements
-    of N = 4). With sigma = 2 elements the fraction was 1.7e-6 (not run here)."""
+    """Measured (conserved leapfrog energy, float64): the fixed bottom keeps all of it
+    (1 - 2e-16); the dashpots leave 1.7e-6 of it, an amplitude reflection of 0.13 %, for a
+    pulse of sigma = one element (its spectrum is down to e^-2 at a wavelength of pi sigma,
+    3 elements of N = 4). A pulse of half that sigma (not run here) left 4.7e-4 (2.2 %): the
+    lumped dashpot is exact for the continuum's plane wave, and what reflects is the
+    discretisation's share, growing as the wavelength nears the element size."""
     with jax.enable_x64(True):
         fixed = _column_energy_fraction("fixed")
         absorbed = _column_energy_fraction("dashpot")
-    assert abs(fixed - 1.0) < 1e-3, fixed
-    assert absorbed < 1e-3, absorbed
+    assert abs(fixed - 1.0) < 1e-10, fixed
+    assert absorbed < 1e-4, absorbed
