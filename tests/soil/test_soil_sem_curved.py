@@ -227,7 +227,7 @@ def test_annulus_area_converges_exponentially():
         np.testing.assert_allclose(abs(_section_area(s, all_q) - exact) / exact, polygon,
                                    rtol=1e-10)
     assert errors[3] < 1e-6 and errors[5] < 1e-12
-    assert all(e1 < 0.01 * e0 for e0, e1 in zip(errors[1:5], errors[2:6]))
+    assert all(e1 < 0.01 * e0 for e0, e1 in zip(errors[:-1], errors[1:], strict=True))
     with jax.enable_x64(True):  # the same through the lumped mass, summed over the slab
         _, c = _sems("annulus", 4)
         m = float(jnp.sum(se.lumped_mass(c, jnp.float64(1.0))))
@@ -291,7 +291,7 @@ def test_locate_points_finds_points_the_bilinear_search_misses():
 @pytest.mark.parametrize("n", [1, 4])
 def test_locate_points_equals_bilinear_locate_on_straight_mesh(n):
     """On straight-sided elements the isoparametric map is the bilinear one: the same nodes
-    and weights as ``sem_system._locate`` (measured 1.3e-14 at N = 4), corner and edge points
+    and weights as ``sem_system._locate`` (measured 6.2e-14 at N = 4), corner and edge points
     included."""
     s, _ = _sems("tunnel", n)
     rng = np.random.default_rng(3)
@@ -323,26 +323,39 @@ def test_locate_points_errors_name_the_key():
 # patch test
 
 
-@pytest.mark.parametrize("n", [2, 3, 5])
-def test_patch_test_curved_annulus(n):
-    """A linear displacement u = A x + b on the curved annulus (one material): K u = 0 at the
-    interior nodes. Measured 1.8e-14, 2.7e-14, 9.6e-14 relative to the largest (boundary)
-    force at N = 2, 3, 5: round-off. In 2D the discrete metric identity of an isoparametric
-    map holds exactly (D_a z_b - D_b z_a = 0: the reference derivatives commute on the tensor
-    lattice), and the extrusion adds only constants, so curved sections pass exactly."""
-    _, c = _sems("annulus", n)
+def _boundary_section_nodes(s: se.ExtrudedSem) -> np.ndarray:
+    """Section node ids on the section's boundary: the nodes of edges held by one element."""
+    n = s.order
+    lines = np.concatenate([s.section_elements[:, a, b] for a, b in _local_edges(n)])
+    ends = np.sort(lines[:, [0, -1]], axis=1)
+    _, inv, count = np.unique(ends, axis=0, return_inverse=True, return_counts=True)
+    return np.unique(lines[count[inv.ravel()] == 1])
+
+
+@pytest.mark.parametrize("kind, n", [("annulus", 2), ("annulus", 3), ("annulus", 5),
+                                     ("tunnel", 3)])
+def test_patch_test_curved(kind, n):
+    """A linear displacement u = A x + b on the curved mesh (one material): K u = 0 at the
+    interior nodes. Measured (jit, float64) 9.3e-15, 2.4e-14, 8.3e-14 on the annulus at N = 2,
+    3, 5 and 2.1e-13 on the twin-tunnel mesh at N = 3, relative to the largest (boundary)
+    force: round-off. In 2D the discrete metric identity of an isoparametric map holds exactly
+    (D_a z_b - D_b z_a = 0: the reference derivatives commute on the tensor lattice), and the
+    extrusion adds only constants, so curved sections pass exactly."""
+    _, c = _sems(kind, n)
     with jax.enable_x64(True):
         lam, mu = lame(2e8, 0.3)
         x = _coords(c).reshape(c.n_section_nodes, c.n_x_nodes, 3)
         u = np.einsum("ij,abj->iab", A_LIN, x) + np.array([1e-3, 2e-3, -1e-3])[:, None, None]
-        r = np.asarray(se.make_internal_force(c, jnp.float64)(jnp.asarray(u), lam, mu))
-    rad = _radius(c.section_nodes, Circle(ANN_C, 0.0))
-    sec_in = (rad > ANN_RI + 1e-9) & (rad < ANN_RO - 1e-9)
+        # jit: the unrolled kernel run op by op takes seconds of dispatch
+        f = jax.jit(se.make_internal_force(c, jnp.float64))
+        r = np.asarray(f(jnp.asarray(u), lam, mu))
+    sec_in = np.ones(c.n_section_nodes, bool)
+    sec_in[_boundary_section_nodes(c)] = False
     res = np.abs(r[:, sec_in][:, :, 1:-1]).max() / np.abs(r).max()
     assert res < 1e-9
     # energy of the constant strain: u^T K u / 2 = V (lam tr(e)^2 / 2 + mu e:e), V the curved
-    # mesh's volume (its GLL area times the 1 m slab)
+    # mesh's volume (its GLL area times the length along x)
     eps = 0.5 * (A_LIN + A_LIN.T)
-    vol = _section_area(c, np.arange(c.n_section_elements)) * c.dx
+    vol = _section_area(c, np.arange(c.n_section_elements)) * (c.x_nodes[-1] - c.x_nodes[0])
     w_exact = vol * (0.5 * lam * np.trace(eps) ** 2 + mu * np.sum(eps * eps))
     np.testing.assert_allclose(0.5 * float(np.vdot(u, r)), w_exact, rtol=1e-11)
