@@ -24,6 +24,8 @@ INSIDE_TOL = 1e-9
 #: bounding-box padding, as a fraction of the element's box size: GLL nodes need not be the
 #: extreme points of a curved edge (an arc bulges past the chord between two nodes)
 BOX_PAD = 0.1
+#: entries of the (points, elements) candidate table per chunk of points
+CHUNK_CELLS = 4_000_000
 
 
 def _basis(n: int, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -123,7 +125,13 @@ def locate_points(sem: ExtrudedSem, pts: np.ndarray, keys: Sequence[str]
         i = int(bad[0])
         x, y, z = pts[i]
         raise ValueError(f"{keys[i]} = ({x:g}, {y:g}, {z:g}): x outside [{x0:g}, {x1:g}] m")
-    q, rs = _section_reference(sem, pts[:, 1:], keys, pts)
+    # the candidate filter is a (points, elements) boolean table: chunk the points so that it
+    # stays near CHUNK_CELLS entries however many receivers a large mesh gets
+    step = max(1, CHUNK_CELLS // max(sem.n_section_elements, 1))
+    parts = [_section_reference(sem, pts[i:i + step, 1:], keys[i:i + step], pts[i:i + step])
+             for i in range(0, len(pts), step)]
+    q = np.concatenate([part[0] for part in parts])
+    rs = np.concatenate([part[1] for part in parts])
     x = pts[:, 0]
     slab = np.clip(np.floor((x - x0) / sem.dx), 0, sem.n_slabs - 1).astype(np.int64)
     zeta = np.clip(2.0 * (x - (x0 + slab * sem.dx)) / sem.dx - 1.0, -1.0, 1.0)
