@@ -453,7 +453,11 @@ def solver_options(run: Mapping[str, Any]) -> dict[str, Any]:
 def build_loads(mesh: ExtrudedMesh, run: Mapping[str, Any]) -> list:
     """The loads of a parsed run on ``mesh``; a point outside the model is a ConfigError."""
     from vtts_jax.soil.sources.loads import MovingLoad, PointLoad
+    from vtts_jax.soil.sources.sem_loads import SemMovingLoad
 
+    # PointLoad locates its point with the mesh's own element basis; a moving load's x
+    # weights are the element's too (linear for hex8, GLL Lagrange at order N)
+    moving = MovingLoad if isinstance(mesh, ExtrudedMesh) else SemMovingLoad
     loads = []
     for i, p in enumerate(run["loads"]["point"]):
         loads.append(
@@ -462,7 +466,7 @@ def build_loads(mesh: ExtrudedMesh, run: Mapping[str, Any]) -> list:
         )
     for i, m in enumerate(run["loads"]["moving"]):
         loads.append(
-            MovingLoad(mesh, m["x0"], m["y"], m["z"], m["speed"], m["component"],
+            moving(mesh, m["x0"], m["y"], m["z"], m["speed"], m["component"],
                        make_time_function(m), key=f"loads.moving[{i}] (y, z)")
         )
     return loads

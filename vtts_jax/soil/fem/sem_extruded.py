@@ -47,6 +47,8 @@ class ExtrudedSem:
         x_nodes: (nxn,) float64, x of each GLL node plane [m], nxn = N * n_slabs + 1.
         dx: slab width along x [m].
         n_slabs: number of x-slabs.
+        skeleton: the bilinear mesh it was built from (its corners, quads, material names,
+            symmetry and node sets), or None.
     """
 
     order: int
@@ -56,6 +58,55 @@ class ExtrudedSem:
     x_nodes: np.ndarray
     dx: float
     n_slabs: int
+    skeleton: ExtrudedMesh | None = None
+
+    @property
+    def symmetric_y0(self) -> bool:
+        """A half model (y >= 0) whose plane y = 0 is a symmetry plane (the skeleton's)."""
+        return bool(self.skeleton is not None and self.skeleton.symmetric_y0)
+
+    @property
+    def material_names(self) -> tuple[str, ...]:
+        return () if self.skeleton is None else tuple(self.skeleton.material_names)
+
+    @property
+    def node_sets(self) -> dict[str, np.ndarray]:
+        """The skeleton's named section-node sets with the GLL nodes of every section edge
+        whose two corners are in the set added (sorted section-node indices)."""
+        if self.skeleton is None:
+            return {}
+        n = self.order
+        el = self.section_elements
+        # the four edges of each element as (corner, corner, local (a, b) of its nodes)
+        edges = (
+            (el[:, 0, 0], el[:, n, 0], el[:, :, 0]),
+            (el[:, n, 0], el[:, n, n], el[:, n, :]),
+            (el[:, 0, n], el[:, n, n], el[:, :, n]),
+            (el[:, 0, 0], el[:, 0, n], el[:, 0, :]),
+        )
+        out = {}
+        for name, nodes in self.skeleton.node_sets.items():
+            members = np.zeros(self.n_section_nodes, bool)
+            members[np.asarray(nodes, np.int64)] = True
+            for c0, c1, line in edges:
+                both = members[c0] & members[c1]
+                members[line[both].ravel()] = True
+            out[name] = np.flatnonzero(members)
+        return out
+
+    @property
+    def n_x_elements(self) -> int:
+        return self.n_slabs
+
+    @property
+    def n_section_quads(self) -> int:
+        """Section elements (the name the hex8 set-up's helpers use)."""
+        return self.n_section_elements
+
+    @property
+    def n_elements(self) -> int:
+        """3D elements (section elements x slabs)."""
+        return self.n_section_elements * self.n_slabs
 
     @property
     def n_section_nodes(self) -> int:
@@ -145,6 +196,7 @@ class ExtrudedSem:
             x_nodes=x_nodes,
             dx=float(dx),
             n_slabs=int(n_slabs),
+            skeleton=mesh,
         )
 
     def surface_nodes(self, z_surface: float = 0.0) -> np.ndarray:

@@ -88,6 +88,20 @@ def _concrete(x) -> np.ndarray | None:
         return None
 
 
+def sem_internal_force(sem: ExtrudedSem, dtype=jnp.float32, *,
+                       geom: ExtrudedSemGeometry | None = None,
+                       contraction: str = "unrolled") -> Callable:
+    """The core's ``internal_force(u, ke, v=None, beta_q=None)`` of the order-N operator:
+    ``ke = (lam_q, mu_q)``; the core calls ``internal_force(u + beta v, ke)`` with one beta,
+    else ``internal_force(u, ke, v, beta_q)`` (``explicit.make_forced_step``)."""
+    f = make_internal_force(sem, dtype, geom=geom, contraction=contraction)
+
+    def internal_force(u, ke, v=None, beta_q=None):
+        return f(u, *ke, v, beta_q)
+
+    return internal_force
+
+
 def sem_problem_parts(
     sem: ExtrudedSem,
     materials: MaterialTable,
@@ -98,6 +112,8 @@ def sem_problem_parts(
     fixed: Sequence[str] = (),
     geom: ExtrudedSemGeometry | None = None,
     contraction: str = "unrolled",
+    keep=None,
+    per_element: bool | None = None,
 ) -> tuple[Callable, SystemArrays]:
     """(``internal_force(u, ke)``, ``SystemArrays``) of the order-N model for the core.
 
@@ -109,19 +125,16 @@ def sem_problem_parts(
     section element (``beta_q = None``), else ``beta_q`` (nq,) [s] per section element (the
     kernel's ``K_e (u_e + beta_e v_e)``) and ``beta = 0``; ``boundary = None``.
     ``rayleigh_hz = None``: undamped (alpha = beta = 0). With traced materials the betas are
-    taken as per element (the uniform test needs values).
+    taken as per element (the uniform test needs values). ``keep`` (nq,): the fraction of its
+    material's beta each section element carries (the set-up's stiffness-damping policy;
+    default 1); ``per_element``: True / False forces the per-element / uniform form (None:
+    uniform where the kept betas are equal).
 
     Differentiable in ``materials`` (the adapter and the arrays; the closure holds geometry
     only).
     """
     geom = geometry(sem) if geom is None else geom
-    f = make_internal_force(sem, dtype, geom=geom, contraction=contraction)
-
-    # the core calls internal_force(u + beta v, sys.ke) with one beta, else
-    # internal_force(u, sys.ke, v, sys.beta_q): ke is the pytree (lam_q, mu_q)
-    def internal_force(u, ke, v=None, beta_q=None):
-        return f(u, *ke, v, beta_q)
-
+    internal_force = sem_internal_force(sem, dtype, geom=geom, contraction=contraction)
     q = jnp.asarray(sem.section_material, jnp.int32)
     lam, mu = materials.lame()
     lam_q = jnp.asarray(lam)[q].astype(dtype)
@@ -138,9 +151,13 @@ def sem_problem_parts(
         alpha, beta_m = rayleigh_coefficients(materials.damping_ratio, *rayleigh_hz)
         alpha_q = jnp.asarray(alpha)[q].astype(dtype)
         beta_q = jnp.asarray(beta_m)[q].astype(dtype)
+        if keep is not None:
+            beta_q = beta_q * jnp.asarray(keep, dtype)
         values = _concrete(beta_q)
         uniform = values is not None and np.ptp(values) <= 1e-12 * max(
             float(np.abs(values).max()), 1e-300)
+        if per_element is not None:
+            uniform = not per_element
         # one beta: the core's single product K (u + beta v); else K_e (u_e + beta_e v_e)
         beta = beta_q[0] if uniform else jnp.zeros((), dtype)
         beta_el = None if uniform else beta_q
@@ -163,7 +180,8 @@ def sem_omega_max(sem: ExtrudedSem, system: SystemArrays, *, n_iter: int = 400,
     """
     geom = geometry(sem) if geom is None else geom
     with jax.enable_x64(True):
-        f = make_internal_force(sem, jnp.float64, geom=geom)
+        # einsum: set-up code, and it compiles 2x faster than the unrolled form
+        f = make_internal_force(sem, jnp.float64, geom=geom, contraction="einsum")
         lam_q, mu_q = (jnp.asarray(np.asarray(x, np.float64)) for x in system.ke)
         m = np.broadcast_to(np.asarray(system.mass, np.float64)[None], sem.field_shape)
         s = jnp.asarray(1.0 / np.sqrt(m))
@@ -228,7 +246,8 @@ def sem_element_omega_max(sem: ExtrudedSem, lam_q, mu_q, rho_q, *, n_iter: int =
     # (q, a, b, 1, c): the element's own diagonal mass at each of its nodes [kg]
     m_e = (rho[:, None, None, None] * geom.wdet)[:, :, :, None, :]
     with jax.enable_x64(True):
-        f = make_internal_force(sem, jnp.float64, geom=geom)
+        # einsum: set-up code, and it compiles 2x faster than the unrolled form
+        f = make_internal_force(sem, jnp.float64, geom=geom, contraction="einsum")
         lam = jnp.asarray(np.broadcast_to(np.asarray(lam_q, np.float64), (nq,)))
         mu = jnp.asarray(np.broadcast_to(np.asarray(mu_q, np.float64), (nq,)))
         s = jnp.asarray(1.0 / np.sqrt(m_e))[None]
@@ -249,7 +268,8 @@ def sem_element_omega_max(sem: ExtrudedSem, lam_q, mu_q, rho_q, *, n_iter: int =
             v = jax.lax.fori_loop(0, n_iter, body, v0 / norms(v0))
             return jnp.sum(v * apply(v), axis=(0, 2, 3, 4, 5))
 
-        v0 = jax.random.normal(jax.random.PRNGKey(seed), shape, jnp.float64)
+        # a numpy start: jax.random in float64 compiles for seconds
+        v0 = jnp.asarray(np.random.default_rng(seed).standard_normal(shape))
         lam_max = np.asarray(run(v0, lam, mu, s))
     return np.sqrt(np.maximum(lam_max, 0.0))
 
@@ -349,6 +369,7 @@ __all__ = [
     "sem_constraint_mask",
     "sem_element_omega_max",
     "sem_element_stable_step",
+    "sem_internal_force",
     "sem_omega_max",
     "sem_problem_parts",
     "sem_stable_step",

@@ -115,6 +115,8 @@ def locate_points(
     if pts.shape[1] != 3:
         raise ValueError("points must have shape (P, 3)")
     keys = list(keys) if keys is not None else [f"points[{i}]" for i in range(len(pts))]
+    if not isinstance(mesh, ExtrudedMesh):
+        return _locate_order_n(mesh, pts, keys)
     x_nodes = mesh.x_nodes
     dx = mesh.dx
     nxn = mesh.n_x_nodes
@@ -158,6 +160,18 @@ def locate_points(
         w_out[p_i, :4] = n2d * (1.0 - t)
         w_out[p_i, 4:] = n2d * t
     return PointWeights(jnp.asarray(nodes_out), jnp.asarray(w_out), pts.copy())
+
+
+def _locate_order_n(sem, pts: np.ndarray, keys: list[str]) -> PointWeights:
+    """An order-N mesh's weights (its element basis, ``sem_system.node_points``), with the
+    hex8 path's ConfigError naming the key for a point outside the model."""
+    from vtts_jax.soil.fem.sem_system import node_points
+
+    try:
+        return node_points(sem, pts, keys)
+    except ValueError as err:
+        raise ConfigError(f"{err} (outside the model): allowed {_bounds_text(sem)}, in the "
+                          "soil or the tunnel structure") from None
 
 
 def section_weights(

@@ -274,7 +274,10 @@ def setup(
     chose (see the module docstring).
 
     Args:
-        mesh: the extruded mesh.
+        mesh: the extruded mesh: hex8 (:class:`~vtts_jax.soil.mesh.types.ExtrudedMesh`), or
+            order-N spectral elements (:class:`~vtts_jax.soil.fem.sem_extruded.ExtrudedSem`,
+            set up by :func:`~vtts_jax.soil.solver.sem_setup.sem_setup`: no PML, no LTS, and
+            no ``internal_force``, ``pml_faces`` or LTS study options).
         materials: the material table (concrete values: they set the stable step).
         solver: ``[solver]`` (formulation, Rayleigh frequencies, damping policy, constraints,
             time stepping, stability check); ``stiffness_damping`` may also be an (nq,) array
@@ -297,6 +300,14 @@ def setup(
     The study options are those of :class:`~vtts_jax.soil.solver.simulate.SoilSolver`
     (docs/soil_pml.md, docs/soil_lts.md).
     """
+    if not isinstance(mesh, ExtrudedMesh):
+        # an order-N mesh (ExtrudedSem): its own set-up; imported here, it imports this module
+        from vtts_jax.soil.solver.sem_setup import sem_setup
+
+        if internal_force is not None or pml_faces is not None:
+            raise ValueError("internal_force and pml_faces are hex8 (mesh.order = 1) options")
+        return sem_setup(mesh, materials, solver, time, absorbing, dt_divides=dt_divides,
+                         check_steps=check_steps)
     solver = SolverTable() if solver is None else solver
     time = TimeTable() if time is None else time
     absorbing = AbsorbingSpec() if absorbing is None else absorbing
