@@ -199,6 +199,7 @@ def test_numbering_corners_and_straight_elements_unchanged(n):
     np.testing.assert_array_equal(c.section_elements, s.section_elements)
     np.testing.assert_array_equal(c.section_material, s.section_material)
     np.testing.assert_array_equal(c.x_nodes, s.x_nodes)
+    assert c.skeleton is s.skeleton  # the bilinear mesh: corners, node sets, symmetry
     n2 = _tunnel()[1].n_section_nodes
     np.testing.assert_array_equal(c.section_nodes[:n2], s.section_nodes[:n2])
     moved = np.any(c.section_nodes != s.section_nodes, axis=1)
