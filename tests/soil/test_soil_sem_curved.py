@@ -20,15 +20,57 @@ from vtts_jax.soil.fem import gll
 from vtts_jax.soil.fem import sem_extruded as se
 from vtts_jax.soil.fem.sem_curved import Circle, _arc_edges, curve_sections, tunnel_circles
 from vtts_jax.soil.fem.sem_locate import locate_points
-from vtts_jax.soil.fem.sem_system import _locate
 from vtts_jax.soil.mesh.build import build_mesh
 from vtts_jax.soil.mesh.config import parse_geometry
+from vtts_jax.soil.mesh.receivers import _inverse_bilinear
 from vtts_jax.soil.mesh.tunnel import ring_nodes, ring_quads
 from vtts_jax.soil.mesh.types import ExtrudedMesh
 
 RI, RO = 2.7, 3.0  # the tunnel table's default radii [m]
 A_LIN = np.array([[1.0, 2.0, 3.0], [0.5, -1.0, 2.0], [0.3, 0.2, -0.7]]) * 1e-3  # du_i/dx_j
 ANN_C, ANN_RI, ANN_RO, ANN_AROUND = (0.5, -4.0), 1.0, 2.0, 8  # the hand-made annulus [m]
+
+
+def _locate(sem, pts: np.ndarray, keys) -> tuple[np.ndarray, np.ndarray]:
+    # the straight-sided search (inverse bilinear map of the corners): the reference that
+    # locate_points must equal on straight meshes
+    """(nodes (P, (N+1)^3) int32, weights (P, (N+1)^3)) of ``pts`` (P, 3) [m]."""
+    n = sem.order
+    p1 = n + 1
+    nxn = sem.n_x_nodes
+    el = sem.section_elements
+    # corners of each (straight-sided) section element at reference (-1,-1), (1,-1), (1,1),
+    # (-1,1): its map is their bilinear one (from_extruded places the GLL nodes by it)
+    corners = sem.section_nodes[np.stack([el[:, 0, 0], el[:, n, 0], el[:, n, n], el[:, 0, n]],
+                                         axis=1)]  # (nq, 4, 2)
+    lo, hi = corners.min(axis=1), corners.max(axis=1)
+    eps = 1e-9 * max(float(np.max(hi - lo)), 1.0)
+    x0, x1 = float(sem.x_nodes[0]), float(sem.x_nodes[-1])
+    nodes_out = np.empty((len(pts), p1**3), np.int32)
+    w_out = np.empty((len(pts), p1**3))
+    for i, (p, key) in enumerate(zip(pts, keys, strict=True)):
+        x, y, z = p
+        if not (x0 - eps <= x <= x1 + eps):
+            raise ValueError(f"{key} = ({x:g}, {y:g}, {z:g}): x outside [{x0:g}, {x1:g}] m")
+        cand = np.flatnonzero(np.all((lo - eps <= [y, z]) & ([y, z] <= hi + eps), axis=1))
+        found = None
+        if cand.size:
+            rs = _inverse_bilinear(corners[cand], np.array([y, z]))
+            ok = np.all(np.abs(rs) <= 1.0 + 1e-9, axis=1)
+            if np.any(ok):
+                k = int(np.flatnonzero(ok)[0])
+                found = int(cand[k]), np.clip(rs[k], -1.0, 1.0)
+        if found is None:
+            raise ValueError(f"{key} = ({x:g}, {y:g}, {z:g}) is not inside any section element")
+        q, (r, s) = found
+        slab = int(np.clip(np.floor((x - x0) / sem.dx), 0, sem.n_slabs - 1))
+        zeta = float(np.clip(2.0 * (x - (x0 + slab * sem.dx)) / sem.dx - 1.0, -1.0, 1.0))
+        la, lb, lc = (gll.lagrange_weights(n, [c])[0] for c in (r, s, zeta))
+        ix = slab * n + np.arange(p1)
+        nodes_out[i] = (el[q][:, :, None] * nxn + ix[None, None, :]).ravel()
+        w_out[i] = (la[:, None, None] * lb[None, :, None] * lc[None, None, :]).ravel()
+    return nodes_out, w_out
+
 
 
 @cache

@@ -16,7 +16,7 @@ import jax.numpy as jnp
 
 from vtts_jax.soil.fem.materials import MaterialTable
 from vtts_jax.soil.mesh.build import build_mesh
-from vtts_jax.soil.mesh.config import parse_geometry
+from vtts_jax.soil.mesh.config import GeometrySpec, parse_geometry
 from vtts_jax.soil.mesh.types import ExtrudedMesh
 from vtts_jax.soil.run_config import build_loads, parse_run, receiver_points
 from vtts_jax.soil.solver.simulate import SoilSolver
@@ -44,6 +44,20 @@ def solver_from_run(mesh: ExtrudedMesh, materials: MaterialTable, run: dict[str,
     return SoilSolver(mesh, materials, **kw)
 
 
+def element_mesh(mesh: ExtrudedMesh, spec: GeometrySpec):
+    """The mesh the model runs on: ``mesh`` itself at ``[mesh] order = 1`` (hex8), else the
+    order-N GLL mesh on it with the tunnel's circles exact to the element's order
+    (:func:`~vtts_jax.soil.fem.sem_curved.curve_sections`; a user section's edges stay
+    straight)."""
+    order = int(spec.mesh.get("order", 1))
+    if order == 1:
+        return mesh
+    from vtts_jax.soil.fem.sem_curved import curve_sections, tunnel_circles
+    from vtts_jax.soil.fem.sem_extruded import ExtrudedSem
+
+    return curve_sections(ExtrudedSem.from_extruded(mesh, order), tunnel_circles(spec))
+
+
 def from_config(cfg: dict[str, Any], base_dir: str | Path | None = None, **overrides
                 ) -> tuple[SoilSolver, dict[str, Any], Any]:
     """(solver, run, mesh report) of a soil config (a TOML dict): its geometry meshed
@@ -53,4 +67,5 @@ def from_config(cfg: dict[str, Any], base_dir: str | Path | None = None, **overr
     spec = parse_geometry(cfg, base_dir=base_dir)
     run = parse_run(cfg)
     mesh, materials, report = build_mesh(spec)
+    mesh = element_mesh(mesh, spec)
     return solver_from_run(mesh, materials, run, **overrides), run, report

@@ -1,11 +1,11 @@
 """Point location in order-N extruded meshes whose section elements may be curved.
 
-``sem_system._locate`` inverts each section element's bilinear corner map, which is the
-element map only for straight-sided elements (``ExtrudedSem.from_extruded``). After
-``sem_curved.curve_sections`` the map is the isoparametric one, the order-N Lagrange
-interpolant of the element's (N+1)^2 section nodes, and a point near an arc would be given the
-wrong reference coordinates (or the wrong element). :func:`locate_points` keeps ``_locate``'s
-contract and flat indexing and inverts the isoparametric map by Newton's method instead.
+A section element's bilinear corner map is its map only when it is straight-sided
+(``ExtrudedSem.from_extruded``). After ``sem_curved.curve_sections`` the map is the
+isoparametric one, the order-N Lagrange interpolant of the element's (N+1)^2 section nodes,
+and an inverse of the corner map would give a point near an arc the wrong reference
+coordinates (or the wrong element). :func:`locate_points` inverts the isoparametric map by
+Newton's method (from the corner map's inverse as the start).
 
 Set-up code (numpy, never traced); vectorised over all (point, candidate element) pairs.
 """
@@ -19,7 +19,7 @@ import numpy as np
 from vtts_jax.soil.fem import gll
 from vtts_jax.soil.fem.sem_extruded import ExtrudedSem
 
-#: accept a point in an element when |r|, |s| <= 1 + INSIDE_TOL (as ``sem_system._locate``)
+#: accept a point in an element when |r|, |s| <= 1 + INSIDE_TOL
 INSIDE_TOL = 1e-9
 #: bounding-box padding, as a fraction of the element's box size: GLL nodes need not be the
 #: extreme points of a curved edge (an arc bulges past the chord between two nodes)
@@ -74,7 +74,7 @@ def _section_reference(sem: ExtrudedSem, yz: np.ndarray, keys: Sequence[str],
     Candidates: the padded bounding box of each element's section nodes. Newton first on the
     corners' bilinear map (order 1, the start ``receivers._inverse_bilinear`` would give),
     then on the order-N interpolant. The first candidate (lowest element number) with
-    |r|, |s| <= 1 + 1e-9 and a converged residual is taken, as ``_locate`` does.
+    |r|, |s| <= 1 + 1e-9 and a converged residual is taken.
     """
     n, el = sem.order, sem.section_elements
     xe = sem.section_nodes[el]  # (nq, p, p, 2)
@@ -105,11 +105,11 @@ def locate_points(sem: ExtrudedSem, pts: np.ndarray, keys: Sequence[str]
                   ) -> tuple[np.ndarray, np.ndarray]:
     """(nodes (P, (N+1)^3) int32, weights (P, (N+1)^3)) of points ``pts`` (P, 3) (x, y, z) [m].
 
-    The contract and flat indexing of ``sem_system._locate`` (node ``j * nxn + ix``, local
+    The flat indexing of ``sem_system.node_points`` (node ``j * nxn + ix``, local
     order (a, b, c) with c innermost; weights ``l_a(r) l_b(s) l_c(zeta)``), for isoparametric
     section elements: the section reference coordinates invert the order-N interpolant of
     the element's nodes (:func:`_section_reference`), x by slab from the uniform spacing. For
-    straight-sided elements this is the bilinear inverse, so it agrees with ``_locate``.
+    straight-sided elements this is the bilinear inverse (the reference the tests compare with).
     Raises ValueError naming the key of a point outside the model (x range or section).
     """
     pts = np.atleast_2d(np.asarray(pts, dtype=np.float64))

@@ -38,7 +38,8 @@ from vtts_jax.soil.fem.sem_extruded import (
     lumped_mass,
     make_internal_force,
 )
-from vtts_jax.soil.mesh.receivers import PointWeights, _inverse_bilinear
+from vtts_jax.soil.fem.sem_locate import locate_points
+from vtts_jax.soil.mesh.receivers import PointWeights
 from vtts_jax.soil.solver.explicit import SystemArrays
 from vtts_jax.soil.sources.loads import NodalSeries
 
@@ -292,61 +293,22 @@ def sem_element_stable_step(sem: ExtrudedSem, lam_q, mu_q, rho_q, beta_q=0.0, *,
     return float(dt_e.min()), float((2.0 / omega).min())
 
 
-def _locate(sem: ExtrudedSem, pts: np.ndarray, keys: Sequence[str]
-            ) -> tuple[np.ndarray, np.ndarray]:
-    """(nodes (P, (N+1)^3) int32, weights (P, (N+1)^3)) of ``pts`` (P, 3) [m]."""
-    n = sem.order
-    p1 = n + 1
-    nxn = sem.n_x_nodes
-    el = sem.section_elements
-    # corners of each (straight-sided) section element at reference (-1,-1), (1,-1), (1,1),
-    # (-1,1): its map is their bilinear one (from_extruded places the GLL nodes by it)
-    corners = sem.section_nodes[np.stack([el[:, 0, 0], el[:, n, 0], el[:, n, n], el[:, 0, n]],
-                                         axis=1)]  # (nq, 4, 2)
-    lo, hi = corners.min(axis=1), corners.max(axis=1)
-    eps = 1e-9 * max(float(np.max(hi - lo)), 1.0)
-    x0, x1 = float(sem.x_nodes[0]), float(sem.x_nodes[-1])
-    nodes_out = np.empty((len(pts), p1**3), np.int32)
-    w_out = np.empty((len(pts), p1**3))
-    for i, (p, key) in enumerate(zip(pts, keys, strict=True)):
-        x, y, z = p
-        if not (x0 - eps <= x <= x1 + eps):
-            raise ValueError(f"{key} = ({x:g}, {y:g}, {z:g}): x outside [{x0:g}, {x1:g}] m")
-        cand = np.flatnonzero(np.all((lo - eps <= [y, z]) & ([y, z] <= hi + eps), axis=1))
-        found = None
-        if cand.size:
-            rs = _inverse_bilinear(corners[cand], np.array([y, z]))
-            ok = np.all(np.abs(rs) <= 1.0 + 1e-9, axis=1)
-            if np.any(ok):
-                k = int(np.flatnonzero(ok)[0])
-                found = int(cand[k]), np.clip(rs[k], -1.0, 1.0)
-        if found is None:
-            raise ValueError(f"{key} = ({x:g}, {y:g}, {z:g}) is not inside any section element")
-        q, (r, s) = found
-        slab = int(np.clip(np.floor((x - x0) / sem.dx), 0, sem.n_slabs - 1))
-        zeta = float(np.clip(2.0 * (x - (x0 + slab * sem.dx)) / sem.dx - 1.0, -1.0, 1.0))
-        la, lb, lc = (gll.lagrange_weights(n, [c])[0] for c in (r, s, zeta))
-        ix = slab * n + np.arange(p1)
-        nodes_out[i] = (el[q][:, :, None] * nxn + ix[None, None, :]).ravel()
-        w_out[i] = (la[:, None, None] * lb[None, :, None] * lc[None, None, :]).ravel()
-    return nodes_out, w_out
-
-
 def node_points(sem: ExtrudedSem, points, keys: Sequence[str] | None = None) -> PointWeights:
     """Receiver weights of ``points`` (P, 3) [m] in the order-N mesh, as a ``PointWeights``.
 
-    Each point's section element is found by a bounding-box filter and the inverse bilinear
-    map by Newton (``receivers._inverse_bilinear``; exact for straight-sided quads), its slab
-    from the uniform x spacing; the weights are ``l_a(r) l_b(s) l_c(zeta)`` over the element's
-    (N+1)^3 nodes (``gll.lagrange_weights``), flat node index ``j * nxn + ix``. Sampling is
-    exact for fields that are polynomials of degree <= N in each reference coordinate. A point
-    on an element face takes the first element found (the interpolants agree there).
+    Each point's section element and reference coordinates come from
+    :func:`~vtts_jax.soil.fem.sem_locate.locate_points` (a bounding-box filter, then Newton on
+    the element's own order-N map, so curved elements are inverted exactly), its slab from the
+    uniform x spacing; the weights are ``l_a(r) l_b(s) l_c(zeta)`` over the element's (N+1)^3
+    nodes, flat node index ``j * nxn + ix``. Sampling is exact for fields that are polynomials
+    of degree <= N in each reference coordinate. A point on an element face takes the first
+    element found (the interpolants agree there).
     """
     pts = np.atleast_2d(np.asarray(points, dtype=float))
     if pts.shape[1] != 3:
         raise ValueError("points must have shape (P, 3)")
     keys = list(keys) if keys is not None else [f"points[{i}]" for i in range(len(pts))]
-    nodes, weights = _locate(sem, pts, keys)
+    nodes, weights = locate_points(sem, pts, keys)
     return PointWeights(jnp.asarray(nodes), jnp.asarray(weights), pts.copy())
 
 

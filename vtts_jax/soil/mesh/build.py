@@ -43,7 +43,7 @@ import numpy as np
 from vtts_jax.config import ConfigError
 from vtts_jax.soil.fem.materials import MaterialTable, wave_speeds_from_dict
 from vtts_jax.soil.mesh import quad
-from vtts_jax.soil.mesh.config import GeometrySpec
+from vtts_jax.soil.mesh.config import GeometrySpec, size_rule_text
 from vtts_jax.soil.mesh.layers import soil_material
 from vtts_jax.soil.mesh.report import (
     MeshReport,
@@ -255,8 +255,9 @@ def build_mesh(spec: GeometrySpec) -> tuple[ExtrudedMesh, MaterialTable, MeshRep
             governing=name == spec.rule_material,
         )
         if not ok:
-            msg = (f"material {name!r}: largest element {mx:.3f} m breaks dx < Cs/(6 fmax) = "
-                   f"{limit:.3f} m (Cs {cs:.1f} m/s, fmax {spec.mesh['fmax_hz']:g} Hz)")
+            msg = (f"material {name!r}: largest element {mx:.3f} m breaks "
+                   f"{size_rule_text(spec.mesh.get('order', 1))} = {limit:.3f} m "
+                   f"(Cs {cs:.1f} m/s, fmax {spec.mesh['fmax_hz']:g} Hz)")
             # parse_geometry already warned about the nominal size; this is the measured one
             report_warnings.append(msg)
     soil_ids = [names.index(m) for _, _, m in spec.layers]
@@ -269,13 +270,22 @@ def build_mesh(spec: GeometrySpec) -> tuple[ExtrudedMesh, MaterialTable, MeshRep
             f"rings, {spec.mesh['lining_elements']} lining rings; track level z = "
             f"{info['z_track']:.3f} m"
         )
+    order = int(spec.mesh.get("order", 1))
+    # the node counts of the model as run: the GLL nodes at order N (numbered on the
+    # skeleton's edges: corners + N - 1 per edge + (N - 1)^2 per quad; N slabs' worth in x)
+    n_edges = len({(min(a, b), max(a, b)) for quad in mesh.section_quads
+                   for a, b in zip(quad, np.roll(quad, -1), strict=True)})
+    n2_run = (mesh.n_section_nodes + (order - 1) * n_edges
+              + (order - 1) ** 2 * mesh.n_section_quads)
+    nxn_run = order * mesh.n_x_elements + 1
     report = MeshReport(
-        n_section_nodes=mesh.n_section_nodes,
+        n_section_nodes=n2_run,
         n_section_quads=mesh.n_section_quads,
-        n_x_nodes=mesh.n_x_nodes,
-        n_nodes=mesh.n_nodes,
+        n_x_nodes=nxn_run,
+        n_nodes=n2_run * nxn_run,
         n_elements=mesh.n_elements,
-        n_dofs=3 * mesh.n_nodes,
+        n_dofs=3 * n2_run * nxn_run,
+        order=order,
         dx=dx,
         fmax_hz=spec.mesh["fmax_hz"],
         rule_material=spec.rule_material,

@@ -88,6 +88,9 @@ class MeshTable(ConfigTable):
     # (ring check within 0.2 %; paper case a_z within 0.2 %; docs/verification_lining.md) at
     # 1.9x the step
     lining_elements: int = option(1, lo=1, hi=32)
+    order: int = option(1, lo=1, hi=6,
+                        doc="element order N: 1 = hex8 (the paper's element), 2..6 = GLL "
+                            "spectral elements on the same section (docs/soil_sem.md)")
     section_file: str = option("", doc="a meshio-readable 2D quad section replacing the "
                                        "built-in one")
     section_material_data: str = option("", doc='cell-data name of the material ids ("": auto)')
@@ -173,13 +176,34 @@ class GeometrySpec:
         return MaterialTable.from_dicts(self.materials, dtype=dtype)
 
     def size_limit(self, name: str) -> float:
-        """Section 2.3's element-size limit Cs / (6 fmax) [m] for material ``name``."""
-        return element_size_limit(self.materials[name], self.mesh["fmax_hz"])
+        """The element-size limit [m] for material ``name`` at this mesh's order
+        (:func:`element_size_limit`)."""
+        return element_size_limit(self.materials[name], self.mesh["fmax_hz"],
+                                  self.mesh.get("order", 1))
 
 
-def element_size_limit(material: Mapping[str, Any], fmax_hz: float) -> float:
-    """Section 2.3's rule (its Refs. [27, 28]): elements smaller than Cs / (6 fmax) [m]."""
-    return wave_speeds_from_dict(material)[1] / (6.0 * fmax_hz)
+#: Points per shear wavelength of the size rule by element order (the element size limit is
+#: ``N Cs / (G_N fmax)``). N = 1: the paper's six elements (Section 2.3, its Refs. [27, 28]).
+#: N >= 2: the fewest GLL points per wavelength whose plane S wave keeps its phase within 5
+#: degrees over 30 wavelengths in space (benchmarks/sem_dispersion.py,
+#: benchmarks/results/sem_dispersion.json; docs/soil_sem.md, "Points per wavelength").
+POINTS_PER_WAVELENGTH = {1: 6.0, 2: 12.0, 3: 8.0, 4: 6.0, 5: 6.0, 6: 6.0}
+
+
+def element_size_limit(material: Mapping[str, Any], fmax_hz: float, order: int = 1) -> float:
+    """The element-size limit [m]: ``N Cs / (G_N fmax)`` with G_N
+    :data:`POINTS_PER_WAVELENGTH` (order 1: Section 2.3's Cs / (6 fmax))."""
+    n = int(order)
+    return n * wave_speeds_from_dict(material)[1] / (POINTS_PER_WAVELENGTH[n] * fmax_hz)
+
+
+def size_rule_text(order: int = 1) -> str:
+    """The size rule in words, for messages and reports."""
+    n = int(order)
+    if n == 1:
+        return "dx < Cs/(6 fmax) (paper Section 2.3)"
+    return (f"dx < {n} Cs/({POINTS_PER_WAVELENGTH[n]:g} fmax) (order {n}: "
+            f"{POINTS_PER_WAVELENGTH[n]:g} GLL points per shear wavelength, docs/soil_sem.md)")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -214,7 +238,7 @@ def parse_geometry(cfg: Mapping[str, Any], base_dir: str | Path | None = None) -
 
     h = require_range("mesh.element_size", mesh["element_size"], 0.0,
                       min(length, width / 2.0, depth), lo_open=True)
-    fmax, n_lining = mesh["fmax_hz"], mesh["lining_elements"]
+    fmax, n_lining, order = mesh["fmax_hz"], mesh["lining_elements"], mesh["order"]
     section_file, cell_data = mesh["section_file"], mesh["section_material_data"]
     sec_map, rule_material = mesh["section_materials"], mesh["rule_material"]
 
@@ -314,7 +338,8 @@ def parse_geometry(cfg: Mapping[str, Any], base_dir: str | Path | None = None) -
             f"model; choose one of: {', '.join(used)}"
         )
 
-    # Section 2.3: element size dx < Cs / (6 fmax) for the governing layer (error), others warn.
+    # The size rule (Section 2.3's dx < Cs / (6 fmax) at order 1) for the governing layer
+    # (error), others warn.
     # The built-in sections have no edge longer than element_size; a file's own edges count too.
     file_size: dict[str, float] = {}
     if section is not None:
@@ -323,7 +348,7 @@ def parse_geometry(cfg: Mapping[str, Any], base_dir: str | Path | None = None) -
         for i, name in enumerate(used):
             file_size[name] = float(edge[section.material == i].max())
     for name in used:
-        limit = element_size_limit(used[name], fmax)
+        limit = element_size_limit(used[name], fmax, order)
         size = max(h, file_size.get(name, 0.0))
         if size < limit:
             continue
@@ -331,14 +356,14 @@ def parse_geometry(cfg: Mapping[str, Any], base_dir: str | Path | None = None) -
         what = (f"config key 'mesh.element_size' = {mesh['element_size']!r}" if size == h else
                 f"config key 'mesh.section_file' = {section_file!r} (longest edge {size:.4g} m)")
         msg = (f"{what} breaks the element "
-               f"size rule dx < Cs/(6 fmax) (paper Section 2.3) for material {name!r}: "
+               f"size rule {size_rule_text(order)} for material {name!r}: "
                f"Cs = {cs:.1f} m/s, fmax = {fmax:g} Hz (mesh.fmax_hz), so allowed "
                f"(0, {limit:.4g}) m")
         if name == rule_material:
             raise ConfigError(msg)
         warnings.warn(msg + " (warning only: not the governing layer)", stacklevel=2)
 
-    mesh_out = dict(element_size=h, fmax_hz=fmax, lining_elements=n_lining,
+    mesh_out = dict(element_size=h, fmax_hz=fmax, lining_elements=n_lining, order=order,
                     section_file=section.path if section is not None else "",
                     section_material_data=cell_data,
                     section_materials=dict(section.id_to_name) if section is not None else {},

@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 
 from vtts_jax.soil.mesh import quad
+from vtts_jax.soil.mesh.config import size_rule_text
 from vtts_jax.soil.mesh.layers import clip_area_above
 
 _TOL = 1e-9
@@ -19,8 +20,11 @@ class MeshReport:
     """What :func:`build_mesh` made, with the checks a user should see.
 
     Sizes: an element's size is its longest edge (section edges and the x spacing) [m]; the
-    Section 2.3 rule is ``max size < Cs / (6 fmax)`` per material (``rule_ok``), enforced for
-    ``rule_material`` and warned about for the others.
+    size rule is ``max size < N Cs / (G_N fmax)`` per material (``rule_ok``; Section 2.3's
+    ``Cs / (6 fmax)`` at order 1, :data:`~vtts_jax.soil.mesh.config.POINTS_PER_WAVELENGTH`),
+    enforced for ``rule_material`` and warned about for the others. ``order``: the element
+    order; the node counts (``n_section_nodes``, ``n_x_nodes``, ``n_nodes``, ``n_dofs``) are
+    those of the model as run (the GLL nodes at order N > 1).
     """
 
     n_section_nodes: int
@@ -38,6 +42,7 @@ class MeshReport:
     node_sets: dict[str, int]
     warnings: list[str] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
+    order: int = 1
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -47,8 +52,10 @@ class MeshReport:
         lines = [
             f"section: {self.n_section_nodes} nodes, {self.n_section_quads} quads; "
             f"x: {self.n_x_nodes} node planes, dx = {self.dx:g} m",
-            f"3D: {self.n_nodes} nodes, {self.n_elements} hex8 elements, {self.n_dofs} unknowns",
-            f"size rule dx < Cs/(6 fmax), fmax = {self.fmax_hz:g} Hz, enforced for "
+            f"3D: {self.n_nodes} nodes, {self.n_elements} "
+            + ("hex8" if self.order == 1 else f"order-{self.order} GLL")
+            + f" elements, {self.n_dofs} unknowns",
+            f"size rule {size_rule_text(self.order)}, fmax = {self.fmax_hz:g} Hz, enforced for "
             f"{self.rule_material!r}:",
             f"  {'material':<14}{'elements':>9}{'Cs m/s':>9}{'Cp m/s':>9}{'min m':>8}"
             f"{'max m':>8}{'limit m':>9}  rule",
