@@ -8,6 +8,7 @@ radial surface displacement with Pekeris's closed form convolved with the same R
     python benchmarks/lamb_study.py --sizes 0.5 0.4 0.25 0.2 --out out/lamb_study \
         --figure docs/verification_lamb.png
     python benchmarks/lamb_study.py --formulation full --out out/lamb_study_full
+    python benchmarks/lamb_study.py --order 4 --sizes 2 1.333 1 --out out/lamb_sem4
 
 JSON (``OUT/lamb_study.json``): per size the mesh counts, dt, steps, wall/compile time, million
 element updates per second, and per receiver r [m] and the relative L2 errors of u_z and u_r
@@ -31,12 +32,21 @@ from vtts_jax.verification import lamb
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def run(config: Path, sizes: list[float], formulation: str | None = None) -> dict:
+def run(config: Path, sizes: list[float], formulation: str | None = None,
+        order: int | None = None, rule_fmax: float | None = None) -> dict:
     cfg = load_toml(config)
+    if rule_fmax is not None:
+        # mesh.fmax_hz only sets the element size rule: a lower value lets a convergence
+        # study use elements coarser than the rule allows at the config's frequency
+        cfg.setdefault("mesh", {})["fmax_hz"] = float(rule_fmax)
     if formulation is not None:
         cfg.setdefault("solver", {})["formulation"] = formulation
+    if order is not None:
+        cfg.setdefault("mesh", {})["order"] = int(order)
     case = lamb.lamb_case(cfg)
     study: dict = {"config": str(config), "sizes": sizes, "runs": [],
+                   "order": int(cfg.get("mesh", {}).get("order", 1)),
+                   "rule_fmax_hz": cfg.get("mesh", {}).get("fmax_hz"),
                    "formulation": cfg.get("solver", {}).get("formulation", "incompatible")}
     traces = {}
     for h in sizes:
@@ -142,9 +152,14 @@ def main() -> None:
     ap.add_argument("--figure", default=None, help="PNG path (default OUT/lamb_study.png)")
     ap.add_argument("--formulation", choices=("incompatible", "full"), default=None,
                     help="override solver.formulation (default: the config's)")
+    ap.add_argument("--order", type=int, default=None,
+                    help="override mesh.order (1 hex8, 2..6 GLL spectral elements)")
+    ap.add_argument("--rule-fmax", type=float, default=None,
+                    help="override mesh.fmax_hz, which sets only the element size rule (to "
+                         "study elements coarser than the rule allows)")
     args = ap.parse_args()
     sizes = sorted(args.sizes, reverse=True)
-    study, traces = run(Path(args.config), sizes, args.formulation)
+    study, traces = run(Path(args.config), sizes, args.formulation, args.order, args.rule_fmax)
     out = Path(args.out)
     write_json(out / "lamb_study.json", study)
     fig_path = Path(args.figure) if args.figure else out / "lamb_study.png"

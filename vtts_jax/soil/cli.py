@@ -57,10 +57,12 @@ def _check_mesh_size(spec) -> None:
     """Refuse, before meshing, a model whose element count is absurd (with the figure)."""
     d, h = spec.domain, spec.mesh["element_size"]
     width = d["width_y"] / (2.0 if d["half_model"] else 1.0)
-    n_el = (d["length_x"] / h) * (width / h) * (d["depth"] / h)
+    # an order-N element holds N^3 times the nodes: count hex8-sized cells
+    n_el = (d["length_x"] / h) * (width / h) * (d["depth"] / h) * spec.mesh["order"] ** 3
     if n_el > MAX_ELEMENTS:
         raise ConfigError(
-            f"config key 'mesh.element_size' = {h!r} makes about {n_el:.3g} elements on the "
+            f"config key 'mesh.element_size' = {h!r} makes about {n_el:.3g} elements "
+            f"(times order^3 = {spec.mesh['order'] ** 3}) on the "
             f"{d['length_x']:g} x {d['width_y']:g} x {d['depth']:g} m domain: allowed at most "
             f"{MAX_ELEMENTS:.0e} (coarsen mesh.element_size or shrink the domain)"
         )
@@ -112,7 +114,14 @@ def run_mesh(config_path: str | Path, out_file: str | Path) -> Path:
     from vtts_jax.soil.mesh.build import build_mesh
     mesh, _, report = build_mesh(spec)
     check_interrupt()
-    path = write_mesh(mesh, out_file, node_sets=True)
+    if spec.mesh["order"] == 1:
+        path = write_mesh(mesh, out_file, node_sets=True)
+    else:
+        # the GLL nodes with the tunnel's circles curved (VTK Lagrange hexahedra in .vtu)
+        from vtts_jax.soil.factory import element_mesh
+        from vtts_jax.soil.mesh.sem_io import write_sem_mesh
+
+        path = write_sem_mesh(element_mesh(mesh, spec), out_file, mesh.material_names)
     print(report.summary())
     print(f"wrote {path}")
     return path
@@ -136,7 +145,7 @@ def run_soil(config_path: str | Path, out_dir: str | Path, progress: bool = True
     _check_mesh_size(spec)
     import jax
 
-    from vtts_jax.soil.factory import solver_from_run
+    from vtts_jax.soil.factory import element_mesh, solver_from_run
     from vtts_jax.soil.mesh.build import build_mesh
     from vtts_jax.soil.mesh.config import resolved_geometry
     from vtts_jax.soil.run_config import build_loads, resolved_run
@@ -145,6 +154,7 @@ def run_soil(config_path: str | Path, out_dir: str | Path, progress: bool = True
     with jax.enable_x64(float64), run_folder(out_dir) as out:
         t_setup = time.perf_counter()
         mesh, materials, report = build_mesh(spec)
+        mesh = element_mesh(mesh, spec)
         loads = build_loads(mesh, run)
         train_info = None
         if run["train_loads"] is not None:

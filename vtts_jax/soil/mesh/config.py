@@ -186,8 +186,9 @@ class GeometrySpec:
 #: ``N Cs / (G_N fmax)``). N = 1: the paper's six elements (Section 2.3, its Refs. [27, 28]).
 #: N >= 2: the fewest GLL points per wavelength whose plane S wave keeps its phase within 5
 #: degrees over 30 wavelengths in space (benchmarks/sem_dispersion.py,
-#: benchmarks/results/sem_dispersion.json; docs/soil_sem.md, "Points per wavelength").
-POINTS_PER_WAVELENGTH = {1: 6.0, 2: 12.0, 3: 8.0, 4: 6.0, 5: 6.0, 6: 6.0}
+#: benchmarks/results/sem_dispersion.json and sem_dispersion_n5_n6.json; docs/soil_sem.md,
+#: "Points per wavelength").
+POINTS_PER_WAVELENGTH = {1: 6.0, 2: 12.0, 3: 8.0, 4: 6.0, 5: 6.0, 6: 5.0}
 
 
 def element_size_limit(material: Mapping[str, Any], fmax_hz: float, order: int = 1) -> float:

@@ -170,7 +170,7 @@ def _locate_order_n(sem, pts: np.ndarray, keys: list[str]) -> PointWeights:
     try:
         return node_points(sem, pts, keys)
     except ValueError as err:
-        raise ConfigError(f"{err} (outside the model): allowed {_bounds_text(sem)}, in the "
+        raise ConfigError(f"{err}: outside the model, allowed {_bounds_text(sem)}, in the "
                           "soil or the tunnel structure") from None
 
 
