@@ -187,8 +187,10 @@ class GeometrySpec:
 #: N >= 2: the fewest GLL points per wavelength whose plane S wave keeps its phase within 5
 #: degrees over 30 wavelengths in space (benchmarks/sem_dispersion.py,
 #: benchmarks/results/sem_dispersion.json and sem_dispersion_n5_n6.json; docs/soil_sem.md,
-#: "Points per wavelength").
-POINTS_PER_WAVELENGTH = {1: 6.0, 2: 12.0, 3: 8.0, 4: 6.0, 5: 6.0, 6: 5.0}
+#: "Points per wavelength"), and never fewer than N (one element per wavelength): only
+#: propagation along an element axis was measured (N = 6 met the target at G = 5, 0.83
+#: elements per wavelength).
+POINTS_PER_WAVELENGTH = {1: 6.0, 2: 12.0, 3: 8.0, 4: 6.0, 5: 6.0, 6: 6.0}
 
 
 def element_size_limit(material: Mapping[str, Any], fmax_hz: float, order: int = 1) -> float:
