@@ -155,3 +155,22 @@ def test_shipped_resolution_within_5_percent_and_error_falls_under_refinement(cf
             assert e[0] > e[1] > e[2], (i, key, e)
             rate = math.log(e[0] / e[2]) / math.log(0.5 / h_shipped)
             assert rate > 1.5, (i, key, e, rate)  # second order expected (dispersion)
+
+
+@pytest.mark.slow
+def test_order_4_spectral_elements_within_1_percent_and_converge_in_n(cfg):
+    """Issue 23's target on Lamb's problem: mesh.order = 4 at h = 2 m (the unknowns of hex8 at
+    0.5 m) within 1 % per receiver and component (measured 0.19-0.54 %, docs/soil_sem.md,
+    "The product path"), and N = 3 at the same elements worse (measured 0.69-1.37 %). The
+    size rule is lowered (mesh.fmax_hz, which sets nothing else) so that N = 3 may run at 2 m."""
+    case = lamb.lamb_case(cfg)
+    errors = {}
+    for n in (3, 4):
+        c = copy.deepcopy(cfg)
+        c["mesh"].update(order=n, fmax_hz=5.0)
+        res = lamb.solve_config(c, element_size=2.0)
+        errors[n] = lamb.compare_with_reference(case, res.t, res.coords, res.displacement)
+    _check(errors[4], 0.01)
+    for e3, e4 in zip(errors[3], errors[4], strict=True):
+        for key in ("error_uz", "error_ur"):
+            assert e4[key] < e3[key], (e3["r"], key, e3[key], e4[key])

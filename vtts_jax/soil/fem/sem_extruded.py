@@ -99,6 +99,13 @@ class ExtrudedSem:
         return self.n_slabs
 
     @property
+    def section_quads(self) -> np.ndarray:
+        """(nq, 4) corner nodes of each section element, counter-clockwise as the skeleton's
+        quads (local (0, 0), (N, 0), (N, N), (0, N)): element adjacency by shared corners."""
+        n, el = self.order, self.section_elements
+        return np.stack([el[:, 0, 0], el[:, n, 0], el[:, n, n], el[:, 0, n]], axis=1)
+
+    @property
     def n_section_quads(self) -> int:
         """Section elements (the name the hex8 set-up's helpers use)."""
         return self.n_section_elements

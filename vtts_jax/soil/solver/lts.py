@@ -196,27 +196,16 @@ class LTSFilter:
     def __init__(
         self, mesh: ExtrudedMesh, levels: LTSLevels, beta_q: np.ndarray, dtype, cfl: float = 0.9
     ):
-        from vtts_jax.soil.fem.operator import make_internal_force
-
         self.levels = levels
-        quads = np.asarray(mesh.section_quads)
         halo = np.asarray(levels.halo_quads)
-        nodes, inverse = np.unique(quads[halo], return_inverse=True)
-        sub = ExtrudedMesh(
-            section_nodes=mesh.section_nodes[nodes],
-            section_quads=inverse.reshape(-1, 4),
-            section_material=np.asarray(mesh.section_material)[halo],
-            x_nodes=mesh.x_nodes,
-            material_names=mesh.material_names,
-        )
-        self.sub_mesh = sub
-        self._force = make_internal_force(sub, dtype=dtype, layout="naive")
-        fine_nodes = np.unique(quads[np.asarray(levels.fine_quads)])
+        nodes, self._force, fine_nodes = self._halo_operator(mesh, halo,
+                                                             np.asarray(levels.fine_quads),
+                                                             dtype)
         self._nodes = jnp.asarray(nodes, jnp.int32)
         self._halo = jnp.asarray(halo, jnp.int32)
         self._p_mask = jnp.asarray(np.isin(nodes, fine_nodes), dtype)[None, :, None]
         beta = np.broadcast_to(np.asarray(beta_q, np.float64), (mesh.n_section_quads,))[halo]
-        self._k_scale = jnp.asarray(1.0 + 2.0 * beta / levels.dt, dtype)[:, None, None]
+        self._k_scale = jnp.asarray(1.0 + 2.0 * beta / levels.dt, dtype)
         self.dtype = dtype
         # the scalar part of the recursion (docs/soil_lts.md): r_m = rho_m a + eps_m
         p = levels.p
@@ -244,7 +233,7 @@ class LTSFilter:
         two_delta = jnp.asarray(2.0 * self.delta, dtype)
         a_s = a[:, self._nodes, :]
         im_s = coef * inv_mass[:, self._nodes, :]
-        k_s = ke[self._halo] * self._k_scale.astype(ke.dtype)
+        k_s = self._halo_ke(ke)
         pm = self._p_mask.astype(dtype)
 
         def body(carry, rho_m):
@@ -255,3 +244,24 @@ class LTSFilter:
         zero = jnp.zeros_like(a_s)
         (_, eps), _ = jax.lax.scan(body, (zero, zero), jnp.asarray(self._rho, dtype))
         return a.at[:, self._nodes, :].add(jnp.asarray(self.norm, dtype) * eps)
+
+    def _halo_operator(self, mesh: ExtrudedMesh, halo: np.ndarray, fine: np.ndarray, dtype):
+        """(section nodes of the halo (sorted), the halo sub-mesh's ``K u``, the fine level's
+        section nodes): the hex8 operator of the halo's quads."""
+        from vtts_jax.soil.fem.operator import make_internal_force
+
+        quads = np.asarray(mesh.section_quads)
+        nodes, inverse = np.unique(quads[halo], return_inverse=True)
+        sub = ExtrudedMesh(
+            section_nodes=mesh.section_nodes[nodes],
+            section_quads=inverse.reshape(-1, 4),
+            section_material=np.asarray(mesh.section_material)[halo],
+            x_nodes=mesh.x_nodes,
+            material_names=mesh.material_names,
+        )
+        self.sub_mesh = sub
+        return nodes, make_internal_force(sub, dtype=dtype, layout="naive"), np.unique(quads[fine])
+
+    def _halo_ke(self, ke):
+        """The halo's element stiffness with the substeps' factor ``1 + 2 beta / dt``."""
+        return ke[self._halo] * self._k_scale.astype(ke.dtype)[:, None, None]

@@ -24,6 +24,7 @@ one formulation).
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import jax
@@ -42,6 +43,7 @@ from vtts_jax.soil.run_config import SolverTable, TimeTable
 from vtts_jax.soil.solver.explicit import SystemArrays
 from vtts_jax.soil.solver.model_setup import SetupInfo, _check_choices
 from vtts_jax.soil.solver.scheme import Scheme, StepBounds
+from vtts_jax.soil.solver.sem_lts import SemLTSFilter
 from vtts_jax.soil.solver.setup import (
     check_stiffness_damping,
     choose_time_step,
@@ -60,12 +62,7 @@ def constraint_faces(sem: ExtrudedSem, solver: SolverTable) -> tuple[tuple[str, 
     return rollers, (("z0",) if solver.fixed_bottom else ())
 
 
-def _refuse(solver: SolverTable, absorbing: AbsorbingSpec, order: int) -> None:
-    if solver.time_stepping == "lts":
-        raise ConfigError(
-            f"config key 'solver.time_stepping' = 'lts' is not available with mesh.order = "
-            f"{order} (local time stepping is implemented for hex8, mesh.order = 1): allowed "
-            "'auto' or 'single' (both run single rate at order > 1)")
+def _refuse(absorbing: AbsorbingSpec, order: int) -> None:
     if absorbing.enabled and absorbing.kind == "pml":
         raise ConfigError(
             f"config key 'absorbing.kind' = 'pml' is not available with mesh.order = {order} "
@@ -153,7 +150,7 @@ def sem_setup(
     time = TimeTable() if time is None else time
     absorbing = AbsorbingSpec() if absorbing is None else absorbing
     _check_choices(solver)
-    _refuse(solver, absorbing, sem.order)
+    _refuse(absorbing, sem.order)
     dtype = jnp.dtype(time.dtype)
     rayleigh_hz = (float(solver.rayleigh_f1_hz), float(solver.rayleigh_f2_hz))
     geom = geometry(sem)
@@ -180,28 +177,53 @@ def sem_setup(
         raise ConfigError(
             "config key 'solver.beta_mode' = 'uniform': the elements' Rayleigh betas differ "
             f"(from {beta_q.min():g} to {beta_q.max():g} s): allowed 'auto' or 'per_element'")
-    step = choose_time_step(sem, omega_q, beta_q, dt_stable, dt_undamped, time.dt, time.cfl,
-                            "single", dt_divides)
     arrays = jax.jit(lambda m: sem_system_arrays(
         sem, m, dtype, rayleigh_hz, policy.keep, solver, absorbing, absorbing_geom, geom,
         per_element=not uniform))(materials)
     bounds = StepBounds(omega_q, policy, beta_material_q, bool(uniform), None, beta_q,
                         dt_stable, dt_undamped, arrays)
-    scheme = Scheme(step.dt, None, None, None, policy.keep, beta_q, None, None)
+
+    def scheme_for(time_stepping: str, dt) -> Scheme:
+        step = choose_time_step(sem, omega_q, beta_q, dt_stable, dt_undamped, dt, time.cfl,
+                                time_stepping, dt_divides)
+        lts = (None if step.levels is None else
+               SemLTSFilter(sem, step.levels, beta_q, dtype, cfl=time.cfl))
+        return Scheme(step.dt, step.levels, step.predicted_gain, lts, policy.keep, beta_q,
+                      None, None)
+
     internal_force = ss.sem_internal_force(sem, dtype, geom=geom)
+    scheme = scheme_for(solver.time_stepping, time.dt)
     info = SemSetupInfo(sem, materials, solver, time, absorbing, dtype, rayleigh_hz,
                         absorbing_geom, None, DiagonalBoundary(), arrays.mask, internal_force,
                         mode, bounds, scheme, arrays, sem_geom=geom)
-    problem = Problem.build(internal_force, info.dt, sem.field_shape, dtype)
-    if solver.stability_check == "always":
-        info.stability = spectral_radius(problem, arrays, problem.zero_state(), arrays.mask,
-                                         info.dt, steps=check_steps)
-        if not info.stability.stable:
-            raise SimulationError(
-                f"the one-step map of this order-{sem.order} model (single rate, dt = "
-                f"{info.dt:.4g} s) has a spectral radius of "
-                f"{info.stability.spectral_radius:.6g} per step: a run would grow")
-    return problem, info
+
+    def problem_of(info):
+        return Problem.build(internal_force, info.dt, sem.field_shape, dtype, None, info.lts)
+
+    problem = problem_of(info)
+    check = solver.stability_check
+    if not (check == "always" or (check == "auto" and scheme.lts is not None)):
+        return problem, info
+    est = spectral_radius(problem, arrays, problem.zero_state(), arrays.mask, scheme.dt,
+                          steps=check_steps)
+    info.stability = est
+    if est.stable:
+        return problem, info
+    what = (f"the one-step map of this order-{sem.order} model's scheme ({scheme.words()}) "
+            f"has a spectral radius of {est.spectral_radius:.6g} per step (growth "
+            f"{est.growth_rate:.3g} /s), above 1 + {est.tolerance:g}: a run would grow")
+    if scheme.lts is None or solver.time_stepping != "auto":
+        raise SimulationError(
+            what + (" (config key 'solver.time_stepping' = 'lts': use 'auto' or 'single')"
+                    if scheme.lts is not None else ""))
+    too_long = not isinstance(time.dt, str) and time.dt > dt_stable
+    info.fallback = what + "; fell back to single rate"
+    warnings.warn(f"solver.time_stepping = 'auto': {info.fallback}", RuntimeWarning,
+                  stacklevel=2)
+    info.scheme = scheme_for("single", "auto" if too_long else time.dt)
+    info.fallback_stability = est
+    info.stability = None
+    return problem_of(info), info
 
 
 __all__ = ["SemSetupInfo", "constraint_faces", "sem_setup", "sem_system_arrays"]
