@@ -233,3 +233,30 @@ def test_order_is_checked_and_sets_the_size_rule():
     cfg["mesh"].update(element_size=2.5, fmax_hz=30.0)  # above 2 Cs/(12 fmax) = 1.14 m
     with pytest.raises(ConfigError, match="order 2"):
         parse_geometry(cfg)
+
+
+def test_local_time_stepping_at_order_2_follows_single_rate():
+    """LTS on order-N elements (SemLTSFilter): a coarse step 4x the single-rate one, the fine
+    level (the concrete) substepped, the stability check passed; the surface records follow
+    the single-rate run's (measured 3.0e-4 relative L2 over 0.05 s; p = 5 on 11 of 61
+    section elements)."""
+    from vtts_jax.soil.factory import from_config
+
+    cfg = _tunnel_cfg(2)
+    single, _, _ = from_config(cfg, time_stepping="single")
+    cfg_lts = copy.deepcopy(cfg)
+    cfg_lts["time"]["dt"] = 4.0 * single.dt
+    lts, _, _ = from_config(cfg_lts, time_stepping="lts")
+    info = lts.info.time_stepping_info()
+    assert info["scheme"] == "lts" and info["stability"]["stable"]
+    assert lts.lts_levels.p >= 4 and 0 < len(lts.lts_levels.fine_quads) < lts.mesh.n_section_quads
+    t_end = 0.05
+    a = lts.run(lts.n_steps_for(t_end), progress=False)
+    b = single.run(single.n_steps_for(t_end), progress=False)
+    ta, tb = np.asarray(a.t), np.asarray(b.t)
+    ua, ub = np.asarray(a.displacement), np.asarray(b.displacement)
+    ub_at_a = np.stack([np.stack([np.interp(ta, tb, ub[p, :, c]) for c in range(3)], -1)
+                        for p in range(ub.shape[0])])
+    rel = np.linalg.norm(ua - ub_at_a) / np.linalg.norm(ub_at_a)
+    assert np.linalg.norm(ub_at_a) > 0.0
+    assert rel < 5e-3, rel
