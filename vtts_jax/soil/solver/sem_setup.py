@@ -14,12 +14,15 @@ The same choices as the hex8 set-up, made on the order-N element (docs/soil_sem.
   (:func:`~vtts_jax.soil.fem.sem_system.sem_element_stable_step`), and ``time.dt`` from it
   (:func:`~vtts_jax.soil.solver.setup.choose_time_step`, single rate);
 * the absorbing boundary's damping layer and dashpots at the GLL nodes
-  (:mod:`vtts_jax.soil.boundary.sem_absorbing`).
+  (:mod:`vtts_jax.soil.boundary.sem_absorbing`);
+* local time stepping where it pays (``solver.time_stepping``: the hex8 level choice on the
+  element bounds, :class:`~vtts_jax.soil.solver.sem_lts.SemLTSFilter`), with the stability
+  check of the one-step map and, under "auto", the fallback to single rate.
 
 Not available at order N > 1, refused with a ConfigError naming the key: the PML
-(``absorbing.kind = "pml"``) and local time stepping (``solver.time_stepping = "lts"``;
-"auto" runs single rate). The hex8 ``solver.formulation`` does not apply (the GLL element has
-one formulation).
+(``absorbing.kind = "pml"``). The hex8 ``solver.formulation`` does not apply (the GLL element
+has one formulation), nor the LTS study options of the hex8 set-up (``lts_substep_cfl``,
+``lts_fine_beta``, ...; the substeps use ``time.cfl``).
 """
 
 from __future__ import annotations
