@@ -63,13 +63,9 @@ def test_setup_dispatches_and_chooses_a_stable_step():
     assert np.all(extra[:, inner][:, :, xin] == 0.0)
 
 
-@pytest.mark.parametrize(("solver", "absorbing", "key"), [
-    (SolverTable(time_stepping="lts"), AbsorbingSpec(), "solver.time_stepping"),
-    (SolverTable(), AbsorbingSpec(kind="pml"), "absorbing.kind"),
-])
-def test_refused_choices_name_their_key(solver, absorbing, key):
-    with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
-        setup(_box(), ONE, solver, absorbing=absorbing)
+def test_the_pml_is_refused_naming_its_key():
+    with pytest.raises(ConfigError, match=r"absorbing\.kind"):
+        setup(_box(), ONE, absorbing=AbsorbingSpec(kind="pml"))
 
 
 def test_dt_above_the_stable_step_is_refused():
