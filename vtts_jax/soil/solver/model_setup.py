@@ -362,12 +362,23 @@ def setup(
     scheme, arrays = scheme_for(solver.time_stepping, time.dt)
     info = SetupInfo(mesh, materials, solver, time, absorbing, dtype, rayleigh_hz, geom, pml,
                      boundary, mask, internal_force, stiffness_damping, bounds, scheme, arrays)
+    return check_stability(info, scheme_for, check_steps)
+
+
+def check_stability(info: SetupInfo, scheme_for: Callable, check_steps: int = CHECK_STEPS
+                    ) -> tuple[Problem, SetupInfo]:
+    """(the problem to run, ``info``) after the stability check of ``info.scheme`` where
+    ``solver.stability_check`` asks for it ("always", or "auto" with local time stepping).
+
+    A scheme whose one-step map grows is a SimulationError, except a local time stepping under
+    ``time_stepping = "auto"``, which falls back to single rate (``scheme_for("single", dt)``
+    gives the scheme and arrays; ``info`` records the fallback and warns)."""
     problem = _problem(info)
+    solver, time, scheme = info.solver, info.time, info.scheme
     check = solver.stability_check
     if not (check == "always" or (check == "auto" and scheme.lts is not None)):
         return problem, info
-
-    est = spectral_radius(problem, arrays, problem.zero_state(), mask, scheme.dt,
+    est = spectral_radius(problem, info.arrays, problem.zero_state(), info.mask, scheme.dt,
                           steps=check_steps)
     info.stability = est
     if est.stable:
@@ -379,12 +390,12 @@ def setup(
         raise SimulationError(
             what + (" (config key 'solver.time_stepping' = 'lts': use 'auto' or 'single')"
                     if scheme.lts is not None else ""))
-    too_long = not isinstance(time.dt, str) and time.dt > bounds.dt_stable
+    too_long = not isinstance(time.dt, str) and time.dt > info.bounds.dt_stable
     info.fallback = what + "; fell back to single rate" + (
         f" at the automatic step (time.dt = {time.dt:g} s is above its stable limit)"
         if too_long else "")
     warnings.warn(f"solver.time_stepping = 'auto': {info.fallback}", RuntimeWarning,
-                  stacklevel=2)
+                  stacklevel=3)
     info.scheme, info.arrays = scheme_for("single", "auto" if too_long else time.dt)
     info.fallback_stability = est
     info.stability = None  # single rate: the scheme of the rigorous step bound

@@ -27,14 +27,13 @@ has one formulation), nor the LTS study options of the hex8 set-up (``lts_subste
 
 from __future__ import annotations
 
-import warnings
 from dataclasses import dataclass
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from vtts_jax.config import ConfigError, SimulationError
+from vtts_jax.config import ConfigError
 from vtts_jax.soil.boundary.absorbing import absorbing_faces
 from vtts_jax.soil.boundary.base import DiagonalBoundary
 from vtts_jax.soil.boundary.sem_absorbing import sem_absorbing_damping, sem_absorbing_geometry
@@ -44,7 +43,7 @@ from vtts_jax.soil.fem.materials import MaterialTable, rayleigh_coefficients
 from vtts_jax.soil.fem.sem_extruded import ExtrudedSem, geometry
 from vtts_jax.soil.run_config import SolverTable, TimeTable
 from vtts_jax.soil.solver.explicit import SystemArrays
-from vtts_jax.soil.solver.model_setup import SetupInfo, _check_choices
+from vtts_jax.soil.solver.model_setup import SetupInfo, _check_choices, check_stability
 from vtts_jax.soil.solver.scheme import Scheme, StepBounds
 from vtts_jax.soil.solver.sem_lts import SemLTSFilter
 from vtts_jax.soil.solver.setup import (
@@ -53,7 +52,7 @@ from vtts_jax.soil.solver.setup import (
     stiffness_damping_policy,
 )
 from vtts_jax.soil.solver.solve import Problem
-from vtts_jax.soil.solver.stability import CHECK_STEPS, spectral_radius
+from vtts_jax.soil.solver.stability import CHECK_STEPS
 
 
 def constraint_faces(sem: ExtrudedSem, solver: SolverTable) -> tuple[tuple[str, ...],
@@ -186,47 +185,20 @@ def sem_setup(
     bounds = StepBounds(omega_q, policy, beta_material_q, bool(uniform), None, beta_q,
                         dt_stable, dt_undamped, arrays)
 
-    def scheme_for(time_stepping: str, dt) -> Scheme:
+    def scheme_for(time_stepping: str, dt) -> tuple[Scheme, SystemArrays]:
         step = choose_time_step(sem, omega_q, beta_q, dt_stable, dt_undamped, dt, time.cfl,
                                 time_stepping, dt_divides)
         lts = (None if step.levels is None else
                SemLTSFilter(sem, step.levels, beta_q, dtype, cfl=time.cfl))
         return Scheme(step.dt, step.levels, step.predicted_gain, lts, policy.keep, beta_q,
-                      None, None)
+                      None, None), arrays
 
     internal_force = ss.sem_internal_force(sem, dtype, geom=geom)
-    scheme = scheme_for(solver.time_stepping, time.dt)
+    scheme, _ = scheme_for(solver.time_stepping, time.dt)
     info = SemSetupInfo(sem, materials, solver, time, absorbing, dtype, rayleigh_hz,
                         absorbing_geom, None, DiagonalBoundary(), arrays.mask, internal_force,
                         mode, bounds, scheme, arrays, sem_geom=geom)
-
-    def problem_of(info):
-        return Problem.build(internal_force, info.dt, sem.field_shape, dtype, None, info.lts)
-
-    problem = problem_of(info)
-    check = solver.stability_check
-    if not (check == "always" or (check == "auto" and scheme.lts is not None)):
-        return problem, info
-    est = spectral_radius(problem, arrays, problem.zero_state(), arrays.mask, scheme.dt,
-                          steps=check_steps)
-    info.stability = est
-    if est.stable:
-        return problem, info
-    what = (f"the one-step map of this order-{sem.order} model's scheme ({scheme.words()}) "
-            f"has a spectral radius of {est.spectral_radius:.6g} per step (growth "
-            f"{est.growth_rate:.3g} /s), above 1 + {est.tolerance:g}: a run would grow")
-    if scheme.lts is None or solver.time_stepping != "auto":
-        raise SimulationError(
-            what + (" (config key 'solver.time_stepping' = 'lts': use 'auto' or 'single')"
-                    if scheme.lts is not None else ""))
-    too_long = not isinstance(time.dt, str) and time.dt > dt_stable
-    info.fallback = what + "; fell back to single rate"
-    warnings.warn(f"solver.time_stepping = 'auto': {info.fallback}", RuntimeWarning,
-                  stacklevel=2)
-    info.scheme = scheme_for("single", "auto" if too_long else time.dt)
-    info.fallback_stability = est
-    info.stability = None
-    return problem_of(info), info
+    return check_stability(info, scheme_for, check_steps)
 
 
 __all__ = ["SemSetupInfo", "constraint_faces", "sem_setup", "sem_system_arrays"]

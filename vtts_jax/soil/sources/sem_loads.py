@@ -18,7 +18,7 @@ import numpy as np
 
 from vtts_jax.soil.fem import gll
 from vtts_jax.soil.mesh.receivers import locate_points
-from vtts_jax.soil.sources.loads import Load, TimeFunction, _component
+from vtts_jax.soil.sources.loads import MovingLoad, _component
 
 
 def _lagrange_1d(zeta: jnp.ndarray, nodes: np.ndarray) -> jnp.ndarray:
@@ -33,25 +33,14 @@ def _lagrange_1d(zeta: jnp.ndarray, nodes: np.ndarray) -> jnp.ndarray:
     return jnp.stack(rows)
 
 
-class SemMovingLoad(Load):
+class SemMovingLoad(MovingLoad):
     """A point force moving along x on an order-N mesh: x(t) = x0 + speed t at fixed (y, z),
-    amplitude f(t); off (zero) outside [x_min, x_max], as :class:`~vtts_jax.soil.sources.
-    loads.MovingLoad`."""
+    amplitude f(t); off (zero) outside [x_min, x_max], as its base
+    :class:`~vtts_jax.soil.sources.loads.MovingLoad` (whose ``x_of_t``, ``amplitude`` and
+    ``position`` it keeps). ``section_nodes`` / ``section_weights`` are the ((N+1)^2,) nodes
+    and weights ``l_a(r) l_b(s)`` of the point's section element."""
 
-    x0: jnp.ndarray
-    speed: jnp.ndarray
-    section_nodes: jnp.ndarray  # ((N+1)^2,) section nodes of the point's element
-    section_weights: jnp.ndarray  # ((N+1)^2,) l_a(r) l_b(s)
-    time_function: TimeFunction
-    y: float = eqx.field(static=True)
-    z: float = eqx.field(static=True)
-    component: int = eqx.field(static=True)
     order: int = eqx.field(static=True)
-    mesh_x0: float = eqx.field(static=True)
-    mesh_x1: float = eqx.field(static=True)
-    dx: float = eqx.field(static=True)
-    n_x_nodes: int = eqx.field(static=True)
-    n_field: int = eqx.field(static=True)
 
     def __init__(self, sem, x0, y, z, speed, component, time_function, key="loads.moving"):
         n = int(sem.order)
@@ -75,9 +64,6 @@ class SemMovingLoad(Load):
         self.n_x_nodes = int(sem.n_x_nodes)
         self.n_field = int(sem.n_nodes)
 
-    def x_of_t(self, t):
-        return self.x0 + self.speed * t
-
     def nodal(self, t):
         n = self.order
         x = self.x_of_t(t)
@@ -92,14 +78,6 @@ class SemMovingLoad(Load):
         idx = (base[:, None] + ix[None, :]).ravel()
         vals = (self.section_weights[:, None] * lx[None, :]).ravel()
         return idx, vals * f
-
-    def amplitude(self, t):
-        x = self.x_of_t(t)
-        inside = (x >= self.mesh_x0) & (x <= self.mesh_x1)
-        return jnp.where(inside, self.time_function(t), 0.0)
-
-    def position(self, t):
-        return jnp.stack([self.x_of_t(t), jnp.asarray(self.y), jnp.asarray(self.z)])
 
 
 __all__ = ["SemMovingLoad"]
