@@ -2,8 +2,8 @@
 
 For each order N, a box of order-N elements with about ``--dofs`` unknowns: the median wall
 time of one ``K u`` (jit, float32 and float64, ``--samples`` samples of ``--calls`` calls after
-a warm-up), the element updates per second, the floating-point operations per call as XLA
-counts them (``compiled.cost_analysis()["flops"]``), the rate reached, and that rate as a
+a warm-up), the element updates per second, the floating-point operations and bytes accessed
+per call as XLA counts them (``compiled.cost_analysis()``), the rates reached, and that rate as a
 fraction of the nominal peak ``cores x GHz x flops per cycle`` (``--flops-per-cycle``: 32 in
 float32 and 16 in float64 for two 256-bit FMA units per core, AVX2; the nominal clock from
 /proc/cpuinfo). Writes JSON:
@@ -60,6 +60,7 @@ def measure(order: int, dofs: float, dtype, calls: int, samples: int) -> dict:
     cost = one.cost_analysis()
     cost = cost[0] if isinstance(cost, list) else cost
     flops = float(cost.get("flops", float("nan")))
+    nbytes = float(cost.get("bytes accessed", float("nan")))
     many(u, lam, mu).block_until_ready()
     walls = []
     for _ in range(samples):
@@ -70,7 +71,9 @@ def measure(order: int, dofs: float, dtype, calls: int, samples: int) -> dict:
     return {"order": order, "dtype": jnp.dtype(dtype).name, "elements": sem.n_elements,
             "dofs": sem.n_dofs, "wall_per_call_s": wall, "ns_per_dof": 1e9 * wall / sem.n_dofs,
             "element_updates_per_s": sem.n_elements / wall, "xla_flops_per_call": flops,
-            "flops_per_element": flops / sem.n_elements, "gflops": flops / wall / 1e9}
+            "flops_per_element": flops / sem.n_elements, "gflops": flops / wall / 1e9,
+            "xla_bytes_accessed_per_call": nbytes, "flops_per_byte": flops / nbytes,
+            "effective_gb_per_s": nbytes / wall / 1e9}
 
 
 def main() -> None:
@@ -99,7 +102,8 @@ def main() -> None:
                       f"{r['ns_per_dof']:.1f} ns/dof, {r['element_updates_per_s'] / 1e6:.3f} M "
                       f"element updates/s, {r['flops_per_element']:.0f} flops/element (XLA), "
                       f"{r['gflops']:.2f} GFLOP/s = {100 * r['fraction_of_peak']:.1f} % of "
-                      f"{peak[r['dtype']]:.0f}", flush=True)
+                      f"{peak[r['dtype']]:.0f}; {r['flops_per_byte']:.2f} flop/byte (XLA), "
+                      f"{r['effective_gb_per_s']:.1f} GB/s", flush=True)
     out = {"command": "python benchmarks/sem_flops.py " + " ".join(
                f"--{k.replace('_', '-')} {v}" for k, v in vars(args).items()
                if v is not None and k != "out"),
