@@ -356,8 +356,12 @@ def _roller_omegas(k, mass, xyz):
     free = np.flatnonzero(~on_face.ravel())
     k = scipy.sparse.csr_matrix(k)[free][:, free].tocsc()
     m = scipy.sparse.diags(np.repeat(mass, 3)[free]).tocsc()
-    w2 = scipy.sparse.linalg.eigsh(k, k=N_MODES, M=m, sigma=0.0, return_eigenvectors=False)
-    return np.sqrt(np.sort(w2))
+    # a fixed start vector (ARPACK's own random start depends on earlier calls in the process)
+    # and three modes more than compared, so that no degenerate group is cut at the last one
+    v0 = np.random.default_rng(0).standard_normal(free.size)
+    w2 = scipy.sparse.linalg.eigsh(k, k=N_MODES + 3, M=m, sigma=0.0, v0=v0,
+                                   return_eigenvectors=False)
+    return np.sqrt(np.sort(w2))[:N_MODES]
 
 
 @cache
