@@ -57,14 +57,15 @@ def _check_mesh_size(spec) -> None:
     """Refuse, before meshing, a model whose element count is absurd (with the figure)."""
     d, h = spec.domain, spec.mesh["element_size"]
     width = d["width_y"] / (2.0 if d["half_model"] else 1.0)
-    # an order-N element holds N^3 times the nodes: count hex8-sized cells
-    n_el = (d["length_x"] / h) * (width / h) * (d["depth"] / h) * spec.mesh["order"] ** 3
+    # an order-N element holds N^3 times the nodes: count it as N^3 hex8-sized cells
+    order = spec.mesh["order"]
+    n_el = (d["length_x"] / h) * (width / h) * (d["depth"] / h) * order**3
     if n_el > MAX_ELEMENTS:
+        per = f" (each order-{order} element counted as {order**3})" if order > 1 else ""
         raise ConfigError(
-            f"config key 'mesh.element_size' = {h!r} makes about {n_el:.3g} elements "
-            f"(times order^3 = {spec.mesh['order'] ** 3}) on the "
-            f"{d['length_x']:g} x {d['width_y']:g} x {d['depth']:g} m domain: allowed at most "
-            f"{MAX_ELEMENTS:.0e} (coarsen mesh.element_size or shrink the domain)"
+            f"config key 'mesh.element_size' = {h!r} makes about {n_el:.3g} elements on the "
+            f"{d['length_x']:g} x {d['width_y']:g} x {d['depth']:g} m domain{per}: allowed at "
+            f"most {MAX_ELEMENTS:.0e} (coarsen mesh.element_size or shrink the domain)"
         )
 
 

@@ -14,10 +14,12 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+import jax.numpy as jnp
 import numpy as np
 
 from vtts_jax.soil.fem import gll
 from vtts_jax.soil.fem.sem_extruded import ExtrudedSem
+from vtts_jax.soil.mesh.point_weights import PointWeights
 
 #: accept a point in an element when |r|, |s| <= 1 + INSIDE_TOL
 INSIDE_TOL = 1e-9
@@ -144,3 +146,22 @@ def locate_points(sem: ExtrudedSem, pts: np.ndarray, keys: Sequence[str]
 
 
 __all__ = ["locate_points"]
+
+
+def node_points(sem: ExtrudedSem, points, keys: Sequence[str] | None = None) -> PointWeights:
+    """Receiver weights of ``points`` (P, 3) [m] in the order-N mesh, as a ``PointWeights``.
+
+    Each point's section element and reference coordinates come from :func:`locate_points`
+    (a bounding-box filter, then Newton on
+    the element's own order-N map, so curved elements are inverted exactly), its slab from the
+    uniform x spacing; the weights are ``l_a(r) l_b(s) l_c(zeta)`` over the element's (N+1)^3
+    nodes, flat node index ``j * nxn + ix``. Sampling is exact for fields that are polynomials
+    of degree <= N in each reference coordinate. A point on an element face takes the first
+    element found (the interpolants agree there).
+    """
+    pts = np.atleast_2d(np.asarray(points, dtype=float))
+    if pts.shape[1] != 3:
+        raise ValueError("points must have shape (P, 3)")
+    keys = list(keys) if keys is not None else [f"points[{i}]" for i in range(len(pts))]
+    nodes, weights = locate_points(sem, pts, keys)
+    return PointWeights(jnp.asarray(nodes), jnp.asarray(weights), pts.copy())

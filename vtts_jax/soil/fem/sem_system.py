@@ -2,23 +2,26 @@
 
 ``solve.Problem.build(internal_force, dt, field_shape, dtype)`` wraps any ``internal_force(u,
 ke)`` whose ``ke`` is a pytree: here ``ke = (lam_q, mu_q)`` [Pa] per section element and
-``internal_force(u, ke) = f(u, *ke)`` with ``f`` the sum-factorised operator of
-``sem_extruded.make_internal_force``. With a uniform Rayleigh beta the core calls it on
-``u + beta v`` (``beta_q = None``), so the step, the records, checkpointed reverse mode and the
-energy are the hex8 ones, unchanged. This module gives the rest:
+``internal_force(u, ke, v=None, beta_q=None)`` the sum-factorised operator of
+``sem_extruded.make_internal_force`` (:func:`sem_internal_force`). With a uniform Rayleigh beta
+the core calls it on ``u + beta v`` (``beta_q = None``), else with the per-element ``beta_q``,
+so the step, the records, checkpointed reverse mode and the energy are the hex8 ones,
+unchanged. This module gives the rest:
 
 * :func:`sem_problem_parts`: the ``SystemArrays`` (lumped GLL mass, constraint mask, Rayleigh
-  ``alpha M`` as the centred diagonal damping, uniform beta) and the adapter;
+  ``alpha M`` as the centred diagonal damping, uniform or per-element beta) and the adapter;
 * :func:`sem_constraint_mask`: roller (normal component) and fixed faces of a box-shaped
   model, by node coordinate;
-* :func:`sem_omega_max` / :func:`sem_stable_step`: the largest stable central-difference step
-  from a power iteration on the masked ``M^-1 K`` (float64);
-* :func:`node_points`: receiver weights (the tensor-product GLL Lagrange basis) as a
-  ``PointWeights`` with k = (N+1)^3 nodes per point; :class:`SemNodalSeries`: the
-  ``NodalSeries`` load with the same consistent weights ``f_a = l_a(p) F``.
+* :func:`sem_element_omega_max` / :func:`sem_element_stable_step`: the element (Irons) bound
+  of the highest frequency and the stable step from it, per-element beta in closed form (what
+  the set-up uses); :func:`sem_omega_max` / :func:`sem_stable_step`: the global power-iteration
+  estimate (float64, for studies);
+* :func:`node_points` (from :mod:`~vtts_jax.soil.fem.sem_locate`): receiver weights of the
+  element basis; :class:`SemNodalSeries`: the ``NodalSeries`` load with the same consistent
+  weights ``f_a = l_a(p) F``.
 
-Not here (docs/soil_sem.md, "Through the solver core"): PML, damping layer and dashpots, local
-time stepping, per-element beta, curved sections, moving loads.
+The absorbing boundary is :mod:`vtts_jax.soil.boundary.sem_absorbing`, the set-up
+:mod:`vtts_jax.soil.solver.sem_setup`; no PML at order N yet (docs/soil_sem.md).
 """
 
 from __future__ import annotations
@@ -38,8 +41,7 @@ from vtts_jax.soil.fem.sem_extruded import (
     lumped_mass,
     make_internal_force,
 )
-from vtts_jax.soil.fem.sem_locate import locate_points
-from vtts_jax.soil.mesh.receivers import PointWeights
+from vtts_jax.soil.fem.sem_locate import node_points
 from vtts_jax.soil.solver.explicit import SystemArrays
 from vtts_jax.soil.sources.loads import NodalSeries
 
@@ -291,25 +293,6 @@ def sem_element_stable_step(sem: ExtrudedSem, lam_q, mu_q, rho_q, beta_q=0.0, *,
     xi = 0.5 * beta * omega
     dt_e = (2.0 / omega) * (np.sqrt(1.0 + xi * xi) - xi)
     return float(dt_e.min()), float((2.0 / omega).min())
-
-
-def node_points(sem: ExtrudedSem, points, keys: Sequence[str] | None = None) -> PointWeights:
-    """Receiver weights of ``points`` (P, 3) [m] in the order-N mesh, as a ``PointWeights``.
-
-    Each point's section element and reference coordinates come from
-    :func:`~vtts_jax.soil.fem.sem_locate.locate_points` (a bounding-box filter, then Newton on
-    the element's own order-N map, so curved elements are inverted exactly), its slab from the
-    uniform x spacing; the weights are ``l_a(r) l_b(s) l_c(zeta)`` over the element's (N+1)^3
-    nodes, flat node index ``j * nxn + ix``. Sampling is exact for fields that are polynomials
-    of degree <= N in each reference coordinate. A point on an element face takes the first
-    element found (the interpolants agree there).
-    """
-    pts = np.atleast_2d(np.asarray(points, dtype=float))
-    if pts.shape[1] != 3:
-        raise ValueError("points must have shape (P, 3)")
-    keys = list(keys) if keys is not None else [f"points[{i}]" for i in range(len(pts))]
-    nodes, weights = locate_points(sem, pts, keys)
-    return PointWeights(jnp.asarray(nodes), jnp.asarray(weights), pts.copy())
 
 
 class SemNodalSeries(NodalSeries):

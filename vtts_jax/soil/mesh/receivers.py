@@ -17,11 +17,11 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
 from vtts_jax.config import ConfigError
+from vtts_jax.soil.mesh.point_weights import PointWeights
 from vtts_jax.soil.mesh.types import ExtrudedMesh
 
 # Reference corners of the bilinear quad in the counter-clockwise node order of the section.
@@ -60,30 +60,6 @@ def _inverse_bilinear(corners: np.ndarray, p: np.ndarray, iters: int = 30) -> np
         if np.max(np.abs(step)) < 1e-14:
             break
     return rs
-
-
-class PointWeights(eqx.Module):
-    """Hex8 interpolation weights of a set of points.
-
-    Attributes:
-        nodes: (P, 8) int32 flat node index ``j * n_x_nodes + ix`` of the containing element.
-        weights: (P, 8) shape-function values at the points (each row sums to 1).
-        coords: (P, 3) the points (x, y, z) [m] (numpy leaf, for output only).
-    """
-
-    nodes: jnp.ndarray
-    weights: jnp.ndarray
-    coords: np.ndarray
-
-    @property
-    def n_points(self) -> int:
-        return int(self.coords.shape[0])
-
-    def sample(self, field: jnp.ndarray) -> jnp.ndarray:
-        """Interpolate a canonical field (3, n2, nxn) at the points -> (P, 3)."""
-        flat = field.reshape(field.shape[0], -1)
-        vals = flat[:, self.nodes]  # (3, P, 8)
-        return jnp.einsum("cpa,pa->pc", vals, self.weights.astype(field.dtype))
 
 
 def model_bounds(mesh: ExtrudedMesh) -> tuple[tuple[float, float], ...]:
@@ -163,9 +139,9 @@ def locate_points(
 
 
 def _locate_order_n(sem, pts: np.ndarray, keys: list[str]) -> PointWeights:
-    """An order-N mesh's weights (its element basis, ``sem_system.node_points``), with the
+    """An order-N mesh's weights (its element basis, ``sem_locate.node_points``), with the
     hex8 path's ConfigError naming the key for a point outside the model."""
-    from vtts_jax.soil.fem.sem_system import node_points
+    from vtts_jax.soil.fem.sem_locate import node_points
 
     try:
         return node_points(sem, pts, keys)
@@ -187,3 +163,4 @@ def section_weights(
 def line_receivers(start: Sequence[float], stop: Sequence[float], n: int) -> np.ndarray:
     """``n`` points evenly spaced from ``start`` to ``stop`` (both included) -> (n, 3) [m]."""
     return np.linspace(np.asarray(start, float), np.asarray(stop, float), int(n))
+

@@ -43,7 +43,6 @@ from vtts_jax.soil.fem.materials import MaterialTable, rayleigh_coefficients
 from vtts_jax.soil.fem.sem_extruded import ExtrudedSem, geometry
 from vtts_jax.soil.run_config import SolverTable, TimeTable
 from vtts_jax.soil.solver.explicit import SystemArrays
-from vtts_jax.soil.solver.model_setup import SetupInfo, _check_choices, check_stability
 from vtts_jax.soil.solver.scheme import Scheme, StepBounds
 from vtts_jax.soil.solver.sem_lts import SemLTSFilter
 from vtts_jax.soil.solver.setup import (
@@ -51,6 +50,7 @@ from vtts_jax.soil.solver.setup import (
     choose_time_step,
     stiffness_damping_policy,
 )
+from vtts_jax.soil.solver.setup_info import SetupInfo, check_choices, check_stability
 from vtts_jax.soil.solver.solve import Problem
 from vtts_jax.soil.solver.stability import CHECK_STEPS
 
@@ -82,7 +82,7 @@ def _element_arrays(sem: ExtrudedSem, materials: MaterialTable):
 
 @dataclass
 class SemSetupInfo(SetupInfo):
-    """:class:`~vtts_jax.soil.solver.model_setup.SetupInfo` of an order-N model: the same
+    """:class:`~vtts_jax.soil.solver.setup_info.SetupInfo` of an order-N model: the same
     choices by the same names (``dt``, ``dt_stable``, ``bounds``, ``scheme``, ``arrays``,
     :meth:`derived`, :meth:`time_stepping_info`); ``mesh`` is the
     :class:`~vtts_jax.soil.fem.sem_extruded.ExtrudedSem`, ``geom`` the absorbing boundary's
@@ -151,7 +151,7 @@ def sem_setup(
     solver = SolverTable() if solver is None else solver
     time = TimeTable() if time is None else time
     absorbing = AbsorbingSpec() if absorbing is None else absorbing
-    _check_choices(solver)
+    check_choices(solver)
     _refuse(absorbing, sem.order)
     dtype = jnp.dtype(time.dtype)
     rayleigh_hz = (float(solver.rayleigh_f1_hz), float(solver.rayleigh_f2_hz))
