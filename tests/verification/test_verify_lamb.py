@@ -174,3 +174,29 @@ def test_order_4_spectral_elements_within_1_percent_and_converge_in_n(cfg):
     for e3, e4 in zip(errors[3], errors[4], strict=True):
         for key in ("error_uz", "error_ur"):
             assert e4[key] < e3[key], (e3["r"], key, e3[key], e4[key])
+
+
+def test_long_range_config_reaches_15_wavelengths_before_side_reflections():
+    """configs/verification/lamb_long.toml: a Lamb case at order 4 whose farthest receivers are
+    15 S wavelengths out at 25 Hz, whose record holds every Rayleigh pulse, and where the
+    Rayleigh waves reflected at the side layers arrive after the record ends (the bottom P
+    reflection arrives inside it, as the config says)."""
+    cfg = load_toml(CONFIG.with_name("lamb_long.toml"))
+    case = lamb.lamb_case(cfg)
+    assert cfg["mesh"]["order"] == 4
+    hs, src = case.half_space, case.source
+    cs = hs.shear_wave_speed
+    cr, cp = hs.rayleigh_wave_speed, hs.p_wave_speed
+    d, layer, t_end = cfg["domain"], cfg["absorbing"]["thickness"], cfg["time"]["duration"]
+    onset = src.t0 - 1.0 / src.peak_frequency
+    inner_x, inner_y = d["length_x"] - layer, d["width_y"] / 2 - layer
+    r_max = 0.0
+    for r in cfg["receivers"]:
+        x, y = r["x"], r["y"]
+        rr = math.hypot(x, y)
+        r_max = max(r_max, rr)
+        assert rr / cr + src.t0 + 1.2 / src.peak_frequency <= t_end + 1e-9, r
+        t_r_side = min(math.hypot(2 * inner_x - x, y), math.hypot(x, 2 * inner_y - y)) / cr + onset
+        assert t_r_side > t_end, (r, t_r_side)
+        assert math.hypot(rr, 2 * d["depth"]) / cp + onset < t_end  # inside, as documented
+    assert r_max >= 15 * cs / 25.0 - 1e-9
