@@ -84,3 +84,29 @@ def test_the_unstretched_lining_is_stable_and_its_loaded_run_ends(ring_model):
     v = np.linalg.norm(res.velocity, axis=2)  # (receivers, time)
     late = res.t > 0.8
     assert np.all(v[:, late].max(axis=1) < 0.05 * v.max(axis=1))
+
+
+def test_a_cfl_below_the_substep_polynomials_range_runs_single_rate():
+    """time.cfl <= 1/sqrt(2) leaves the stabilised substep polynomial no margin (its bound
+    1 / (2 cfl^2 - 1) must exceed 1): "auto" runs single rate at cfl x the stable step,
+    "lts" is a ConfigError naming time.cfl (it crashed in acosh before)."""
+    from vtts_jax.config import ConfigError
+    from vtts_jax.soil.mesh.types import box_mesh
+    from vtts_jax.soil.solver.lts import MIN_CFL, chebyshev_parameters
+    from vtts_jax.soil.solver.setup import choose_time_step
+
+    mesh = box_mesh(8.0, 8.0, 8.0, 1.0)
+    omega_q = np.full(mesh.n_section_quads, 1.0e3)
+    omega_q[:3] = 1.0e4  # three stiff quads: a split pays at cfl = 0.9
+    beta_q = np.zeros(mesh.n_section_quads)
+    dt_stable = 2.0 / omega_q.max()
+    split = choose_time_step(mesh, omega_q, beta_q, dt_stable, dt_stable, "auto", 0.9,
+                             "auto", None)
+    assert split.levels is not None
+    single = choose_time_step(mesh, omega_q, beta_q, dt_stable, dt_stable, "auto", 0.5,
+                              "auto", None)
+    assert single.levels is None and single.dt == pytest.approx(0.5 * dt_stable)
+    with pytest.raises(ConfigError, match=r"time\.cfl"):
+        choose_time_step(mesh, omega_q, beta_q, dt_stable, dt_stable, "auto", 0.5, "lts", None)
+    with pytest.raises(ValueError, match="CFL factor"):
+        chebyshev_parameters(4, MIN_CFL)

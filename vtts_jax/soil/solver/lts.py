@@ -46,6 +46,11 @@ HALO_ELEMENT_COST = 2.0
 MIN_GAIN = 1.5
 
 
+#: The smallest CFL factor the stabilised substep polynomial allows: its bound
+#: ``T_p(delta) = 1 / (2 cfl^2 - 1)`` must exceed 1, i.e. cfl > 1/sqrt(2).
+MIN_CFL = 1.0 / math.sqrt(2.0)
+
+
 def chebyshev_parameters(p: int, cfl: float) -> tuple[float, float, float]:
     """(δ, β_ν, κ) of the stabilised substep polynomial for p substeps (docs/soil_lts.md).
 
@@ -56,6 +61,9 @@ def chebyshev_parameters(p: int, cfl: float) -> tuple[float, float, float]:
     x_eff = 4 and whose noise runs grow. Returns δ, ``β_ν = p² / ω`` (the substep recursion's
     coefficient) and κ: the substeps are stable for ``τ² λ <= 4 κ`` (argument >= -1).
     """
+    if not MIN_CFL < cfl <= 1.0:
+        raise ValueError(f"the stabilised LTS polynomial needs a CFL factor in "
+                         f"({MIN_CFL:.4f}, 1], got {cfl!r}")
     target = 1.0 / (2.0 * cfl * cfl - 1.0)
     theta = math.acosh(target) / p
     if theta == 0.0:

@@ -23,7 +23,14 @@ from vtts_jax.soil.boundary.pml_geometry import (
 )
 from vtts_jax.soil.mesh.types import ExtrudedMesh
 from vtts_jax.soil.solver.explicit import damped_stable_time_step
-from vtts_jax.soil.solver.lts import MAX_SUBSTEPS, MIN_GAIN, LTSLevels, choose_levels, levels_for_dt
+from vtts_jax.soil.solver.lts import (
+    MAX_SUBSTEPS,
+    MIN_CFL,
+    MIN_GAIN,
+    LTSLevels,
+    choose_levels,
+    levels_for_dt,
+)
 
 #: The PML's beta in elements stiffer than the soil is bounded so that their own stable step is
 #: this fraction of the step without the PML's beta. Reduced tunnel model (the paper's layers,
@@ -222,6 +229,14 @@ def choose_time_step(mesh: ExtrudedMesh, omega_q: np.ndarray, beta_q: np.ndarray
     (the largest step below it that divides that interval a whole number of times). A number
     above the stable step takes LTS substeps where few elements need them, or is refused."""
     levels, gain = None, None
+    if time_stepping == "lts" and cfl <= MIN_CFL:
+        raise ConfigError(
+            f"config key 'time.cfl' = {cfl!r} is out of range for solver.time_stepping = "
+            f"'lts': allowed ({MIN_CFL:.4f}, 1] (the stabilised substeps' margin, "
+            "docs/soil_lts.md), or time_stepping = 'auto' / 'single'")
+    if cfl <= MIN_CFL:
+        # a step this far below the stable one is run single rate (no stabilised substeps)
+        time_stepping = "single"
     if isinstance(dt, str):
         if dt != "auto":
             raise ConfigError(f"config key 'time.dt' = {dt!r}: give a number [s] or 'auto'")
