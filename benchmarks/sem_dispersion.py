@@ -78,14 +78,21 @@ def _materials():
     return MaterialTable.from_velocities(("soil",), [CP], [CS], [RHO], [0.0])
 
 
+def _hex8_parts(mesh):
+    """(element stiffness, lumped mass, rho per section quad) of the hex8 mesh."""
+    lam, mu = _materials().lame()
+    rho = np.asarray(_materials().density)
+    q = jnp.asarray(mesh.section_material)
+    ke = hex8.section_stiffness(mesh, jnp.asarray(lam)[q], jnp.asarray(mu)[q])
+    return ke, hex8.lumped_mass(mesh, jnp.asarray(rho)[q]), jnp.asarray(rho)[q]
+
+
 def _model(order: int, mesh):
     """(f(u) = K u, mass (n2, nxn), x_nodes, field_shape) in float64 for the mesh."""
     lam, mu = _materials().lame()
     rho = np.asarray(_materials().density)
     if order == 1:
-        q = jnp.asarray(mesh.section_material)
-        ke = hex8.section_stiffness(mesh, jnp.asarray(lam)[q], jnp.asarray(mu)[q])
-        mass = hex8.lumped_mass(mesh, jnp.asarray(rho)[q])
+        ke, mass, _ = _hex8_parts(mesh)
         f8 = hex8.make_internal_force(mesh, jnp.float64)
         return (lambda u: f8(u, ke)), np.asarray(mass), np.asarray(mesh.x_nodes), \
             mesh.field_shape, mesh.section_nodes
@@ -160,13 +167,8 @@ def _case(order: int, g: int):
 def _courant(order: int) -> float:
     """cp dt_stable / h of a 3 x 3 x 3 box of unit cubes (no constraints)."""
     mesh = box_mesh(3.0, 3.0, 3.0, 1.0)
-    lam, mu = _materials().lame()
-    rho = np.asarray(_materials().density)
     if order == 1:
-        q = jnp.asarray(mesh.section_material)
-        ke = hex8.section_stiffness(mesh, jnp.asarray(lam)[q], jnp.asarray(mu)[q])
-        mass = hex8.lumped_mass(mesh, jnp.asarray(rho)[q])
-        dt = hex8.stable_time_step(mesh, ke, mass, jnp.asarray(rho)[q])
+        dt = hex8.stable_time_step(mesh, *_hex8_parts(mesh))
     else:
         sem = ExtrudedSem.from_extruded(mesh, order)
         _, system = ss.sem_problem_parts(sem, _materials(), jnp.float64)

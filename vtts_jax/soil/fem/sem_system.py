@@ -43,6 +43,7 @@ from vtts_jax.soil.fem.sem_extruded import (
 )
 from vtts_jax.soil.fem.sem_locate import node_points
 from vtts_jax.soil.solver.explicit import SystemArrays
+from vtts_jax.soil.solver.lts import quad_stable_steps
 from vtts_jax.soil.sources.loads import NodalSeries
 
 #: face names of a box-shaped model: (axis, side), axis 0/1/2 = x/y/z, side 0 = min, 1 = max
@@ -118,7 +119,27 @@ def sem_problem_parts(
     keep=None,
     per_element: bool | None = None,
 ) -> tuple[Callable, SystemArrays]:
-    """(``internal_force(u, ke)``, ``SystemArrays``) of the order-N model for the core.
+    """(``internal_force(u, ke)``, ``SystemArrays``) of the order-N model for the core:
+    :func:`sem_internal_force` and :func:`sem_arrays` (the arguments are those of both)."""
+    geom = geometry(sem) if geom is None else geom
+    return (sem_internal_force(sem, dtype, geom=geom, contraction=contraction),
+            sem_arrays(sem, materials, dtype, rayleigh_hz=rayleigh_hz, rollers=rollers,
+                       fixed=fixed, geom=geom, keep=keep, per_element=per_element))
+
+
+def sem_arrays(
+    sem: ExtrudedSem,
+    materials: MaterialTable,
+    dtype=jnp.float32,
+    *,
+    rayleigh_hz: tuple[float, float] | None = None,
+    rollers: Sequence[str] = (),
+    fixed: Sequence[str] = (),
+    geom: ExtrudedSemGeometry | None = None,
+    keep=None,
+    per_element: bool | None = None,
+) -> SystemArrays:
+    """The ``SystemArrays`` of the order-N model for the core.
 
     ``ke = (lam_q, mu_q)`` [Pa], (nq,) each, gathered from ``materials.lame()`` with
     ``sem.section_material``; ``mass`` (n2N, nxn) [kg] the GLL lumped mass;
@@ -133,11 +154,9 @@ def sem_problem_parts(
     default 1); ``per_element``: True / False forces the per-element / uniform form (None:
     uniform where the kept betas are equal).
 
-    Differentiable in ``materials`` (the adapter and the arrays; the closure holds geometry
-    only).
+    Differentiable in ``materials``.
     """
     geom = geometry(sem) if geom is None else geom
-    internal_force = sem_internal_force(sem, dtype, geom=geom, contraction=contraction)
     q = jnp.asarray(sem.section_material, jnp.int32)
     lam, mu = materials.lame()
     lam_q = jnp.asarray(lam)[q].astype(dtype)
@@ -167,9 +186,8 @@ def sem_problem_parts(
         # alpha M is diagonal: the mass of rho alpha (alpha per element, as hex8's assemble)
         damping = jnp.broadcast_to(lumped_mass(sem, rho_q * alpha_q, geom).astype(dtype)[None],
                                    sem.field_shape)
-    system = SystemArrays(ke=(lam_q, mu_q), beta_q=beta_el, beta=beta, inv_mass=inv_mass,
-                          damping=damping, mass=mass, mask=mask, boundary=None)
-    return internal_force, system
+    return SystemArrays(ke=(lam_q, mu_q), beta_q=beta_el, beta=beta, inv_mass=inv_mass,
+                        damping=damping, mass=mass, mask=mask, boundary=None)
 
 
 def sem_omega_max(sem: ExtrudedSem, system: SystemArrays, *, n_iter: int = 400,
@@ -220,10 +238,8 @@ def sem_stable_step(sem: ExtrudedSem, system: SystemArrays, *, n_iter: int = 400
     (e.g. 0.9) on the result.
     """
     omega = sem_omega_max(sem, system, n_iter=n_iter, seed=seed, geom=geom)
-    dt0 = 2.0 / omega
     beta = float(np.asarray(system.beta))
-    xi = 0.5 * beta * omega
-    return dt0 * (np.sqrt(1.0 + xi * xi) - xi), dt0
+    return float(quad_stable_steps(omega, beta)), 2.0 / omega
 
 
 def sem_element_omega_max(sem: ExtrudedSem, lam_q, mu_q, rho_q, *, n_iter: int = 200,
@@ -289,10 +305,8 @@ def sem_element_stable_step(sem: ExtrudedSem, lam_q, mu_q, rho_q, beta_q=0.0, *,
     ``beta_q`` (nq,) or scalar [s].
     """
     omega = sem_element_omega_max(sem, lam_q, mu_q, rho_q, n_iter=n_iter, geom=geom)
-    beta = np.broadcast_to(np.asarray(beta_q, np.float64), omega.shape)
-    xi = 0.5 * beta * omega
-    dt_e = (2.0 / omega) * (np.sqrt(1.0 + xi * xi) - xi)
-    return float(dt_e.min()), float((2.0 / omega).min())
+    # quad_stable_steps' -beta + sqrt(beta^2 + 4 / omega^2) is this dt_e, rewritten
+    return float(quad_stable_steps(omega, beta_q).min()), float((2.0 / omega).min())
 
 
 class SemNodalSeries(NodalSeries):
@@ -313,6 +327,7 @@ __all__ = [
     "node_points",
     "sem_constraint_mask",
     "sem_element_omega_max",
+    "sem_arrays",
     "sem_element_stable_step",
     "sem_internal_force",
     "sem_omega_max",

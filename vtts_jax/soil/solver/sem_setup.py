@@ -43,6 +43,7 @@ from vtts_jax.soil.fem.materials import MaterialTable, rayleigh_coefficients
 from vtts_jax.soil.fem.sem_extruded import ExtrudedSem, geometry
 from vtts_jax.soil.run_config import SolverTable, TimeTable
 from vtts_jax.soil.solver.explicit import SystemArrays
+from vtts_jax.soil.solver.lts import quad_stable_steps
 from vtts_jax.soil.solver.scheme import Scheme, StepBounds
 from vtts_jax.soil.solver.sem_lts import SemLTSFilter
 from vtts_jax.soil.solver.setup import (
@@ -73,11 +74,10 @@ def _refuse(absorbing: AbsorbingSpec, order: int) -> None:
 
 
 def _element_arrays(sem: ExtrudedSem, materials: MaterialTable):
-    """(lam_q, mu_q, rho_q, cp_q, cs_q) per section element, float64 numpy."""
+    """(lam_q, mu_q, rho_q) per section element, float64 numpy."""
     q = np.asarray(sem.section_material)
     lam, mu = (np.asarray(x, np.float64)[q] for x in materials.lame())
-    cp, cs = (np.asarray(x, np.float64)[q] for x in materials.wave_speeds())
-    return lam, mu, np.asarray(materials.density, np.float64)[q], cp, cs
+    return lam, mu, np.asarray(materials.density, np.float64)[q]
 
 
 @dataclass
@@ -119,9 +119,8 @@ def sem_system_arrays(sem: ExtrudedSem, materials: MaterialTable, dtype, rayleig
     :func:`~vtts_jax.soil.fem.sem_system.sem_problem_parts` with each element's beta times
     ``keep`` (nq,), plus the absorbing boundary's diagonal damping."""
     rollers, fixed = constraint_faces(sem, solver)
-    _, sys = ss.sem_problem_parts(sem, materials, dtype, rayleigh_hz=rayleigh_hz,
-                                  rollers=rollers, fixed=fixed, geom=geom, keep=keep,
-                                  per_element=per_element)
+    sys = ss.sem_arrays(sem, materials, dtype, rayleigh_hz=rayleigh_hz, rollers=rollers,
+                        fixed=fixed, geom=geom, keep=keep, per_element=per_element)
     if absorbing_geom is None:
         return sys
     q = jnp.asarray(sem.section_material, jnp.int32)
@@ -157,11 +156,11 @@ def sem_setup(
     rayleigh_hz = (float(solver.rayleigh_f1_hz), float(solver.rayleigh_f2_hz))
     geom = geometry(sem)
     faces = absorbing_faces(sem, solver.symmetry_x0)
-    absorbing_geom = (sem_absorbing_geometry(sem, absorbing, faces) if absorbing.enabled
-                      else None)
+    absorbing_geom = (sem_absorbing_geometry(sem, absorbing, faces, geom=geom)
+                      if absorbing.enabled else None)
     mode = check_stiffness_damping(solver.stiffness_damping, sem.n_section_elements)
 
-    lam, mu, rho, _, _ = _element_arrays(sem, materials)
+    lam, mu, rho = _element_arrays(sem, materials)
     _, beta_m = rayleigh_coefficients(np.asarray(materials.damping_ratio, np.float64),
                                       *rayleigh_hz)
     beta_material_q = np.asarray(beta_m, np.float64)[np.asarray(sem.section_material)]
@@ -169,8 +168,8 @@ def sem_setup(
     policy = stiffness_damping_policy(sem, materials.names, beta_material_q, omega_q, mode,
                                       float(solver.stiffness_xi_max))
     beta_q = policy.beta_q
-    xi = 0.5 * beta_q * omega_q
-    dt_stable = float(np.min((2.0 / omega_q) * (np.sqrt(1.0 + xi * xi) - xi)))
+    # each element's damped bound (sem_system.sem_element_stable_step's, on these omegas)
+    dt_stable = float(quad_stable_steps(omega_q, beta_q).min())
     dt_undamped = float(np.min(2.0 / omega_q))
     uniform = solver.beta_mode == "uniform" or (
         solver.beta_mode == "auto" and np.ptp(beta_q) <= 1e-12 * max(np.abs(beta_q).max(),
