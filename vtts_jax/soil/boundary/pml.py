@@ -182,10 +182,55 @@ def pml_arrays(
     e1 = jnp.broadcast_to(dx_ + dy_ + dz_, shape)
     e2 = jnp.broadcast_to(dx_ * dy_ + dx_ * dz_ + dy_ * dz_, shape)
     e3 = jnp.broadcast_to(dx_ * dy_ * dz_, shape)
-    rows = geom.memory_rows
+    return PMLArrays(groups, e1, *mass_side_coefficients(e1, e2, e3, a, geom.memory_rows))
+
+
+def mass_side_coefficients(e1: jax.Array, e2: jax.Array, e3: jax.Array, alpha: float,
+                           memory_rows: tuple) -> tuple:
+    """(k1, k2, k3, k4) of the mass side ``m [u'' + e1 u' + k1 u + k2 U1 + k3 U2 + k4 U3]``
+    from the nodal ``e1 = sum d``, ``e2 = sum_{i<j} d_i d_j``, ``e3 = d_x d_y d_z`` [1/s^k]
+    (n2, nxn); k3 on ``memory_rows[0]``, k4 on ``memory_rows[1]`` (None where absent)."""
+    a = alpha
+    rows = memory_rows
     k3 = (a * a * e2 - 2 * a * e3)[jnp.asarray(rows[0])] if len(rows) >= 1 else None
     k4 = (a * a * e3)[jnp.asarray(rows[1])] if len(rows) >= 2 else None
-    return PMLArrays(groups, e1, e2 - a * e1, a * a * e1 - 2 * a * e2 + e3, k3, k4)
+    return e2 - a * e1, a * a * e1 - 2 * a * e2 + e3, k3, k4
+
+
+def nodal_memory_force(arrays, U: tuple, memory_rows: tuple, mass: jax.Array) -> jax.Array:
+    """Mass-side memory terms ``m (k2 U1 + k3 U2 + k4 U3)`` (3, n2, nxn) [N]: ``arrays`` has
+    ``k2`` (n2, nxn) and ``k3``, ``k4`` on ``memory_rows`` (or None), ``U`` the nodal memory
+    (U1 a full field, U2, U3 on the rows)."""
+    f = arrays.k2[None] * U[0]
+    for k, coef in ((1, arrays.k3), (2, arrays.k4)):
+        if k < len(U):
+            rows = jnp.asarray(memory_rows[k - 1])
+            f = f.at[:, rows, :].add(coef[None] * U[k])
+    return mass[None] * f
+
+
+def update_nodal_memory(U_old: tuple, u0: jax.Array, u1: jax.Array, memory_rows: tuple,
+                        order: int, alpha: float, dt: float) -> tuple:
+    """The nodal memory ``U1 = G u``, ``U2 = G U1``, ``U3 = G U2`` at t_{n+1} from t_n
+    (``G = 1 / (alpha + p)``, the trapezoidal rule of :meth:`PML.update`); ``order`` fields,
+    U2 and U3 on ``memory_rows`` (U3's rows within U2's)."""
+    dtype = u0.dtype
+    h = jnp.asarray(dt, dtype)
+    a = jnp.asarray(alpha, dtype)
+    ca, cb = 1.0 - a * h / 2, 1.0 / (1.0 + a * h / 2)
+    U_new = []
+    src_old, src_new = u0, u1
+    rows_prev = None  # U1 is a full field; U2, U3 live on memory_rows (U3's within U2's)
+    for k in range(order):
+        if k >= 1:
+            rows = memory_rows[k - 1]
+            pick = jnp.asarray(rows if rows_prev is None else np.searchsorted(rows_prev, rows))
+            src_old, src_new = src_old[:, pick, :], src_new[:, pick, :]
+            rows_prev = rows
+        y = (ca * U_old[k] + h * 0.5 * (src_old + src_new)) * cb
+        U_new.append(y)
+        src_old, src_new = U_old[k], y
+    return tuple(U_new)
 
 
 def _slab_runs(g: PMLGroup) -> list[tuple[int, int, int]]:
@@ -312,13 +357,7 @@ class PML(AbstractBoundary):
 
     def nodal_force(self, arrays: PMLArrays, mem: PMLMemory, mass: jax.Array) -> jax.Array:
         """Mass-side memory terms ``m (k2 U1 + k3 U2 + k4 U3)`` (3, n2, nxn) [N]."""
-        U = mem.U
-        f = arrays.k2[None] * U[0]
-        for k, coef in ((1, arrays.k3), (2, arrays.k4)):
-            if k < len(U):
-                rows = jnp.asarray(self.geom.memory_rows[k - 1])
-                f = f.at[:, rows, :].add(coef[None] * U[k])
-        return mass[None] * f
+        return nodal_memory_force(arrays, mem.U, self.geom.memory_rows, mass)
 
     def update(self, arrays: PMLArrays, mem: PMLMemory, u0: jax.Array, u1: jax.Array,
                dt: float) -> PMLMemory:
@@ -330,21 +369,9 @@ class PML(AbstractBoundary):
         dtype = u0.dtype
         h = jnp.asarray(dt, dtype)
         a = jnp.asarray(self.spec.alpha, dtype)
-        ca, cb = 1.0 - a * h / 2, 1.0 / (1.0 + a * h / 2)
         U_old = mem.U
-        U_new = []
-        src_old, src_new = u0, u1
-        rows_prev = None  # U1 is a full field; U2, U3 live on memory_rows (U3's within U2's)
-        for k in range(self.order):
-            if k >= 1:
-                rows = self.geom.memory_rows[k - 1]
-                pick = jnp.asarray(rows if rows_prev is None else np.searchsorted(rows_prev, rows))
-                src_old, src_new = src_old[:, pick, :], src_new[:, pick, :]
-                rows_prev = rows
-            y = (ca * U_old[k] + h * 0.5 * (src_old + src_new)) * cb
-            U_new.append(y)
-            src_old, src_new = U_old[k], y
-        U_new = tuple(U_new)
+        U_new = update_nodal_memory(U_old, u0, u1, self.geom.memory_rows, self.order,
+                                    self.spec.alpha, dt)
         # mid-step averages of u, U1, U2 drive the element memory
         ubar = 0.5 * (u0 + u1)
         Ubar = [0.5 * (U_old[k] + U_new[k]) for k in range(self.order)]

@@ -15,14 +15,17 @@ The same choices as the hex8 set-up, made on the order-N element (docs/soil_sem.
   (:func:`~vtts_jax.soil.solver.setup.choose_time_step`, single rate);
 * the absorbing boundary's damping layer and dashpots at the GLL nodes
   (:mod:`vtts_jax.soil.boundary.sem_absorbing`);
+* the PML (``absorbing.kind = "pml"``) with the stretching at every GLL point
+  (:mod:`vtts_jax.soil.boundary.sem_pml`): d_0 from the host soil's Cp in stiffer elements,
+  its stabilising beta bounded in the stiff concrete as for hex8 (:func:`pml_beta_cap`) and
+  counted in the stable step, the fine level's concrete unstretched under LTS;
 * local time stepping where it pays (``solver.time_stepping``: the hex8 level choice on the
   element bounds, :class:`~vtts_jax.soil.solver.sem_lts.SemLTSFilter`), with the stability
   check of the one-step map and, under "auto", the fallback to single rate.
 
-Not available at order N > 1, refused with a ConfigError naming the key: the PML
-(``absorbing.kind = "pml"``). The hex8 ``solver.formulation`` does not apply (the GLL element
-has one formulation), nor the LTS study options of the hex8 set-up (``lts_substep_cfl``,
-``lts_fine_beta``, ...; the substeps use ``time.cfl``).
+The hex8 ``solver.formulation`` does not apply (the GLL element has one formulation), nor the
+LTS study options of the hex8 set-up (``lts_substep_cfl``, ``lts_fine_beta``, ...; the
+substeps use ``time.cfl``).
 """
 
 from __future__ import annotations
@@ -37,6 +40,7 @@ from vtts_jax.config import ConfigError
 from vtts_jax.soil.boundary.absorbing import absorbing_faces
 from vtts_jax.soil.boundary.base import DiagonalBoundary
 from vtts_jax.soil.boundary.sem_absorbing import sem_absorbing_damping, sem_absorbing_geometry
+from vtts_jax.soil.boundary.sem_pml import SemPML, sem_pml_arrays, sem_pml_geometry
 from vtts_jax.soil.boundary.spec import AbsorbingSpec
 from vtts_jax.soil.fem import sem_system as ss
 from vtts_jax.soil.fem.materials import MaterialTable, rayleigh_coefficients
@@ -47,8 +51,11 @@ from vtts_jax.soil.solver.lts import quad_stable_steps
 from vtts_jax.soil.solver.scheme import Scheme, StepBounds
 from vtts_jax.soil.solver.sem_lts import SemLTSFilter
 from vtts_jax.soil.solver.setup import (
+    PML_STIFF_STEP_FRACTION,
     check_stiffness_damping,
     choose_time_step,
+    lts_unstretched_quads,
+    stiff_pml_quads,
     stiffness_damping_policy,
 )
 from vtts_jax.soil.solver.setup_info import SetupInfo, check_choices, check_stability
@@ -65,12 +72,18 @@ def constraint_faces(sem: ExtrudedSem, solver: SolverTable) -> tuple[tuple[str, 
     return rollers, (("z0",) if solver.fixed_bottom else ())
 
 
-def _refuse(absorbing: AbsorbingSpec, order: int) -> None:
-    if absorbing.enabled and absorbing.kind == "pml":
-        raise ConfigError(
-            f"config key 'absorbing.kind' = 'pml' is not available with mesh.order = {order} "
-            "(the PML is implemented for hex8, mesh.order = 1): allowed 'damping' (the graded "
-            "damping layer with dashpots), or absorbing.enabled = false")
+def pml_beta_cap(pml: SemPML, omega_q: np.ndarray, beta_q: np.ndarray) -> np.ndarray:
+    """(nq,) bound [s] of the PML's stabilising beta per section element: in the stiff
+    concrete (:func:`~vtts_jax.soil.solver.setup.stiff_pml_quads`) the largest beta that keeps
+    the element's own damped step (closed form, ``omega^2 dt^2 + 2 b omega^2 dt <= 4``) at
+    PML_STIFF_STEP_FRACTION of the step without the PML's beta, less its Rayleigh ``beta_q``;
+    elsewhere unbounded (the hex8 rule, docs/soil_pml.md "Stiff inclusions")."""
+    dt = PML_STIFF_STEP_FRACTION * float(quad_stable_steps(omega_q, beta_q).min())
+    room = (4.0 / (omega_q * omega_q) - dt * dt) / (2.0 * dt) - beta_q
+    cap = np.full(omega_q.shape, np.inf)
+    stiff = stiff_pml_quads(pml.mesh, pml, omega_q)
+    cap[stiff] = np.maximum(room[stiff], 0.0)
+    return cap
 
 
 def _element_arrays(sem: ExtrudedSem, materials: MaterialTable):
@@ -99,12 +112,14 @@ class SemSetupInfo(SetupInfo):
         """The arrays of ``materials`` with this set-up's choices (pure, differentiable): the
         stiffness, GLL mass, mask, Rayleigh damping with the policy's beta and the absorbing
         boundary. ``per_element_beta``: force the per-element form (default: as set up);
-        ``uncapped`` has no meaning here (no PML)."""
+        ``uncapped``: the PML's stabilising beta without the set-up's bound."""
         return sem_system_arrays(self.mesh, materials, self.dtype, self.rayleigh_hz,
                                  self.beta_keep if keep is None else keep, self.solver,
                                  self.absorbing, self.geom, self.sem_geom,
                                  per_element=(not self.uniform_beta) if per_element_beta is None
-                                 else per_element_beta)
+                                 else per_element_beta, pml=self.pml,
+                                 pml_beta_cap=None if uncapped else self.pml_beta_cap,
+                                 pml_unstretched_q=None if uncapped else self.pml_unstretched_q)
 
     def time_stepping_info(self):
         info = super().time_stepping_info()
@@ -114,10 +129,14 @@ class SemSetupInfo(SetupInfo):
 
 def sem_system_arrays(sem: ExtrudedSem, materials: MaterialTable, dtype, rayleigh_hz, keep,
                       solver: SolverTable, absorbing: AbsorbingSpec, absorbing_geom, geom,
-                      per_element: bool | None = None) -> SystemArrays:
+                      per_element: bool | None = None, pml: SemPML | None = None,
+                      pml_beta_cap: np.ndarray | None = None,
+                      pml_unstretched_q: np.ndarray | None = None) -> SystemArrays:
     """``SystemArrays`` of ``materials`` on ``sem`` (pure in ``materials``): the parts of
     :func:`~vtts_jax.soil.fem.sem_system.sem_problem_parts` with each element's beta times
-    ``keep`` (nq,), plus the absorbing boundary's diagonal damping."""
+    ``keep`` (nq,), plus the absorbing boundary's diagonal damping and, with ``pml``, its
+    arrays (:func:`~vtts_jax.soil.boundary.sem_pml.sem_pml_arrays`, the stabilising beta
+    bounded by ``pml_beta_cap``, the elements of ``pml_unstretched_q`` unstretched)."""
     rollers, fixed = constraint_faces(sem, solver)
     sys = ss.sem_arrays(sem, materials, dtype, rayleigh_hz=rayleigh_hz, rollers=rollers,
                         fixed=fixed, geom=geom, keep=keep, per_element=per_element)
@@ -126,12 +145,18 @@ def sem_system_arrays(sem: ExtrudedSem, materials: MaterialTable, dtype, rayleig
     q = jnp.asarray(sem.section_material, jnp.int32)
     cp, cs = materials.wave_speeds()
     rho_q = jnp.asarray(materials.density)[q].astype(dtype)
-    extra = sem_absorbing_damping(sem, absorbing, absorbing_geom, sys.mass, rho_q,
-                                  jnp.asarray(cp)[q].astype(dtype),
+    cp_q = jnp.asarray(cp)[q].astype(dtype)
+    extra = sem_absorbing_damping(sem, absorbing, absorbing_geom, sys.mass, rho_q, cp_q,
                                   jnp.asarray(cs)[q].astype(dtype))
+    boundary = None
+    if pml is not None:
+        lam_q, mu_q = sys.ke
+        boundary = sem_pml_arrays(sem, pml.spec, pml.geom, geom, lam_q, mu_q, cp_q, rho_q,
+                                  dtype, beta_cap_q=pml_beta_cap,
+                                  unstretched_q=pml_unstretched_q)
     return SystemArrays(ke=sys.ke, beta_q=sys.beta_q, beta=sys.beta, inv_mass=sys.inv_mass,
                         damping=sys.damping + extra.astype(dtype), mass=sys.mass,
-                        mask=sys.mask, boundary=None)
+                        mask=sys.mask, boundary=boundary)
 
 
 def sem_setup(
@@ -151,7 +176,6 @@ def sem_setup(
     time = TimeTable() if time is None else time
     absorbing = AbsorbingSpec() if absorbing is None else absorbing
     check_choices(solver)
-    _refuse(absorbing, sem.order)
     dtype = jnp.dtype(time.dtype)
     rayleigh_hz = (float(solver.rayleigh_f1_hz), float(solver.rayleigh_f2_hz))
     geom = geometry(sem)
@@ -168,9 +192,6 @@ def sem_setup(
     policy = stiffness_damping_policy(sem, materials.names, beta_material_q, omega_q, mode,
                                       float(solver.stiffness_xi_max))
     beta_q = policy.beta_q
-    # each element's damped bound (sem_system.sem_element_stable_step's, on these omegas)
-    dt_stable = float(quad_stable_steps(omega_q, beta_q).min())
-    dt_undamped = float(np.min(2.0 / omega_q))
     uniform = solver.beta_mode == "uniform" or (
         solver.beta_mode == "auto" and np.ptp(beta_q) <= 1e-12 * max(np.abs(beta_q).max(),
                                                                        1e-300))
@@ -178,26 +199,46 @@ def sem_setup(
         raise ConfigError(
             "config key 'solver.beta_mode' = 'uniform': the elements' Rayleigh betas differ "
             f"(from {beta_q.min():g} to {beta_q.max():g} s): allowed 'auto' or 'per_element'")
-    arrays = jax.jit(lambda m: sem_system_arrays(
-        sem, m, dtype, rayleigh_hz, policy.keep, solver, absorbing, absorbing_geom, geom,
-        per_element=not uniform))(materials)
-    bounds = StepBounds(omega_q, policy, beta_material_q, bool(uniform), None, beta_q,
+    pml, cap = None, None
+    if absorbing.enabled and absorbing.kind == "pml":
+        pspec = absorbing.pml_spec()
+        pml = SemPML(sem, pspec, sem_pml_geometry(sem, pspec, faces), geom, dtype)
+        if pspec.stiffness_xi > 0:
+            cap = pml_beta_cap(pml, omega_q, beta_q)
+
+    def arrays_for(unstretched):
+        return jax.jit(lambda m: sem_system_arrays(
+            sem, m, dtype, rayleigh_hz, policy.keep, solver, absorbing, absorbing_geom, geom,
+            per_element=not uniform, pml=pml, pml_beta_cap=cap,
+            pml_unstretched_q=unstretched))(materials)
+
+    arrays = arrays_for(None)
+    # the PML's stabilising beta acts on the lagged velocity like the Rayleigh term: it enters
+    # the same per-element bound (its largest value over the element's points: conservative)
+    beta_dt = beta_q if pml is None else beta_q + pml.beta_per_quad(
+        arrays.boundary, sem.n_section_elements)
+    dt_stable = float(quad_stable_steps(omega_q, beta_dt).min())
+    dt_undamped = float(np.min(2.0 / omega_q))
+    bounds = StepBounds(omega_q, policy, beta_material_q, bool(uniform), cap, beta_dt,
                         dt_stable, dt_undamped, arrays)
 
     def scheme_for(time_stepping: str, dt) -> tuple[Scheme, SystemArrays]:
-        step = choose_time_step(sem, omega_q, beta_q, dt_stable, dt_undamped, dt, time.cfl,
+        step = choose_time_step(sem, omega_q, beta_dt, dt_stable, dt_undamped, dt, time.cfl,
                                 time_stepping, dt_divides)
         lts = (None if step.levels is None else
-               SemLTSFilter(sem, step.levels, beta_q, dtype, cfl=time.cfl))
-        return Scheme(step.dt, step.levels, step.predicted_gain, lts, policy.keep, beta_q,
-                      None, None), arrays
+               SemLTSFilter(sem, step.levels, beta_dt, dtype, cfl=time.cfl))
+        unstretched = lts_unstretched_quads(sem, pml, omega_q, step.levels)
+        return (Scheme(step.dt, step.levels, step.predicted_gain, lts, policy.keep, beta_dt,
+                       None, unstretched),
+                arrays if unstretched is None else arrays_for(unstretched))
 
     internal_force = ss.sem_internal_force(sem, dtype, geom=geom)
-    scheme, _ = scheme_for(solver.time_stepping, time.dt)
+    scheme, arrays = scheme_for(solver.time_stepping, time.dt)
     info = SemSetupInfo(sem, materials, solver, time, absorbing, dtype, rayleigh_hz,
-                        absorbing_geom, None, DiagonalBoundary(), arrays.mask, internal_force,
-                        mode, bounds, scheme, arrays, sem_geom=geom)
+                        absorbing_geom, pml, DiagonalBoundary() if pml is None else pml,
+                        arrays.mask, internal_force, mode, bounds, scheme, arrays,
+                        sem_geom=geom)
     return check_stability(info, scheme_for, check_steps)
 
 
-__all__ = ["SemSetupInfo", "constraint_faces", "sem_setup", "sem_system_arrays"]
+__all__ = ["SemSetupInfo", "constraint_faces", "pml_beta_cap", "sem_setup", "sem_system_arrays"]
