@@ -123,7 +123,8 @@ def test_time_domain_terms_reach_the_frequency_domain_pml_operator(order):
     rule's O((w dt)^2); dropping one coupling term gives 0.07-0.1)."""
     with jax.enable_x64(True):
         sem = _quarter(order)
-        spec = AbsorbingSpec(kind="pml", thickness=2.0, pml_reflection=0.246).pml_spec()
+        spec = AbsorbingSpec(kind="pml", thickness=2.0, pml_reflection=0.246,
+                             pml_sem_stiffness_xi=0.35).pml_spec(order)
         pg = sem_pml_geometry(sem, spec, FACES)
         pml = SemPML(sem, spec, pg, dtype=jnp.float64)
         lam, mu = RHO * (CP**2 - 2 * CS**2), RHO * CS**2
@@ -155,3 +156,107 @@ def test_time_domain_terms_reach_the_frequency_domain_pml_operator(order):
         want = np.real(ref * np.exp(1j * omega * t))
         err = np.abs(np.asarray(got) - want).max() / np.abs(want).max()
         assert err < 2e-5, err
+
+
+MAT = MaterialTable.from_velocities(("soil",), [CP], [CS], [RHO], [0.0])
+
+
+def _elements_with_stretching(sem, pg):
+    """(q, s) pairs with a non-zero d at some GLL point, from the nodal profiles."""
+    n = sem.order
+    xs = n * np.arange(sem.n_slabs)[:, None] + np.arange(n + 1)[None, :]
+    in_x = (pg.node_px[xs] > 0).any(axis=1)
+    el = sem.section_elements
+    in_q = ((pg.node_py[el] > 0) | (pg.node_pz[el] > 0)).reshape(el.shape[0], -1).any(axis=1)
+    return {(q, s) for q in range(el.shape[0]) for s in range(sem.n_slabs)
+            if in_q[q] or in_x[s]}
+
+
+def test_groups_cover_the_layer_once_and_the_correction_vanishes_with_d():
+    sem = _quarter(2, size=8.0, h=2.0)
+    spec = AbsorbingSpec(kind="pml", thickness=4.0).pml_spec()
+    pg = sem_pml_geometry(sem, spec, FACES)
+    seen = [(int(q), int(s)) for g in pg.groups for q in g.quads for s in g.slabs]
+    assert len(seen) == len(set(seen)) == pg.n_pml_elements
+    assert set(seen) == _elements_with_stretching(sem, pg)
+    assert {g.active for g in pg.groups} == {("x",), ("y",), ("z",), ("x", "y"), ("x", "z"),
+                                             ("y", "z"), ("x", "y", "z")}
+    assert pg.order == 3
+    nq = sem.n_section_elements
+    lam, mu = RHO * (CP**2 - 2 * CS**2), RHO * CS**2
+    arrays = sem_pml_arrays(sem, spec, pg, geometry(sem), jnp.full(nq, lam), jnp.full(nq, mu),
+                            jnp.full(nq, CP), jnp.full(nq, RHO), jnp.float32,
+                            unstretched_q=np.ones(nq, bool))
+    pml = SemPML(sem, spec, pg)
+    rng = np.random.default_rng(0)
+    mem = jax.tree_util.tree_map(lambda z: jnp.asarray(rng.standard_normal(z.shape), z.dtype),
+                                 pml.zero_memory(jnp.float32))
+    # d_0 = 0 everywhere: no stretching force and no mass-side term, whatever the memory; the
+    # stabilising beta alone remains
+    no_beta = type(arrays)(tuple(type(g)(g.d0, g.lam, g.mu, None) for g in arrays.groups),
+                           arrays.e1, arrays.k1, arrays.k2, arrays.k3, arrays.k4)
+    assert float(jnp.abs(pml.force(no_beta, mem)).max()) == 0.0
+    for c in (arrays.e1, arrays.k1, arrays.k2, arrays.k3, arrays.k4):
+        assert float(jnp.abs(c).max()) == 0.0
+
+
+def test_setup_counts_the_stabilising_beta_in_the_step_and_is_differentiable():
+    sem = _quarter(2, size=8.0, h=2.0)
+    solver = SolverTable(symmetry_x0=True)
+    spec = AbsorbingSpec(kind="pml", thickness=4.0, pml_sem_stiffness_xi=0.35)
+    _, info = setup(sem, MAT, solver, absorbing=spec)
+    assert isinstance(info.pml, SemPML) and info.boundary is info.pml
+    # the default at order N: no stabilising beta (hex8's pml_stiffness_xi does not apply)
+    _, bare = setup(sem, MAT, solver, absorbing=AbsorbingSpec(kind="pml", thickness=4.0,
+                                                             pml_stiffness_xi=1.0))
+    assert bare.pml.spec.stiffness_xi == 0.0
+    # the beta reaches xi_h at the outer face's grid frequency: a shorter step in a box that
+    # the layer's elements govern, in closed form from the element bound
+    beta = info.pml.beta_per_quad(info.arrays.boundary, sem.n_section_elements)
+    assert beta.max() == pytest.approx(0.35 * 2.0 / 2 / CP, rel=1e-6)
+    from vtts_jax.soil.solver.lts import quad_stable_steps
+
+    assert info.dt_stable == pytest.approx(
+        float(quad_stable_steps(info.bounds.omega_q, beta).min()), rel=1e-9)
+    assert info.dt_stable < bare.dt_stable == pytest.approx(bare.dt_undamped, rel=1e-9)
+    assert info.derived(10)["time_stepping"]["order"] == 2
+
+    def total(cp):
+        m = MaterialTable.from_velocities(("soil",), cp, [CS], [RHO], [0.0])
+        return jnp.sum(info.system(m).boundary.e1)
+
+    g = jax.grad(total)(jnp.asarray([CP]))
+    # e1 is proportional to d_0, which is proportional to Cp
+    assert float(g[0]) == pytest.approx(float(total(jnp.asarray([CP]))) / CP, rel=1e-4)
+
+
+def test_the_concretes_beta_is_bounded_to_keep_its_step():
+    """A stiff column crossing the x-end layers: its elements' PML beta is bounded so that their
+    own damped step stays PML_STIFF_STEP_FRACTION of the step without the PML's beta."""
+    from vtts_jax.soil.solver.lts import quad_stable_steps
+    from vtts_jax.soil.solver.sem_setup import pml_beta_cap
+    from vtts_jax.soil.solver.setup import PML_STIFF_STEP_FRACTION
+
+    b = box_mesh(12.0, 12.0, 12.0, 2.0)
+    cen = b.section_nodes[b.section_quads].mean(axis=1)
+    col = (np.abs(cen[:, 0]) < 2.0) & (np.abs(cen[:, 1] + 5.0) < 1.0)
+    m = ExtrudedMesh(b.section_nodes, b.section_quads, col.astype(b.section_material.dtype),
+                     b.x_nodes, ("soil", "concrete"), node_sets=b.node_sets)
+    sem = ExtrudedSem.from_extruded(m, 2)
+    mat = MaterialTable.from_velocities(("soil", "concrete"), [CP, 3600.0], [CS, 2200.0],
+                                        [RHO, 2500.0], [0.0, 0.0])
+    _, info = setup(sem, mat, absorbing=AbsorbingSpec(kind="pml", pml_sem_stiffness_xi=0.35))
+    omega = info.bounds.omega_q
+    cap = pml_beta_cap(info.pml, omega, np.zeros_like(omega))
+    assert np.all(np.isinf(cap[~col])) and np.all(np.isfinite(cap[col]))
+    beta = info.pml.beta_per_quad(info.arrays.boundary, sem.n_section_elements)
+    stiff_in_pml = col & (beta > 0)
+    assert stiff_in_pml.any()
+    ref = float(quad_stable_steps(omega, np.zeros_like(omega)).min())
+    own = quad_stable_steps(omega[stiff_in_pml], beta[stiff_in_pml])
+    assert own.min() >= PML_STIFF_STEP_FRACTION * ref * (1 - 1e-6)  # float32 beta
+    # d_0 in the concrete is the host soil's
+    d0 = {int(q): float(d) for g, ga in zip(info.pml.geom.groups, info.arrays.boundary.groups,
+                                             strict=True) for q, d in zip(g.quads, ga.d0,
+                                                                          strict=True)}
+    assert max(d0.values()) == pytest.approx(min(d0.values()), rel=1e-6)

@@ -63,11 +63,6 @@ def test_setup_dispatches_and_chooses_a_stable_step():
     assert np.all(extra[:, inner][:, :, xin] == 0.0)
 
 
-def test_the_pml_is_refused_naming_its_key():
-    with pytest.raises(ConfigError, match=r"absorbing\.kind"):
-        setup(_box(), ONE, absorbing=AbsorbingSpec(kind="pml"))
-
-
 def test_dt_above_the_stable_step_is_refused():
     _, info = setup(_box(), ONE, absorbing=AbsorbingSpec(enabled=False))
     with pytest.raises(ConfigError, match=r"time\.dt"):

@@ -5,8 +5,9 @@ belong to :mod:`vtts_jax.soil.mesh.config`; this module owns
 
 * ``[absorbing]``: enabled, thickness [m], power, reflection, reference_speed ("cs" | "cp"),
   dashpots, kind ("damping" | "pml"), pml_reflection, pml_power, pml_alpha_hz [Hz],
-  pml_stiffness_xi, pml_stiffness_power -- see
-  :mod:`vtts_jax.soil.boundary.absorbing` and :mod:`vtts_jax.soil.boundary.pml`;
+  pml_stiffness_xi, pml_stiffness_power, pml_sem_stiffness_xi -- see
+  :mod:`vtts_jax.soil.boundary.absorbing`, :mod:`vtts_jax.soil.boundary.pml` and
+  :mod:`vtts_jax.soil.boundary.sem_pml`;
 * ``[time]``: duration [s], dt [s] or "auto", cfl (fraction of the stable step used by "auto"),
   chunk_steps, dtype ("float32" | "float64");
 * ``[solver]``: formulation ("incompatible" | "full"), rayleigh_f1_hz, rayleigh_f2_hz,

@@ -41,6 +41,11 @@ class AbsorbingSpec(ConfigTable):
             ratio at each element's grid frequency ``2 Cp / h``: ``beta_e = xi h / Cp`` [s].
         pml_stiffness_power: grading power of that beta over the depth (0: constant; linear by
             default, since its jump at the layer's face reflects).
+        pml_sem_stiffness_xi: the same stabilising beta on order-N elements (``mesh.order`` > 1),
+            as the damping ratio at the grid frequency ``2 Cp N / h`` of the mean GLL spacing;
+            default 0: the order-N PML decays without it in every measured case, and with 0.35
+            its step is 2.3-2.5x shorter where the layer's elements govern it
+            (docs/soil_pml.md, "Order N"). ``pml_stiffness_xi`` is hex8's only.
 
     The PML defaults (R = 3e-2, alpha 10 Hz, xi 0.35 with beta graded linearly) are stable in
     every measured case (nu = 1/3 and 0.37; 2 m layers: spectral radius; 5 m layer and a
@@ -61,14 +66,18 @@ class AbsorbingSpec(ConfigTable):
     pml_alpha_hz: float = option(10.0, unit="Hz", lo=0.0, hi=1000.0)
     pml_stiffness_xi: float = option(0.35, lo=0.0, hi=2.0)
     pml_stiffness_power: float = option(1.0, lo=0.0, hi=8.0)
+    pml_sem_stiffness_xi: float = option(0.0, lo=0.0, hi=2.0)
 
-    def pml_spec(self):
-        """The :class:`vtts_jax.soil.boundary.pml_geometry.PMLSpec` of these settings."""
+    def pml_spec(self, order: int = 1):
+        """The :class:`vtts_jax.soil.boundary.pml_geometry.PMLSpec` of these settings for
+        elements of ``order`` (the stabilising beta: ``pml_stiffness_xi`` at order 1,
+        ``pml_sem_stiffness_xi`` above)."""
         from vtts_jax.soil.boundary.pml_geometry import PMLSpec
 
         return PMLSpec(
             self.thickness, self.pml_reflection, self.pml_power, self.pml_alpha_hz,
-            self.pml_stiffness_xi, self.pml_stiffness_power,
+            self.pml_stiffness_xi if order <= 1 else self.pml_sem_stiffness_xi,
+            self.pml_stiffness_power,
         )
 
     def d_max_factor(self) -> float:

@@ -201,7 +201,7 @@ def sem_setup(
             f"(from {beta_q.min():g} to {beta_q.max():g} s): allowed 'auto' or 'per_element'")
     pml, cap = None, None
     if absorbing.enabled and absorbing.kind == "pml":
-        pspec = absorbing.pml_spec()
+        pspec = absorbing.pml_spec(sem.order)
         pml = SemPML(sem, pspec, sem_pml_geometry(sem, pspec, faces), geom, dtype)
         if pspec.stiffness_xi > 0:
             cap = pml_beta_cap(pml, omega_q, beta_q)
