@@ -260,3 +260,75 @@ def test_the_concretes_beta_is_bounded_to_keep_its_step():
                                              strict=True) for q, d in zip(g.quads, ga.d0,
                                                                           strict=True)}
     assert max(d0.values()) == pytest.approx(min(d0.values()), rel=1e-6)
+
+
+def _energy(info, s):
+    ku = info.internal_force(s.u, info.arrays.ke)
+    return float(0.5 * jnp.sum(s.u * ku) + 0.5 * jnp.sum(info.arrays.mass[None] * s.v * s.v))
+
+
+def test_a_pulse_leaves_the_pml_box():
+    """8 m quarter box of 2 m elements, N = 2, a 4 m PML on x_max, y_max, z_min: a displacement
+    bump at the surface corner has left (energy < 2 % of the start) after 0.4 s, while the box
+    without absorbing boundary keeps it (> 90 %)."""
+    from vtts_jax.soil.solver.explicit import State
+
+    sem = _quarter(2, size=8.0, h=2.0)
+    x = sem.x_nodes[None, :]
+    y, z = sem.section_nodes[:, 0][:, None], sem.section_nodes[:, 1][:, None]
+    bump = np.exp(-((x**2 + y**2 + z**2) / 2.0**2))
+    left = {}
+    for name, spec in (("pml", AbsorbingSpec(kind="pml", thickness=4.0)),
+                       ("free", AbsorbingSpec(enabled=False))):
+        problem, info = setup(sem, MAT, SolverTable(symmetry_x0=True), absorbing=spec)
+        u0 = jnp.asarray(1e-3 * np.stack([bump, bump, bump]), info.dtype) * info.mask
+        st = State(u0, jnp.zeros_like(u0), problem.zero_state().memory)
+        e0 = _energy(info, st)
+        n = int(0.4 / info.dt)
+        st = jax.jit(lambda s, p=problem, a=info.arrays: jax.lax.scan(
+            lambda c, k: (p.step(a, None, None, c, k)[0], None), s, jnp.arange(n))[0])(st)
+        left[name] = _energy(info, st) / e0
+    assert left["free"] > 0.9, left
+    assert left["pml"] < 0.02, left
+
+
+def _step_map_radius(problem, info):
+    import jax.flatten_util
+
+    flat, unravel = jax.flatten_util.ravel_pytree(problem.zero_state())
+
+    def f(x):
+        return jax.flatten_util.ravel_pytree(
+            problem.step(info.arrays, None, None, unravel(x), jnp.asarray(0))[0])[0]
+
+    ev = np.linalg.eigvals(np.asarray(jax.jit(jax.jacfwd(f))(flat)))
+    osc = np.abs(np.angle(ev)) > 1e-6
+    return float(np.abs(ev).max()), float(np.abs(ev[osc]).max())
+
+
+@pytest.mark.slow  # 1-3 min each (dense eigenvalues of 5,000-7,000-unknown step maps)
+@pytest.mark.parametrize(("order", "faces", "bare_grows"), [
+    (3, ("x_max", "y_max"), True),
+    (3, ("x_max", "y_max", "z_min"), False),
+])
+def test_one_step_map_of_the_order_n_pml_has_no_growing_mode(order, faces, bare_grows,
+                                                             monkeypatch):
+    """4 m quarter box of 2 m elements, a 2 m layer (R = 0.246, the d_0 of the default 5 m
+    layer), float64: every oscillating eigenvalue of the default PML's step map decays; the
+    bare PML (no alpha) grows at the edge (measured +1.7e-2 per step)."""
+    from vtts_jax.soil.solver import sem_setup as ssm
+
+    orig = ssm.sem_pml_geometry
+    monkeypatch.setattr(ssm, "sem_pml_geometry", lambda s, spec, _f: orig(s, spec, faces))
+    with jax.enable_x64(True):
+        radius = {}
+        for name, alpha in (("default", 10.0), ("bare", 0.0)):
+            spec = AbsorbingSpec(kind="pml", thickness=2.0, pml_reflection=0.246,
+                                 pml_alpha_hz=alpha)
+            problem, info = setup(_quarter(order), MAT, SolverTable(symmetry_x0=True),
+                                  TimeTable(dtype="float64"), absorbing=spec)
+            radius[name] = _step_map_radius(problem, info)
+    assert radius["default"][0] <= 1.0 + 1e-9
+    assert radius["default"][1] < 1.0 - 1e-4, radius
+    if bare_grows:
+        assert radius["bare"][1] > 1.0 + 1e-3, radius

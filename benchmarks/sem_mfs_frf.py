@@ -1,0 +1,106 @@
+"""The Section 3 benchmark at order N against the MFS data: FRFs at A and B from a `vtts soil`
+run of a copy of configs/paper/mfs_benchmark.toml with ``[mesh] order`` and element size set.
+
+    python benchmarks/sem_mfs_frf.py --order 4 --element-size 3 --duration 0.5 \\
+        --stiffness-xi-max 1.0 --out-dir out/mfs_n4
+
+runs the model (unless ``--skip-run`` and the run directory exists), then writes
+benchmarks/results/sem_mfs_frf.json: per frequency 5..40 Hz (1 Hz) at A and B the model's H
+[m/N], the data's, the amplitude error [dB] and the phase error [deg], and their rms / max.
+``--stiffness-xi-max`` is ``solver.stiffness_xi_max``: with the default 0.25 the order-N soil
+elements lose their beta K (their highest frequency is ~N^2 times hex8's) and the soil is
+damped by alpha M alone; 1.0 keeps the soil's and drops the lining's (docs/soil_sem.md).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from vtts_jax.calibrate.data import read_frf_csv  # noqa: E402
+from vtts_jax.calibrate.frf import spectrum  # noqa: E402
+from vtts_jax.calibrate.misfit import error_db, phase_error_deg  # noqa: E402
+from vtts_jax.io import write_json  # noqa: E402
+
+DATA = Path("/work/shared/benchmark/mfs_case_frf.csv")
+if not DATA.exists():
+    DATA = ROOT.parent.parent / "shared" / "benchmark" / "mfs_case_frf.csv"
+
+
+def _config(args) -> str:
+    text = (ROOT / "configs/paper/mfs_benchmark.toml").read_text()
+    text = text.replace("element_size = 1.0    # [m] dx < Cs/(6 fmax) = 250/240 = 1.04 m",
+                        f"element_size = {args.element_size}\norder = {args.order}")
+    text = text.replace("duration = 1.0        # [s]", f"duration = {args.duration}")
+    text = text.replace("symmetry_x0 = true",
+                        f"symmetry_x0 = true\nstiffness_xi_max = {args.stiffness_xi_max}")
+    assert f"order = {args.order}" in text and "stiffness_xi_max" in text
+    return text
+
+
+def main(argv: list[str] | None = None) -> dict:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--order", type=int, default=4)
+    ap.add_argument("--element-size", type=float, default=3.0)
+    ap.add_argument("--duration", type=float, default=0.5)
+    ap.add_argument("--stiffness-xi-max", type=float, default=1.0)
+    ap.add_argument("--out-dir", default="out/mfs_sem")
+    ap.add_argument("--skip-run", action="store_true")
+    ap.add_argument("--json", default=str(ROOT / "benchmarks/results/sem_mfs_frf.json"))
+    args = ap.parse_args(argv)
+    out_dir = Path(args.out_dir)
+    wall = None
+    if not (args.skip_run and (out_dir / "receivers.npz").exists()):
+        # the config beside the run folder: `vtts soil` replaces its --out folder as a whole
+        out_dir.parent.mkdir(parents=True, exist_ok=True)
+        cfg = out_dir.parent / f"{out_dir.name}.toml"
+        cfg.write_text(_config(args))
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "vtts_jax.cli", "soil", str(cfg), "--out",
+                        str(out_dir)], check=True)
+        wall = time.perf_counter() - t0
+    rec = np.load(out_dir / "receivers.npz")
+    resolved = json.loads((out_dir / "config.resolved.json").read_text())
+    names = [str(n) for n in rec["names"]]
+    dt = float(rec["dt"]) if "dt" in rec else float(resolved["derived"]["dt"])
+    uz = np.asarray(rec["displacement"])[:, :, 2]  # (P, n_t)
+    force = 4.0 * np.asarray(rec["load"])  # quarter model: the full force
+    freqs = np.arange(5.0, 41.0)
+    h = spectrum(uz.T, dt, freqs) / spectrum(force, dt, freqs)[None]
+    data = read_frf_csv(DATA)
+    out = {"config": _config(args), "order": args.order, "element_size_m": args.element_size,
+           "duration_s": args.duration, "stiffness_xi_max": args.stiffness_xi_max,
+           "dt_s": dt, "run_wall_s": wall, "derived": resolved["derived"], "points": {}}
+    for p in ("A", "B"):
+        k = data.points.index(p)
+        want = (np.interp(freqs, data.freqs, data.h[k].real)
+                + 1j * np.interp(freqs, data.freqs, data.h[k].imag))
+        got = h[names.index(p)]
+        db, ph = error_db(got, want), phase_error_deg(got, want)
+        out["points"][p] = {
+            "f_hz": freqs, "h_re": got.real, "h_im": got.imag, "data_re": want.real,
+            "data_im": want.imag, "error_db": db, "phase_error_deg": ph,
+            "rms_db": float(np.sqrt(np.mean(db**2))), "max_abs_db": float(np.abs(db).max()),
+            "rms_phase_deg": float(np.sqrt(np.mean(ph**2))),
+            "max_abs_phase_deg": float(np.abs(ph).max()),
+        }
+        print(f"{p}: rms / max {out['points'][p]['rms_db']:.2f} / "
+              f"{out['points'][p]['max_abs_db']:.2f} dB, phase rms "
+              f"{out['points'][p]['rms_phase_deg']:.1f} deg; every 5 Hz dB "
+              + " ".join(f"{x:.1f}" for x in db[::5]) + "; deg "
+              + " ".join(f"{x:.0f}" for x in ph[::5]), flush=True)
+    write_json(args.json, out)
+    return out
+
+
+if __name__ == "__main__":
+    main()
