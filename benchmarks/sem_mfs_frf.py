@@ -68,6 +68,7 @@ def main(argv: list[str] | None = None) -> dict:
         subprocess.run([sys.executable, "-m", "vtts_jax.cli", "soil", str(cfg), "--out",
                         str(out_dir)], check=True)
         wall = time.perf_counter() - t0
+    summary = json.loads((out_dir / "summary.json").read_text())
     rec = np.load(out_dir / "receivers.npz")
     resolved = json.loads((out_dir / "config.resolved.json").read_text())
     names = [str(n) for n in rec["names"]]
@@ -77,27 +78,45 @@ def main(argv: list[str] | None = None) -> dict:
     freqs = np.arange(5.0, 41.0)
     h = spectrum(uz.T, dt, freqs) / spectrum(force, dt, freqs)[None]
     data = read_frf_csv(DATA)
+    # what Rayleigh damping (xi = 0.04 at 5 and 40 Hz) against the data's hysteretic 0.04
+    # alone would give: the S wave's attenuation exp(-xi w r / Cs) over the straight path r
+    # from the load to the point, with the Rayleigh xi(f) against 0.04 (an estimate: the
+    # surface response also carries P and Rayleigh waves and the near field)
+    xi, f1, f2 = 0.04, 5.0, 40.0
+    xi_r = xi * (f1 * f2 / freqs + freqs) / (f1 + f2)
+    depth, cs = 11.7, 250.0
     out = {"config": _config(args), "order": args.order, "element_size_m": args.element_size,
            "duration_s": args.duration, "stiffness_xi_max": args.stiffness_xi_max,
-           "dt_s": dt, "run_wall_s": wall, "derived": resolved["derived"], "points": {}}
+           "dt_s": dt, "run_wall_s": wall,
+           "summary": {k: summary[k] for k in ("setup_time_s", "compile_time_s", "wall_time_s",
+                                               "wall_time_per_step_s",
+                                               "million_element_updates_per_s", "mesh")
+                       if k in summary},
+           "derived": resolved["derived"], "points": {}}
     for p in ("A", "B"):
         k = data.points.index(p)
         want = (np.interp(freqs, data.freqs, data.h[k].real)
                 + 1j * np.interp(freqs, data.freqs, data.h[k].imag))
         got = h[names.index(p)]
         db, ph = error_db(got, want), phase_error_deg(got, want)
+        r = float(np.hypot(depth, data.y[k]))
+        est = 20.0 * np.log10(np.exp((xi - xi_r) * 2.0 * np.pi * freqs * r / cs))
         out["points"][p] = {
             "f_hz": freqs, "h_re": got.real, "h_im": got.imag, "data_re": want.real,
             "data_im": want.imag, "error_db": db, "phase_error_deg": ph,
             "rms_db": float(np.sqrt(np.mean(db**2))), "max_abs_db": float(np.abs(db).max()),
             "rms_phase_deg": float(np.sqrt(np.mean(ph**2))),
             "max_abs_phase_deg": float(np.abs(ph).max()),
+            "rayleigh_damping_estimate_db": est,
+            "rms_db_less_estimate": float(np.sqrt(np.mean((db - est) ** 2))),
         }
         print(f"{p}: rms / max {out['points'][p]['rms_db']:.2f} / "
               f"{out['points'][p]['max_abs_db']:.2f} dB, phase rms "
               f"{out['points'][p]['rms_phase_deg']:.1f} deg; every 5 Hz dB "
               + " ".join(f"{x:.1f}" for x in db[::5]) + "; deg "
-              + " ".join(f"{x:.0f}" for x in ph[::5]), flush=True)
+              + " ".join(f"{x:.0f}" for x in ph[::5]) + "; Rayleigh-damping estimate dB "
+              + " ".join(f"{x:.1f}" for x in est[::5])
+              + f"; rms less it {out['points'][p]['rms_db_less_estimate']:.2f} dB", flush=True)
     write_json(args.json, out)
     return out
 

@@ -22,7 +22,6 @@ import pytest
 from vtts_jax.soil.boundary.pml import nodal_memory_force
 from vtts_jax.soil.boundary.sem_pml import SemPML, sem_pml_arrays, sem_pml_geometry
 from vtts_jax.soil.boundary.spec import AbsorbingSpec
-from vtts_jax.soil.fem import gll
 from vtts_jax.soil.fem.materials import MaterialTable
 from vtts_jax.soil.fem.sem_extruded import ExtrudedSem, geometry, lumped_mass
 from vtts_jax.soil.mesh.types import ExtrudedMesh, box_mesh
@@ -285,7 +284,7 @@ def test_a_pulse_leaves_the_pml_box():
         st = State(u0, jnp.zeros_like(u0), problem.zero_state().memory)
         e0 = _energy(info, st)
         n = int(0.4 / info.dt)
-        st = jax.jit(lambda s, p=problem, a=info.arrays: jax.lax.scan(
+        st = jax.jit(lambda s, p=problem, a=info.arrays, n=n: jax.lax.scan(
             lambda c, k: (p.step(a, None, None, c, k)[0], None), s, jnp.arange(n))[0])(st)
         left[name] = _energy(info, st) / e0
     assert left["free"] > 0.9, left

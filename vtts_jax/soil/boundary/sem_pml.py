@@ -49,8 +49,11 @@ import jax.numpy as jnp
 import numpy as np
 
 from vtts_jax.soil.boundary.base import AbstractBoundary
-from vtts_jax.soil.boundary.pml import mass_side_coefficients, nodal_memory_force, \
-    update_nodal_memory
+from vtts_jax.soil.boundary.pml import (
+    mass_side_coefficients,
+    nodal_memory_force,
+    update_nodal_memory,
+)
 from vtts_jax.soil.boundary.pml_geometry import DIRS, PMLSpec, third_direction
 from vtts_jax.soil.fem import gll
 from vtts_jax.soil.fem.sem_extruded import (
