@@ -125,7 +125,7 @@ def test_time_domain_terms_reach_the_frequency_domain_pml_operator(order):
         spec = AbsorbingSpec(kind="pml", thickness=2.0, pml_reflection=0.246,
                              pml_sem_stiffness_xi=0.35).pml_spec(order)
         pg = sem_pml_geometry(sem, spec, FACES)
-        pml = SemPML(sem, spec, pg, dtype=jnp.float64)
+        pml = SemPML(sem, spec, pg)
         lam, mu = RHO * (CP**2 - 2 * CS**2), RHO * CS**2
         nq = sem.n_section_elements
         arrays = sem_pml_arrays(sem, spec, pg, geometry(sem), jnp.full(nq, lam),

@@ -325,10 +325,9 @@ class SemPML(AbstractBoundary):
     explicit_terms = True
 
     def __init__(self, sem: ExtrudedSem, spec: PMLSpec, geom: SemPMLGeometry,
-                 sem_geom: ExtrudedSemGeometry | None = None, dtype=jnp.float32):
+                 sem_geom: ExtrudedSemGeometry | None = None):
         self.mesh, self.spec, self.geom = sem, spec, geom
         self.order = max(geom.order, 1)
-        self.dtype = jnp.dtype(dtype)
         sg = geometry(sem) if sem_geom is None else sem_geom
         self._dm = np.asarray(sg.dmat)
         self._dmt = np.ascontiguousarray(self._dm.T)

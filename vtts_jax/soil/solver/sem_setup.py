@@ -202,7 +202,7 @@ def sem_setup(
     pml, cap = None, None
     if absorbing.enabled and absorbing.kind == "pml":
         pspec = absorbing.pml_spec(sem.order)
-        pml = SemPML(sem, pspec, sem_pml_geometry(sem, pspec, faces), geom, dtype)
+        pml = SemPML(sem, pspec, sem_pml_geometry(sem, pspec, faces), geom)
         if pspec.stiffness_xi > 0:
             cap = pml_beta_cap(pml, omega_q, beta_q)
 

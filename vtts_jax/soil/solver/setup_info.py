@@ -42,7 +42,8 @@ class SetupInfo:
         dtype: the compute dtype.
         rayleigh_hz: (f1, f2) [Hz] of the Rayleigh damping.
         geom: the absorbing layer's geometry, or None.
-        pml: the PML (:class:`~vtts_jax.soil.boundary.pml.PML`), or None.
+        pml: the PML (:class:`~vtts_jax.soil.boundary.pml.PML`; at order N
+            :class:`~vtts_jax.soil.boundary.sem_pml.SemPML`), or None.
         boundary: the boundary terms of the step (the PML, or the diagonal dashpots only).
         mask: (3, n2, nxn) the constraint mask.
         internal_force: the matrix-free ``K u``.
