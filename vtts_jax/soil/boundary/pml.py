@@ -72,7 +72,8 @@ class PMLArrays(eqx.Module):
     """The PML's material-dependent arrays (``SystemArrays.boundary``; a pytree, differentiable).
 
     Attributes:
-        groups: per element group, its :class:`PMLGroupArrays`.
+        groups: per element group, its :class:`PMLGroupArrays` (at order N,
+            :class:`~vtts_jax.soil.boundary.sem_pml.SemPMLGroupArrays`).
         e1: (n2, nxn) [1/s], k1 [1/s^2], k2 [1/s^3]: the nodal mass-side coefficients
             (multiplied by the nodal mass in the step).
         k3: [1/s^4] on ``geom.memory_rows[0]`` (n_rows, nxn), or None; k4 [1/s^5] on

@@ -135,7 +135,9 @@ class PMLGeometry:
     memory_rows: tuple = ()
 
 
-def _depth(coord: np.ndarray, lo: float | None, hi: float | None, L: float) -> np.ndarray:
+def layer_depth(coord: np.ndarray, lo: float | None, hi: float | None, L: float) -> np.ndarray:
+    """Depth into the layers of thickness ``L`` [m] at the faces ``lo`` and ``hi`` (None: no
+    layer there), over L, clipped to [0, 1]."""
     s = np.zeros_like(coord, dtype=float)
     if lo is not None:
         s = np.maximum(s, np.clip((lo + L - coord) / L, 0.0, 1.0))
@@ -144,28 +146,62 @@ def _depth(coord: np.ndarray, lo: float | None, hi: float | None, L: float) -> n
     return s
 
 
+def face_bounds(x: np.ndarray, y: np.ndarray, z: np.ndarray, faces: tuple[str, ...]) -> tuple:
+    """(x_min, x_max, y_min, y_max, z_min) [m] of the node coordinates for the absorbing
+    ``faces`` that carry a layer, None for the others."""
+    return (x.min() if "x_min" in faces else None, x.max() if "x_max" in faces else None,
+            y.min() if "y_min" in faces else None, y.max() if "y_max" in faces else None,
+            z.min() if "z_min" in faces else None)
+
+
+def nodal_memory_rows(cnt: np.ndarray, group_nodes: list[tuple[int, np.ndarray]],
+                      order: int) -> tuple:
+    """The section-node rows (sorted) that keep U2 and U3: where two (three) d's are non-zero
+    together in some x plane (``cnt`` (n2, nxn): how many at each node) and the nodes of the
+    groups with that many stretched directions (``group_nodes``: (count, section nodes)); U3's
+    rows are within U2's. As many as ``order - 1`` (the nodal memory fields beyond U1)."""
+    rows_k = []
+    for k in (2, 3):
+        rows = [np.flatnonzero((cnt >= k).any(axis=1))]
+        rows += [nodes for n_act, nodes in group_nodes if n_act >= k]
+        rows_k.append(np.unique(np.concatenate(rows)).astype(np.int32))
+    rows_k[0] = np.union1d(rows_k[0], rows_k[1]).astype(np.int32)
+    return tuple(rows_k[: max(order - 1, 0)])
+
+
+def host_quads(section_nodes: np.ndarray, quads: np.ndarray, ylo, yhi, zlo) -> np.ndarray:
+    """(k,) int32: the section quads (or elements, corners ``quads`` (nq, 4)) that touch an
+    outer side face (y = ylo, y = yhi) or the bottom (z = zlo) of the absorbing layer (None:
+    not absorbing): the host soil, whose largest Cp caps d_0 in stiffer inclusions."""
+    y, z = section_nodes[:, 0], section_nodes[:, 1]
+    tol = 1e-9 * max(float(np.ptp(section_nodes, axis=0).max()), 1.0)
+    on_face = np.zeros(section_nodes.shape[0], bool)
+    for lim in (ylo, yhi):
+        if lim is not None:
+            on_face |= np.abs(y - lim) < tol
+    if zlo is not None:
+        on_face |= np.abs(z - zlo) < tol
+    return np.flatnonzero(on_face[quads].any(axis=1)).astype(np.int32)
+
+
 def pml_geometry(mesh: ExtrudedMesh, spec: PMLSpec, faces: tuple[str, ...]) -> PMLGeometry:
     """Group the PML elements of ``mesh`` for the absorbing ``faces`` (see absorbing_faces)."""
     L, n = spec.thickness, spec.power
     y = mesh.section_nodes[:, 0]
     z = mesh.section_nodes[:, 1]
     x = mesh.x_nodes
-    xlo = x[0] if "x_min" in faces else None
-    xhi = x[-1] if "x_max" in faces else None
-    ylo = y.min() if "y_min" in faces else None
-    yhi = y.max() if "y_max" in faces else None
-    zlo = z.min() if "z_min" in faces else None
-    node_px = _depth(x, xlo, xhi, L) ** n
-    node_py = _depth(y, ylo, yhi, L) ** n
-    node_pz = _depth(z, zlo, None, L) ** n
+    xlo, xhi, ylo, yhi, zlo = face_bounds(x, y, z, faces)
+    node_px = layer_depth(x, xlo, xhi, L) ** n
+    node_py = layer_depth(y, ylo, yhi, L) ** n
+    node_pz = layer_depth(z, zlo, None, L) ** n
     xc = 0.5 * (x[:-1] + x[1:])
     cen = mesh.section_nodes[mesh.section_quads].mean(axis=1)  # (nq, 2)
-    el_px = _depth(xc, xlo, xhi, L) ** n
-    el_py = _depth(cen[:, 0], ylo, yhi, L) ** n
-    el_pz = _depth(cen[:, 1], zlo, None, L) ** n
+    el_px = layer_depth(xc, xlo, xhi, L) ** n
+    el_py = layer_depth(cen[:, 0], ylo, yhi, L) ** n
+    el_pz = layer_depth(cen[:, 1], zlo, None, L) ** n
     # depth of the element centre into the layer (largest over the faces) for the beta K grading
-    sx_el = _depth(xc, xlo, xhi, L)
-    sq_el = np.maximum(_depth(cen[:, 0], ylo, yhi, L), _depth(cen[:, 1], zlo, None, L))
+    sx_el = layer_depth(xc, xlo, xhi, L)
+    sq_el = np.maximum(layer_depth(cen[:, 0], ylo, yhi, L), layer_depth(cen[:, 1], zlo, None, L))
     corners = mesh.section_nodes[mesh.section_quads]
     edge = edge_lengths(corners).min(axis=1)
     h_q = np.minimum(edge, mesh.dx)
@@ -249,12 +285,7 @@ def pml_geometry(mesh: ExtrudedMesh, spec: PMLSpec, faces: tuple[str, ...]) -> P
     # groups with that many active directions and the section nodes where the nodal count
     # reaches it in some plane. Kept on those section-node rows only (all planes): the full
     # fields cost two full-field passes per step each (docs/soil_pml.md, "Layout of the PML step")
-    memory_rows = []
-    for k in (2, 3):
-        rows = [np.flatnonzero((cnt >= k).any(axis=1))]
-        rows += [g.nodes for g in groups if len(g.active) >= k]
-        memory_rows.append(np.unique(np.concatenate(rows)).astype(np.int32))
-    memory_rows[0] = np.union1d(memory_rows[0], memory_rows[1]).astype(np.int32)
+    memory_rows = nodal_memory_rows(cnt, [(len(g.active), g.nodes) for g in groups], order)
     groups = [
         dataclasses.replace(g, u2_local=np.searchsorted(memory_rows[0], g.nodes).astype(np.int32))
         if len(g.active) >= 2 else g
@@ -262,14 +293,6 @@ def pml_geometry(mesh: ExtrudedMesh, spec: PMLSpec, faces: tuple[str, ...]) -> P
     ]
 
     node_quads = node_quad_table(quads_all, mesh.n_section_nodes)
-    tol = 1e-9 * max(float(np.ptp(mesh.section_nodes, axis=0).max()), 1.0)
-    on_face = np.zeros(mesh.n_section_nodes, bool)
-    for lim in (ylo, yhi):
-        if lim is not None:
-            on_face |= np.abs(y - lim) < tol
-    if zlo is not None:
-        on_face |= np.abs(z - zlo) < tol
-    host_quads = np.flatnonzero(on_face[quads_all].any(axis=1)).astype(np.int32)
     return PMLGeometry(
         faces=tuple(faces),
         groups=tuple(groups),
@@ -282,8 +305,8 @@ def pml_geometry(mesh: ExtrudedMesh, spec: PMLSpec, faces: tuple[str, ...]) -> P
         el_pz=el_pz,
         order=order,
         n_pml_elements=int(sum(g.n_elements for g in groups)),
-        host_quads=host_quads,
-        memory_rows=tuple(memory_rows[: max(order - 1, 0)]),
+        host_quads=host_quads(mesh.section_nodes, quads_all, ylo, yhi, zlo),
+        memory_rows=memory_rows,
     )
 
 

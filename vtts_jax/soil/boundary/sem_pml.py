@@ -50,11 +50,20 @@ import numpy as np
 
 from vtts_jax.soil.boundary.base import AbstractBoundary
 from vtts_jax.soil.boundary.pml import (
+    PMLArrays,
     mass_side_coefficients,
     nodal_memory_force,
     update_nodal_memory,
 )
-from vtts_jax.soil.boundary.pml_geometry import DIRS, PMLSpec, third_direction
+from vtts_jax.soil.boundary.pml_geometry import (
+    DIRS,
+    PMLSpec,
+    face_bounds,
+    host_quads,
+    layer_depth,
+    nodal_memory_rows,
+    third_direction,
+)
 from vtts_jax.soil.fem import gll
 from vtts_jax.soil.fem.sem_extruded import (
     ExtrudedSem,
@@ -130,16 +139,6 @@ class SemPMLGeometry:
     n_pml_elements: int
 
 
-def _depth(coord: np.ndarray, lo, hi, L: float) -> np.ndarray:
-    """Depth into the layer / L, in [0, 1]."""
-    s = np.zeros_like(coord, dtype=float)
-    if lo is not None:
-        s = np.maximum(s, np.clip((lo + L - coord) / L, 0.0, 1.0))
-    if hi is not None:
-        s = np.maximum(s, np.clip((coord - (hi - L)) / L, 0.0, 1.0))
-    return s
-
-
 def _runs(slabs: np.ndarray) -> tuple[tuple[int, int], ...]:
     cut = np.flatnonzero(np.diff(slabs) != 1) + 1
     starts = np.concatenate([[0], cut])
@@ -153,12 +152,9 @@ def sem_pml_geometry(sem: ExtrudedSem, spec: PMLSpec, faces: tuple[str, ...]) ->
     L, n, n_ord = spec.thickness, spec.power, sem.order
     y, z = sem.section_nodes[:, 0], sem.section_nodes[:, 1]
     x = sem.x_nodes
-    xlo = x[0] if "x_min" in faces else None
-    xhi = x[-1] if "x_max" in faces else None
-    ylo = y.min() if "y_min" in faces else None
-    yhi = y.max() if "y_max" in faces else None
-    zlo = z.min() if "z_min" in faces else None
-    sx, sy, sz = _depth(x, xlo, xhi, L), _depth(y, ylo, yhi, L), _depth(z, zlo, None, L)
+    xlo, xhi, ylo, yhi, zlo = face_bounds(x, y, z, faces)
+    sx, sy, sz = (layer_depth(x, xlo, xhi, L), layer_depth(y, ylo, yhi, L),
+                  layer_depth(z, zlo, None, L))
     node_px, node_py, node_pz = sx ** n, sy ** n, sz ** n
     el = sem.section_elements
     xs = n_ord * np.arange(sem.n_slabs)[:, None] + np.arange(n_ord + 1)[None, :]  # (s, c)
@@ -184,13 +180,7 @@ def sem_pml_geometry(sem: ExtrudedSem, spec: PMLSpec, faces: tuple[str, ...]) ->
     cnt = ((node_px[None, :] > 0).astype(int) + (node_py[:, None] > 0).astype(int)
            + (node_pz[:, None] > 0).astype(int))
     order = max(order, int(cnt.max()) if cnt.size else 0)
-    memory_rows = []
-    for k in (2, 3):
-        rows = [np.flatnonzero((cnt >= k).any(axis=1))]
-        rows += [np.unique(el[q]) for a, q, _ in raw if len(a) >= k]
-        memory_rows.append(np.unique(np.concatenate(rows)).astype(np.int32))
-    memory_rows[0] = np.union1d(memory_rows[0], memory_rows[1]).astype(np.int32)
-    memory_rows = tuple(memory_rows[: max(order - 1, 0)])
+    memory_rows = nodal_memory_rows(cnt, [(len(a), np.unique(el[q])) for a, q, _ in raw], order)
     groups = []
     for act, quads, slabs in raw:
         sec = el[quads]
@@ -212,14 +202,7 @@ def sem_pml_geometry(sem: ExtrudedSem, spec: PMLSpec, faces: tuple[str, ...]) ->
             bprof=bprof,
             h=h_q[quads],
         ))
-    tol = 1e-9 * max(float(np.ptp(sem.section_nodes, axis=0).max()), 1.0)
-    on_face = np.zeros(sem.n_section_nodes, bool)
-    for lim in (ylo, yhi):
-        if lim is not None:
-            on_face |= np.abs(y - lim) < tol
-    if zlo is not None:
-        on_face |= np.abs(z - zlo) < tol
-    host = np.flatnonzero(on_face[sem.section_quads].any(axis=1)).astype(np.int32)
+    host = host_quads(sem.section_nodes, sem.section_quads, ylo, yhi, zlo)
     return SemPMLGeometry(tuple(faces), tuple(groups), node_px, node_py, node_pz, memory_rows,
                           order, host, int(sum(g.n_elements for g in groups)))
 
@@ -234,20 +217,6 @@ class SemPMLGroupArrays(eqx.Module):
     beta0: jax.Array | None = None
 
 
-class SemPMLArrays(eqx.Module):
-    """The PML's material-dependent arrays (``SystemArrays.boundary``; differentiable):
-    the groups' arrays and the nodal mass-side coefficients as
-    :class:`~vtts_jax.soil.boundary.pml.PMLArrays` (``e1``, ``k1``, ``k2`` (n2N, nxn); ``k3``,
-    ``k4`` on the memory rows or None)."""
-
-    groups: tuple[SemPMLGroupArrays, ...]
-    e1: jax.Array
-    k1: jax.Array
-    k2: jax.Array
-    k3: jax.Array | None = None
-    k4: jax.Array | None = None
-
-
 class SemPMLMemory(eqx.Module):
     """Memory at t_n: nodal ``U`` (U1 (3, n2N, nxn); U2, U3 on the memory rows) and per group,
     per active direction j, ``psi_j`` (3, nq_g, N+1, N+1, ns_g, N+1) at the GLL points."""
@@ -259,11 +228,13 @@ class SemPMLMemory(eqx.Module):
 def sem_pml_arrays(sem: ExtrudedSem, spec: PMLSpec, pgeom: SemPMLGeometry,
                    geom: ExtrudedSemGeometry, lam_q, mu_q, cp_q, rho_q, dtype,
                    beta_cap_q: np.ndarray | None = None,
-                   unstretched_q: np.ndarray | None = None) -> SemPMLArrays:
-    """:class:`SemPMLArrays` from per-element ``lam_q, mu_q`` [Pa], ``cp_q`` [m/s], ``rho_q``
-    [kg/m^3] (nq,) (JAX; differentiable). ``beta_cap_q`` (nq,) [s]: a bound of the stabilising
-    beta per section element (None: none); ``unstretched_q`` (nq,) bool: elements with d_0 = 0
-    (the stiff concrete of the LTS fine level, as for hex8)."""
+                   unstretched_q: np.ndarray | None = None) -> PMLArrays:
+    """The :class:`~vtts_jax.soil.boundary.pml.PMLArrays` (groups of
+    :class:`SemPMLGroupArrays`, the nodal coefficients as hex8's) from per-element
+    ``lam_q, mu_q`` [Pa], ``cp_q`` [m/s], ``rho_q`` [kg/m^3] (nq,) (JAX; differentiable).
+    ``beta_cap_q`` (nq,) [s]: a bound of the stabilising beta per section element (None:
+    none); ``unstretched_q`` (nq,) bool: elements with d_0 = 0 (the stiff concrete of the LTS
+    fine level, as for hex8)."""
     cp_d = cp_q
     if pgeom.host_quads.size:
         cp_d = jnp.minimum(cp_q, jnp.max(cp_q[jnp.asarray(pgeom.host_quads)]))
@@ -301,7 +272,7 @@ def sem_pml_arrays(sem: ExtrudedSem, spec: PMLSpec, pgeom: SemPMLGeometry,
     e1 = avg[0][:, None] * (px + py + pz)
     e2 = avg[1][:, None] * (px * py + px * pz + py * pz)
     e3 = avg[2][:, None] * (px * py * pz)
-    return SemPMLArrays(tuple(groups), e1, *mass_side_coefficients(
+    return PMLArrays(tuple(groups), e1, *mass_side_coefficients(
         e1, e2, e3, spec.alpha, pgeom.memory_rows))
 
 
@@ -403,7 +374,7 @@ class SemPML(AbstractBoundary):
             for g in self.geom.groups)
         return SemPMLMemory(nodal, psi)
 
-    def beta_per_quad(self, arrays: SemPMLArrays, n_quads: int) -> np.ndarray:
+    def beta_per_quad(self, arrays: PMLArrays, n_quads: int) -> np.ndarray:
         """(nq,) largest stabilising beta [s] of each section element over its PML points
         (numpy; zeros without it)."""
         out = np.zeros(n_quads)
@@ -413,7 +384,7 @@ class SemPML(AbstractBoundary):
                 out[g.quads] = np.maximum(out[g.quads], b)
         return out
 
-    def force(self, arrays: SemPMLArrays, mem: SemPMLMemory, v: jax.Array | None = None
+    def force(self, arrays: PMLArrays, mem: SemPMLMemory, v: jax.Array | None = None
               ) -> jax.Array:
         """The element part of the PML force (3, n2N, nxn) [N] at t_n (``v``: the lagged
         velocity of the stabilising beta term)."""
@@ -484,18 +455,18 @@ class SemPML(AbstractBoundary):
             out = self._scatter(k, self._div(k, cols), out)
         return out
 
-    def subtract_forces(self, arrays: SemPMLArrays, memory: SemPMLMemory, r: jax.Array,
+    def subtract_forces(self, arrays: PMLArrays, memory: SemPMLMemory, r: jax.Array,
                         u: jax.Array, v: jax.Array, mass: jax.Array) -> jax.Array:
         """``r`` less the element, memory and diagonal-stiffness forces ``m k1 u_n`` at t_n."""
         r = r - self.force(arrays, memory, v) - nodal_memory_force(
             arrays, memory.U, self.geom.memory_rows, mass)
         return r - (mass * arrays.k1)[None] * u
 
-    def diagonal(self, arrays: SemPMLArrays, dt) -> tuple[jax.Array, jax.Array]:
+    def diagonal(self, arrays: PMLArrays, dt) -> tuple[jax.Array, jax.Array]:
         """(e1 dt / 2, k1 dt^2 / 4) per node, (1, n2N, nxn)."""
         return (0.5 * dt * arrays.e1)[None], (0.25 * dt * dt * arrays.k1)[None]
 
-    def update_memory(self, arrays: SemPMLArrays, mem: SemPMLMemory, u0: jax.Array,
+    def update_memory(self, arrays: PMLArrays, mem: SemPMLMemory, u0: jax.Array,
                       u1: jax.Array, dt: float) -> SemPMLMemory:
         """Memory at t_{n+1} (the trapezoidal rule of :meth:`~vtts_jax.soil.boundary.pml.PML.
         update`, point by point for psi)."""
@@ -531,7 +502,6 @@ class SemPML(AbstractBoundary):
 
 __all__ = [
     "SemPML",
-    "SemPMLArrays",
     "SemPMLGeometry",
     "SemPMLGroup",
     "SemPMLMemory",
