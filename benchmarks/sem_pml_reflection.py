@@ -11,7 +11,7 @@ the reference has the damping layer (its reflections arrive after the record). A
 run at one step, the smallest of their automatic ones.
 
     python benchmarks/sem_pml_reflection.py --order 4 --h 2 --f0 20 9 \\
-        --variants pml "pml,pml_stiffness_xi=0" damping
+        --variants pml "pml,pml_sem_stiffness_xi=0.35" damping
 
 Writes benchmarks/results/sem_pml_reflection.json (atomic) after every model.
 """

@@ -8,7 +8,7 @@ as a rising tail (docs/soil_pml.md, "Order N"). Each variant is a set of ``[abso
 on top of ``kind = "pml"`` (``key=value`` pairs joined by ``,``; "default" for none).
 
     python benchmarks/sem_pml_stability.py --order 4 --h 2 --size 14 --steps 20000 \\
-        --variants default "pml_alpha_hz=20" "pml_alpha_hz=20,pml_stiffness_xi=0"
+        --variants default "pml_alpha_hz=20" "pml_sem_stiffness_xi=0.35"
 
 Writes benchmarks/results/sem_pml_stability.json (atomic) after every variant.
 """
