@@ -21,7 +21,7 @@ unchanged. This module gives the rest:
   weights ``f_a = l_a(p) F``.
 
 The absorbing boundary is :mod:`vtts_jax.soil.boundary.sem_absorbing`, the set-up
-:mod:`vtts_jax.soil.solver.sem_setup`; no PML at order N yet (docs/soil_sem.md).
+:mod:`vtts_jax.soil.solver.sem_setup`, the PML :mod:`vtts_jax.soil.boundary.sem_pml`.
 """
 
 from __future__ import annotations

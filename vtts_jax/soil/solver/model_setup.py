@@ -75,8 +75,8 @@ def setup(
     Args:
         mesh: the extruded mesh: hex8 (:class:`~vtts_jax.soil.mesh.types.ExtrudedMesh`), or
             order-N spectral elements (:class:`~vtts_jax.soil.fem.sem_extruded.ExtrudedSem`,
-            set up by :func:`~vtts_jax.soil.solver.sem_setup.sem_setup`: no PML, no LTS, and
-            no ``internal_force``, ``pml_faces`` or LTS study options).
+            set up by :func:`~vtts_jax.soil.solver.sem_setup.sem_setup`, with its PML and
+            LTS, but no ``internal_force``, ``pml_faces`` or LTS study options).
         materials: the material table (concrete values: they set the stable step).
         solver: ``[solver]`` (formulation, Rayleigh frequencies, damping policy, constraints,
             time stepping, stability check); ``stiffness_damping`` may also be an (nq,) array
