@@ -46,6 +46,7 @@ from vtts_jax.soil.boundary.pml_geometry import (  # noqa: F401  (the layout's n
     min_stable_reflection,
     pml_geometry,
     pml_strength,
+    slab_runs,
     split_block_parts,
     third_direction,
 )
@@ -140,12 +141,7 @@ def pml_arrays(
     # side and bottom faces): the stiff lining and base cross the x-end layers, and a d_0 from
     # their own Cp (~8x the soil's) makes a layer that grows 1e15-fold in 0.05 s at the base
     # (docs/soil_pml.md, "Stiff inclusions")
-    cp_d = cp_q
-    if geom.host_quads.size:
-        cp_d = jnp.minimum(cp_q, jnp.max(cp_q[jnp.asarray(geom.host_quads)]))
-    d0_q = (spec.d0_factor() * cp_d).astype(dtype)  # (nq,) [1/s]
-    if unstretched_q is not None and np.any(unstretched_q):
-        d0_q = jnp.where(jnp.asarray(unstretched_q), jnp.zeros((), dtype), d0_q)
+    d0_q = element_d0(spec, cp_q, geom.host_quads, unstretched_q, dtype)  # (nq,) [1/s]
     groups = []
     for g in geom.groups:
         lam = lam_q[g.quads].astype(dtype)[:, None, None]
@@ -184,6 +180,20 @@ def pml_arrays(
     e2 = jnp.broadcast_to(dx_ * dy_ + dx_ * dz_ + dy_ * dz_, shape)
     e3 = jnp.broadcast_to(dx_ * dy_ * dz_, shape)
     return PMLArrays(groups, e1, *mass_side_coefficients(e1, e2, e3, a, geom.memory_rows))
+
+
+def element_d0(spec: PMLSpec, cp_q: jax.Array, host_quads: np.ndarray,
+               unstretched_q: np.ndarray | None, dtype) -> jax.Array:
+    """(nq,) d_0 [1/s] per section element: ``spec.d0_factor()`` times its Cp [m/s], but not
+    above the host soil's largest Cp (``host_quads``, the elements on the outer side and bottom
+    faces), and 0 on ``unstretched_q`` (nq,) bool (or None). JAX in ``cp_q``."""
+    cp_d = cp_q
+    if host_quads.size:
+        cp_d = jnp.minimum(cp_q, jnp.max(cp_q[jnp.asarray(host_quads)]))
+    d0_q = (spec.d0_factor() * cp_d).astype(dtype)
+    if unstretched_q is not None and np.any(unstretched_q):
+        d0_q = jnp.where(jnp.asarray(unstretched_q), jnp.zeros((), dtype), d0_q)
+    return d0_q
 
 
 def mass_side_coefficients(e1: jax.Array, e2: jax.Array, e3: jax.Array, alpha: float,
@@ -234,21 +244,12 @@ def update_nodal_memory(U_old: tuple, u0: jax.Array, u1: jax.Array, memory_rows:
     return tuple(U_new)
 
 
-def _slab_runs(g: PMLGroup) -> list[tuple[int, int, int]]:
-    """Contiguous runs of the group's slabs: (first slab, end slab, offset into g.slabs)."""
-    cut = np.flatnonzero(np.diff(g.slabs) != 1) + 1
-    starts = np.concatenate([[0], cut])
-    ends = np.concatenate([cut, [g.slabs.size]])
-    return [(int(g.slabs[a]), int(g.slabs[b - 1]) + 1, int(a))
-            for a, b in zip(starts, ends, strict=True)]
-
-
 def _gather(g: PMLGroup, f: jax.Array, rows: np.ndarray | None = None) -> jax.Array:
     """Element columns (nq_g, 24, ns_g) of field f (3, n2, nxn) for group g (dof 3*(4f+k)+c);
     ``rows``: where g's nodes are in f when f holds only some section-node rows."""
     sub = f[:, g.nodes if rows is None else rows, :]
     parts = []
-    for s0, s1, _ in _slab_runs(g):  # static slices (index gathers along x measure slower)
+    for s0, s1, _ in slab_runs(g.slabs):  # static slices (index gathers along x measure slower)
         ug = sub[:, :, s0: s1 + 1][:, g.local, :]  # (3, nq, 4, planes of the run)
         parts.append(jnp.stack([ug[..., :-1], ug[..., 1:]], axis=0))  # (2, 3, nq, 4, run)
     ue = parts[0] if len(parts) == 1 else jnp.concatenate(parts, axis=-1)
@@ -261,7 +262,7 @@ def _scatter(g: PMLGroup, fe: jax.Array, out: jax.Array) -> jax.Array:
     nq = g.quads.size
     fe = fe.reshape(nq, 2, 4, 3, -1)
     seg = jnp.asarray(g.local.ravel())
-    for s0, s1, off in _slab_runs(g):
+    for s0, s1, off in slab_runs(g.slabs):
         run = fe[..., off: off + s1 - s0]
         fn = jnp.pad(run[:, 0], ((0, 0), (0, 0), (0, 0), (0, 1))) + jnp.pad(
             run[:, 1], ((0, 0), (0, 0), (0, 0), (1, 0))

@@ -146,6 +146,16 @@ def layer_depth(coord: np.ndarray, lo: float | None, hi: float | None, L: float)
     return s
 
 
+def slab_runs(slabs: np.ndarray) -> tuple[tuple[int, int, int], ...]:
+    """Contiguous runs of the sorted slab indices ``slabs``: (first slab, end slab, offset of
+    the run's first slab in ``slabs``)."""
+    cut = np.flatnonzero(np.diff(slabs) != 1) + 1
+    starts = np.concatenate([[0], cut])
+    ends = np.concatenate([cut, [slabs.size]])
+    return tuple((int(slabs[a]), int(slabs[b - 1]) + 1, int(a))
+                 for a, b in zip(starts, ends, strict=True))
+
+
 def face_bounds(x: np.ndarray, y: np.ndarray, z: np.ndarray, faces: tuple[str, ...]) -> tuple:
     """(x_min, x_max, y_min, y_max, z_min) [m] of the node coordinates for the absorbing
     ``faces`` that carry a layer, None for the others."""

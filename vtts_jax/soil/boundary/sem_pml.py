@@ -51,6 +51,7 @@ import numpy as np
 from vtts_jax.soil.boundary.base import AbstractBoundary
 from vtts_jax.soil.boundary.pml import (
     PMLArrays,
+    element_d0,
     mass_side_coefficients,
     nodal_memory_force,
     update_nodal_memory,
@@ -62,6 +63,7 @@ from vtts_jax.soil.boundary.pml_geometry import (
     host_quads,
     layer_depth,
     nodal_memory_rows,
+    slab_runs,
     third_direction,
 )
 from vtts_jax.soil.fem import gll
@@ -86,7 +88,7 @@ class SemPMLGroup:
         active: the stretched directions, a tuple of "x", "y", "z".
         quads: (nq_g,) section elements.
         slabs: (ns_g,) x-slabs (both x ends in one group), in the order of ``runs``.
-        runs: ((first slab, end slab), ...) contiguous runs of ``slabs``.
+        runs: ((first slab, end slab, offset in ``slabs``), ...) contiguous runs of ``slabs``.
         sec: (nq_g, N+1, N+1) section node of each local node.
         rows2: (nq_g, N+1, N+1) position of ``sec`` in the rows of U2, or None.
         px: (ns_g, N+1) ``(s_x/L)^n`` at the x nodes of each slab; py, pz (nq_g, N+1, N+1)
@@ -99,7 +101,7 @@ class SemPMLGroup:
     active: tuple[str, ...]
     quads: np.ndarray
     slabs: np.ndarray
-    runs: tuple[tuple[int, int], ...]
+    runs: tuple[tuple[int, int, int], ...]
     sec: np.ndarray
     rows2: np.ndarray | None
     px: np.ndarray
@@ -111,6 +113,11 @@ class SemPMLGroup:
     @property
     def n_elements(self) -> int:
         return int(self.quads.size * self.slabs.size)
+
+    @property
+    def beta_top(self) -> np.ndarray:
+        """(nq_g,) the largest ``bprof`` of each section element over its slabs and points."""
+        return self.bprof.reshape(self.quads.size, -1).max(axis=1)
 
 
 @dataclass(frozen=True)
@@ -137,13 +144,6 @@ class SemPMLGeometry:
     order: int
     host_quads: np.ndarray
     n_pml_elements: int
-
-
-def _runs(slabs: np.ndarray) -> tuple[tuple[int, int], ...]:
-    cut = np.flatnonzero(np.diff(slabs) != 1) + 1
-    starts = np.concatenate([[0], cut])
-    ends = np.concatenate([cut, [slabs.size]])
-    return tuple((int(slabs[a]), int(slabs[b - 1]) + 1) for a, b in zip(starts, ends, strict=True))
 
 
 def sem_pml_geometry(sem: ExtrudedSem, spec: PMLSpec, faces: tuple[str, ...]) -> SemPMLGeometry:
@@ -192,7 +192,7 @@ def sem_pml_geometry(sem: ExtrudedSem, spec: PMLSpec, faces: tuple[str, ...]) ->
             active=act,
             quads=quads.astype(np.int32),
             slabs=slabs.astype(np.int32),
-            runs=_runs(slabs),
+            runs=slab_runs(slabs),
             sec=sec.astype(np.int32),
             rows2=(np.searchsorted(memory_rows[0], sec).astype(np.int32)
                    if len(act) >= 2 else None),
@@ -235,12 +235,7 @@ def sem_pml_arrays(sem: ExtrudedSem, spec: PMLSpec, pgeom: SemPMLGeometry,
     ``beta_cap_q`` (nq,) [s]: a bound of the stabilising beta per section element (None:
     none); ``unstretched_q`` (nq,) bool: elements with d_0 = 0 (the stiff concrete of the LTS
     fine level, as for hex8)."""
-    cp_d = cp_q
-    if pgeom.host_quads.size:
-        cp_d = jnp.minimum(cp_q, jnp.max(cp_q[jnp.asarray(pgeom.host_quads)]))
-    d0_q = (spec.d0_factor() * cp_d).astype(dtype)
-    if unstretched_q is not None and np.any(unstretched_q):
-        d0_q = jnp.where(jnp.asarray(unstretched_q), jnp.zeros((), dtype), d0_q)
+    d0_q = element_d0(spec, cp_q, pgeom.host_quads, unstretched_q, dtype)
     groups = []
     for g in pgeom.groups:
         beta0 = None
@@ -251,8 +246,8 @@ def sem_pml_arrays(sem: ExtrudedSem, spec: PMLSpec, pgeom: SemPMLGeometry,
                      / cp_q[g.quads].astype(dtype))
             if beta_cap_q is not None:
                 # the cap bounds the element's largest beta, beta0 times its largest profile
-                top = g.bprof.reshape(g.quads.size, -1).max(axis=1)
-                cap = np.asarray(beta_cap_q, np.float64)[g.quads] / np.maximum(top, 1e-300)
+                cap = (np.asarray(beta_cap_q, np.float64)[g.quads]
+                       / np.maximum(g.beta_top, 1e-300))
                 beta0 = jnp.minimum(beta0, jnp.asarray(cap, dtype))
         groups.append(SemPMLGroupArrays(d0_q[g.quads], lam_q[g.quads].astype(dtype),
                                         mu_q[g.quads].astype(dtype), beta0))
@@ -312,16 +307,14 @@ class SemPML(AbstractBoundary):
         """(3, nq_g, p, p, ns_g, p) of the field f (3, n2N, nxn), or of a field on the U2 rows."""
         g, n = self.geom.groups[k], self.mesh.order
         sub = f[:, g.rows2 if rows else g.sec]  # (3, nq, p, p, nxn)
-        parts = [_split_slabs(sub[..., s0 * n: s1 * n + 1], n, s1 - s0) for s0, s1 in g.runs]
+        parts = [_split_slabs(sub[..., s0 * n: s1 * n + 1], n, s1 - s0) for s0, s1, _ in g.runs]
         return parts[0] if len(parts) == 1 else jnp.concatenate(parts, axis=-2)
 
     def _scatter(self, k: int, fe: jax.Array, out: jax.Array) -> jax.Array:
         g, n = self.geom.groups[k], self.mesh.order
-        off = 0
         sec = g.sec.reshape(-1)
-        for s0, s1 in g.runs:
+        for s0, s1, off in g.runs:
             part = _join_slabs(fe[..., off: off + s1 - s0, :], n)  # (3, nq, p, p, nx_run)
-            off += s1 - s0
             out = out.at[:, sec, s0 * n: s1 * n + 1].add(part.reshape(3, sec.size, -1))
         return out
 
@@ -380,7 +373,7 @@ class SemPML(AbstractBoundary):
         out = np.zeros(n_quads)
         for g, ga in zip(self.geom.groups, arrays.groups, strict=True):
             if ga.beta0 is not None:
-                b = np.asarray(ga.beta0, np.float64) * g.bprof.reshape(g.quads.size, -1).max(1)
+                b = np.asarray(ga.beta0, np.float64) * g.beta_top
                 out[g.quads] = np.maximum(out[g.quads], b)
         return out
 
