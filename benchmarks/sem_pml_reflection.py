@@ -107,6 +107,11 @@ def main(argv: list[str] | None = None) -> dict:
                    for i in range(len(RECEIVERS))]
             row = {"order": args.order, "h_m": args.h, "f0_hz": f0, "variant": v,
                    "error_of_peak": dict(zip(NAMES, err, strict=True)), **meta}
+            spec = _spec(v)
+            if spec.enabled and spec.kind == "pml":
+                pspec = spec.pml_spec(args.order)
+                row["order_n_alpha_hz"] = pspec.alpha_hz
+                row["order_n_stabilising_xi"] = pspec.stiffness_xi
             print(f"  {v}: " + " / ".join(f"{100 * e:.2f}" for e in err)
                   + f" % (axis / corner / deep), dt {meta['dt_s']:.3g} s", flush=True)
             out["runs"] = [r for r in out["runs"] if not (

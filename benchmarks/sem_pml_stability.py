@@ -8,7 +8,7 @@ as a rising tail (docs/soil_pml.md, "Order N"). Each variant is a set of ``[abso
 on top of ``kind = "pml"`` (``key=value`` pairs joined by ``,``; "default" for none).
 
     python benchmarks/sem_pml_stability.py --order 4 --h 2 --size 14 --steps 20000 \\
-        --variants default "pml_alpha_hz=20" "pml_sem_stiffness_xi=0.35"
+        --variants default "pml_sem_alpha_hz=10" "pml_sem_stiffness_xi=0.35"
 
 Writes benchmarks/results/sem_pml_stability.json (atomic) after every variant.
 """
@@ -32,7 +32,8 @@ def _variant(text: str) -> dict:
 
 
 def run_variant(order: int, h: float, size: float, cp: float, cs: float, keys: dict,
-                steps: int, chunk: int, seed: int, thickness: float) -> dict:
+                steps: int, chunk: int, seed: int, thickness: float,
+                length_x: float | None = None, damping: float = 0.0) -> dict:
     import jax
     import jax.numpy as jnp
     import numpy as np
@@ -45,11 +46,13 @@ def run_variant(order: int, h: float, size: float, cp: float, cs: float, keys: d
     from vtts_jax.soil.solver.explicit import State
     from vtts_jax.soil.solver.model_setup import setup
 
-    b = box_mesh(size, size, size, h, y_min=0.0)
+    length_x = size if length_x is None else length_x
+    b = box_mesh(length_x, size, size, h, y_min=0.0)
     m = ExtrudedMesh(b.section_nodes, b.section_quads, b.section_material, b.x_nodes,
                      b.material_names, symmetric_y0=True, node_sets=b.node_sets)
-    sem = ExtrudedSem.from_extruded(m, order)
-    mat = MaterialTable.from_velocities(("soil",), [cp], [cs], [1900.0], [0.0])
+    # order 1: the hex8 model itself (its PML, for comparison)
+    sem = m if order == 1 else ExtrudedSem.from_extruded(m, order)
+    mat = MaterialTable.from_velocities(("soil",), [cp], [cs], [1900.0], [damping])
     spec = AbsorbingSpec(kind="pml", thickness=thickness, **keys)
     problem, info = setup(sem, mat, SolverTable(symmetry_x0=True), absorbing=spec)
     arrays = info.arrays
@@ -79,7 +82,10 @@ def run_variant(order: int, h: float, size: float, cp: float, cs: float, keys: d
             break
     tail = hist[-3:]
     grows = (not np.all(np.isfinite(hist))) or (len(hist) >= 3 and tail[-1] > tail[0])
-    return {"order": order, "h_m": h, "size_m": size, "cp": cp, "cs": cs, "keys": keys,
+    pspec = spec.pml_spec(order)
+    return {"order": order, "h_m": h, "size_m": size, "length_x_m": length_x,
+            "alpha_hz": pspec.alpha_hz, "stabilising_xi": pspec.stiffness_xi,
+            "damping_ratio": damping, "cp": cp, "cs": cs, "keys": keys,
             "thickness_m": thickness, "dt_s": info.dt, "dt_stable_s": info.dt_stable,
             "dt_undamped_s": info.dt_undamped, "steps": chunk * len(hist), "chunk": chunk,
             "energy_over_initial": hist, "grows": bool(grows),
@@ -94,6 +100,10 @@ def main(argv: list[str] | None = None) -> list[dict]:
     ap.add_argument("--thickness", type=float, default=5.0, help="PML thickness [m]")
     ap.add_argument("--cp", type=float, default=500.0)
     ap.add_argument("--cs", type=float, default=250.0)
+    ap.add_argument("--length-x", type=float, default=None,
+                    help="box length along x [m] (default --size): a long edge of two layers")
+    ap.add_argument("--damping", type=float, default=0.0,
+                    help="the soil's damping ratio (Rayleigh, the solver's defaults)")
     ap.add_argument("--steps", type=int, default=20000)
     ap.add_argument("--chunk", type=int, default=1000)
     ap.add_argument("--seed", type=int, default=1)
@@ -106,10 +116,12 @@ def main(argv: list[str] | None = None) -> list[dict]:
     results = json.loads(out_path.read_text()) if out_path.exists() else []
     for v in args.variants:
         r = run_variant(args.order, args.h, args.size, args.cp, args.cs, _variant(v),
-                        args.steps, args.chunk, args.seed, args.thickness)
+                        args.steps, args.chunk, args.seed, args.thickness,
+                        args.length_x, args.damping)
         r["variant"] = v
         hist = r["energy_over_initial"]
-        print(f"N={r['order']} h={r['h_m']} size={r['size_m']} nu-case cp={r['cp']} cs={r['cs']}"
+        print(f"N={r['order']} h={r['h_m']} size={r['size_m']} x={r['length_x_m']}"
+              f" xi={r['damping_ratio']} cp={r['cp']} cs={r['cs']}"
               f" {v}: dt {r['dt_s']:.3g} s (undamped {r['dt_undamped_s']:.3g}), energy "
               + " ".join(f"{e:.2g}" for e in hist[:: max(1, len(hist) // 10)])
               + f" last {hist[-1]:.2g} -> {'GROWS' if r['grows'] else 'decays'}"
@@ -117,7 +129,9 @@ def main(argv: list[str] | None = None) -> list[dict]:
         results = [x for x in results if not (
             x.get("variant") == v and x.get("order") == r["order"] and x.get("h_m") == r["h_m"]
             and x.get("size_m") == r["size_m"] and x.get("cp") == r["cp"]
-            and x.get("cs") == r["cs"] and x.get("steps") == r["steps"])] + [r]
+            and x.get("cs") == r["cs"] and x.get("steps") == r["steps"]
+            and x.get("length_x_m", x.get("size_m")) == r["length_x_m"]
+            and x.get("damping_ratio", 0.0) == r["damping_ratio"])] + [r]
         write_json(out_path, results)
     return results
 

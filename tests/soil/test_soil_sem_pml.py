@@ -291,6 +291,54 @@ def test_a_pulse_leaves_the_pml_box():
     assert left["pml"] < 0.02, left
 
 
+def test_hex8_pml_keys_set_on_an_order_n_model_are_named_in_a_warning():
+    """``pml_alpha_hz`` and ``pml_stiffness_xi`` are the hex8 layer's: set on an order-N model
+    they are not read, and the set-up says which key is read instead; the defaults warn
+    nothing."""
+    import warnings
+
+    spec = AbsorbingSpec(kind="pml", thickness=2.0, pml_alpha_hz=15.0)
+    with pytest.warns(UserWarning, match=r"'absorbing.pml_alpha_hz' = 15 is not read at "
+                                         r"mesh.order = 2.*'absorbing.pml_sem_alpha_hz' = 20"):
+        setup(_quarter(2), MAT, SolverTable(symmetry_x0=True), absorbing=spec)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", UserWarning)
+        setup(_quarter(2), MAT, SolverTable(symmetry_x0=True),
+              absorbing=AbsorbingSpec(kind="pml", thickness=2.0))
+
+
+def test_the_default_alpha_removes_the_growing_mode_of_a_long_edge():
+    """A 60 m long quarter box (15 x 15 m section, 2.5 m elements, N = 2, 5 m PML on x_max,
+    y_max, z_min; the bottom soil of the paper's layers, Cp 728, Cs 389 m/s), seeded with noise
+    in every dof: with alpha = 10 Hz the edge where the y and z layers meet carries a mode that
+    grows (measured: energy x 1e5 from step 1,000 to 2,000); with the default (20 Hz) the
+    energy decays."""
+    from vtts_jax.soil.solver.explicit import State
+
+    b = box_mesh(60.0, 15.0, 15.0, 2.5, y_min=0.0)
+    m = ExtrudedMesh(b.section_nodes, b.section_quads, b.section_material, b.x_nodes,
+                     b.material_names, symmetric_y0=True, node_sets=b.node_sets)
+    sem = ExtrudedSem.from_extruded(m, 2)
+    mat = MaterialTable.from_velocities(("soil",), [728.0], [389.0], [1900.0], [0.0])
+    rng = np.random.default_rng(1)
+    noise = rng.standard_normal(sem.field_shape)
+    ratio = {}
+    for name, keys in (("alpha 10 Hz", {"pml_sem_alpha_hz": 10.0}), ("default", {})):
+        problem, info = setup(sem, mat, SolverTable(symmetry_x0=True),
+                              absorbing=AbsorbingSpec(kind="pml", **keys))
+        st = State(jnp.asarray(1e-6 * noise, info.dtype) * info.mask,
+                   jnp.zeros(sem.field_shape, info.dtype), problem.zero_state().memory)
+        advance = jax.jit(lambda s, n0, p=problem, a=info.arrays: jax.lax.scan(
+            lambda c, k: (p.step(a, None, None, c, k)[0], None), s, n0 + jnp.arange(1000))[0])
+        energies = []
+        for chunk in range(2):
+            st = advance(st, jnp.asarray(1000 * chunk))
+            energies.append(_energy(info, st))
+        ratio[name] = energies[1] / energies[0]
+    assert ratio["alpha 10 Hz"] > 100.0, ratio
+    assert ratio["default"] < 1.0, ratio
+
+
 def _step_map_radius(problem, info):
     import jax.flatten_util
 
@@ -313,21 +361,23 @@ def _step_map_radius(problem, info):
 def test_one_step_map_of_the_order_n_pml_has_no_growing_mode(order, faces, bare_grows,
                                                              monkeypatch):
     """4 m quarter box of 2 m elements, a 2 m layer (R = 0.246, the d_0 of the default 5 m
-    layer), float64: every oscillating eigenvalue of the default PML's step map decays; the
-    bare PML (no alpha) grows at the edge (measured +1.7e-2 per step)."""
+    layer), float64: every oscillating eigenvalue of the step map decays with the default
+    alpha (20 Hz) and with 10 Hz; the bare PML (no alpha) grows at the edge (measured +1.7e-2
+    per step)."""
     from vtts_jax.soil.solver import sem_setup as ssm
 
     orig = ssm.sem_pml_geometry
     monkeypatch.setattr(ssm, "sem_pml_geometry", lambda s, spec, _f: orig(s, spec, faces))
     with jax.enable_x64(True):
         radius = {}
-        for name, alpha in (("default", 10.0), ("bare", 0.0)):
-            spec = AbsorbingSpec(kind="pml", thickness=2.0, pml_reflection=0.246,
-                                 pml_alpha_hz=alpha)
+        for name, alpha in (("default", None), ("alpha 10 Hz", 10.0), ("bare", 0.0)):
+            keys = {} if alpha is None else {"pml_sem_alpha_hz": alpha}
+            spec = AbsorbingSpec(kind="pml", thickness=2.0, pml_reflection=0.246, **keys)
             problem, info = setup(_quarter(order), MAT, SolverTable(symmetry_x0=True),
                                   TimeTable(dtype="float64"), absorbing=spec)
             radius[name] = _step_map_radius(problem, info)
-    assert radius["default"][0] <= 1.0 + 1e-9
-    assert radius["default"][1] < 1.0 - 1e-4, radius
+    for name in ("default", "alpha 10 Hz"):
+        assert radius[name][0] <= 1.0 + 1e-9, radius
+        assert radius[name][1] < 1.0 - 1e-4, radius
     if bare_grows:
         assert radius["bare"][1] > 1.0 + 1e-3, radius

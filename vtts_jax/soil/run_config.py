@@ -5,7 +5,7 @@ belong to :mod:`vtts_jax.soil.mesh.config`; this module owns
 
 * ``[absorbing]``: enabled, thickness [m], power, reflection, reference_speed ("cs" | "cp"),
   dashpots, kind ("damping" | "pml"), pml_reflection, pml_power, pml_alpha_hz [Hz],
-  pml_stiffness_xi, pml_stiffness_power, pml_sem_stiffness_xi -- see
+  pml_stiffness_xi, pml_stiffness_power, pml_sem_stiffness_xi, pml_sem_alpha_hz [Hz] -- see
   :mod:`vtts_jax.soil.boundary.absorbing`, :mod:`vtts_jax.soil.boundary.pml` and
   :mod:`vtts_jax.soil.boundary.sem_pml`;
 * ``[time]``: duration [s], dt [s] or "auto", cfl (fraction of the stable step used by "auto"),

@@ -4,6 +4,7 @@ CFS PML (:mod:`~vtts_jax.soil.boundary.pml`). No JAX (the config checks import i
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from typing import ClassVar
@@ -36,7 +37,11 @@ class AbsorbingSpec(ConfigTable):
         pml_power: grading power n of ``d(s) = d_0 (s/L)^n``.
         pml_alpha_hz: CFS frequency f_a [Hz], ``alpha = 2 pi f_a`` (0: classical PML); with
             pml_stiffness_xi it removes the discrete PML's growing modes (alpha the
-            low-frequency one at edges, beta K the grid-scale one).
+            low-frequency one at edges, beta K the grid-scale one). Hex8's only.
+        pml_sem_alpha_hz: the CFS frequency on order-N elements (``mesh.order`` > 1), default
+            20 Hz: at 10 Hz the order-N PML has a growing mode along the edges where two
+            layers meet (about 10 /s at N = 2, 3 and 4 on 60-100 m edges, whatever the step),
+            which 20 Hz removes on edges to 200 m (docs/soil_pml.md, "Order N").
         pml_stiffness_xi: stabilising Rayleigh ``beta K`` in the PML elements, as the damping
             ratio at each element's grid frequency ``2 Cp / h``: ``beta_e = xi h / Cp`` [s].
         pml_stiffness_power: grading power of that beta over the depth (0: constant; linear by
@@ -67,18 +72,37 @@ class AbsorbingSpec(ConfigTable):
     pml_stiffness_xi: float = option(0.35, lo=0.0, hi=2.0)
     pml_stiffness_power: float = option(1.0, lo=0.0, hi=8.0)
     pml_sem_stiffness_xi: float = option(0.0, lo=0.0, hi=2.0)
+    pml_sem_alpha_hz: float = option(20.0, unit="Hz", lo=0.0, hi=1000.0)
 
     def pml_spec(self, order: int = 1):
         """The :class:`vtts_jax.soil.boundary.pml_geometry.PMLSpec` of these settings for
-        elements of ``order`` (the stabilising beta: ``pml_stiffness_xi`` at order 1,
+        elements of ``order`` (the CFS frequency and the stabilising beta:
+        ``pml_alpha_hz`` and ``pml_stiffness_xi`` at order 1, ``pml_sem_alpha_hz`` and
         ``pml_sem_stiffness_xi`` above)."""
         from vtts_jax.soil.boundary.pml_geometry import PMLSpec
 
         return PMLSpec(
-            self.thickness, self.pml_reflection, self.pml_power, self.pml_alpha_hz,
+            self.thickness, self.pml_reflection, self.pml_power,
+            self.pml_alpha_hz if order <= 1 else self.pml_sem_alpha_hz,
             self.pml_stiffness_xi if order <= 1 else self.pml_sem_stiffness_xi,
             self.pml_stiffness_power,
         )
+
+    def unused_pml_keys(self, order: int) -> str | None:
+        """A warning's text naming the PML keys set away from their defaults that elements of
+        ``order`` do not read (``pml_alpha_hz`` and ``pml_stiffness_xi`` above order 1, their
+        ``pml_sem_*`` twins at order 1), or None."""
+        pairs = (("pml_alpha_hz", "pml_sem_alpha_hz"),
+                 ("pml_stiffness_xi", "pml_sem_stiffness_xi"))
+        defaults = {f.name: f.default for f in dataclasses.fields(self)}
+        words = []
+        for hex8, sem in pairs:
+            unread, read = (hex8, sem) if order > 1 else (sem, hex8)
+            if getattr(self, unread) != defaults[unread]:
+                words.append(f"config key 'absorbing.{unread}' = {getattr(self, unread):g} is "
+                             f"not read at mesh.order = {order}: its PML reads "
+                             f"'absorbing.{read}' = {getattr(self, read):g}")
+        return "; ".join(words) if words else None
 
     def d_max_factor(self) -> float:
         """``(p + 1) ln(1/R) / L`` [1/m]: d_max = this times the reference speed [1/s]."""

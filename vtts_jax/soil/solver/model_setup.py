@@ -19,6 +19,7 @@ The :class:`~vtts_jax.soil.solver.solve.Problem` is what runs compile (hashed by
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Callable, Sequence
 from functools import partial
 
@@ -118,6 +119,9 @@ def setup(
     pml = None
     if absorbing.enabled and absorbing.kind == "pml":
         pspec = absorbing.pml_spec()
+        unused = absorbing.unused_pml_keys(1)
+        if unused:
+            warnings.warn(unused, UserWarning, stacklevel=3)
         faces = (absorbing_faces(mesh, solver.symmetry_x0) if pml_faces is None
                  else tuple(pml_faces))
         pml = PML(mesh, pspec, pml_geometry(mesh, pspec, faces))

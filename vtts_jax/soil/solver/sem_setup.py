@@ -30,6 +30,7 @@ substeps use ``time.cfl``).
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import jax
@@ -202,6 +203,9 @@ def sem_setup(
     pml, cap = None, None
     if absorbing.enabled and absorbing.kind == "pml":
         pspec = absorbing.pml_spec(sem.order)
+        unused = absorbing.unused_pml_keys(sem.order)
+        if unused:
+            warnings.warn(unused, UserWarning, stacklevel=3)
         pml = SemPML(sem, pspec, sem_pml_geometry(sem, pspec, faces), geom)
         if pspec.stiffness_xi > 0:
             cap = pml_beta_cap(pml, omega_q, beta_q)
