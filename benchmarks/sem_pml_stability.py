@@ -131,7 +131,9 @@ def main(argv: list[str] | None = None) -> list[dict]:
             and x.get("size_m") == r["size_m"] and x.get("cp") == r["cp"]
             and x.get("cs") == r["cs"] and x.get("steps") == r["steps"]
             and x.get("length_x_m", x.get("size_m")) == r["length_x_m"]
-            and x.get("damping_ratio", 0.0) == r["damping_ratio"])] + [r]
+            and x.get("damping_ratio", 0.0) == r["damping_ratio"]
+            and x.get("alpha_hz") == r["alpha_hz"]
+            and x.get("stabilising_xi") == r["stabilising_xi"])] + [r]
         write_json(out_path, results)
     return results
 
