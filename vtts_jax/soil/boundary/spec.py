@@ -48,8 +48,9 @@ class AbsorbingSpec(ConfigTable):
             default, since its jump at the layer's face reflects).
         pml_sem_stiffness_xi: the same stabilising beta on order-N elements (``mesh.order`` > 1),
             as the damping ratio at the grid frequency ``2 Cp N / h`` of the mean GLL spacing;
-            default 0: the order-N PML decays without it in every measured case, and with 0.35
-            its step is 2.3-2.5x shorter where the layer's elements govern it
+            default 0: with the default alpha the order-N PML decays without it in every
+            measured case, it does not remove the long-edge mode, and with 0.35 the step is
+            2.3-2.5x shorter where the layer's elements govern it
             (docs/soil_pml.md, "Order N"). ``pml_stiffness_xi`` is hex8's only.
 
     The PML defaults (R = 3e-2, alpha 10 Hz, xi 0.35 with beta graded linearly) are stable in
