@@ -38,6 +38,7 @@ def run_variant(order: int, h: float, size: float, cp: float, cs: float, keys: d
     import jax.numpy as jnp
     import numpy as np
 
+    from vtts_jax.soil.boundary.sem_pml import low_frequency_stretch
     from vtts_jax.soil.boundary.spec import AbsorbingSpec
     from vtts_jax.soil.fem.materials import MaterialTable
     from vtts_jax.soil.fem.sem_extruded import ExtrudedSem
@@ -83,7 +84,10 @@ def run_variant(order: int, h: float, size: float, cp: float, cs: float, keys: d
     tail = hist[-3:]
     grows = (not np.all(np.isfinite(hist))) or (len(hist) >= 3 and tail[-1] > tail[0])
     pspec = spec.pml_spec(order)
-    return {"order": order, "h_m": h, "size_m": size, "length_x_m": length_x,
+    cp_q = np.full(sem.n_section_elements, cp)
+    stretch = low_frequency_stretch(pspec, info.pml.geom, cp_q)[0] if order > 1 else None
+    return {"low_frequency_stretch": stretch, "order": order, "h_m": h, "size_m": size,
+            "length_x_m": length_x,
             "alpha_hz": pspec.alpha_hz, "stabilising_xi": pspec.stiffness_xi,
             "damping_ratio": damping, "cp": cp, "cs": cs, "keys": keys,
             "thickness_m": thickness, "dt_s": info.dt, "dt_stable_s": info.dt_stable,
@@ -102,6 +106,9 @@ def main(argv: list[str] | None = None) -> list[dict]:
     ap.add_argument("--cs", type=float, default=250.0)
     ap.add_argument("--length-x", type=float, default=None,
                     help="box length along x [m] (default --size): a long edge of two layers")
+    ap.add_argument("--beyond-stable-stretch", action="store_true",
+                    help="run layers whose d_0 / alpha is above the set-up's bound "
+                         "(sem_pml.STABLE_SEM_STRETCH) instead of refusing them")
     ap.add_argument("--damping", type=float, default=0.0,
                     help="the soil's damping ratio (Rayleigh, the solver's defaults)")
     ap.add_argument("--steps", type=int, default=20000)
@@ -112,6 +119,11 @@ def main(argv: list[str] | None = None) -> list[dict]:
     args = ap.parse_args(argv)
     from vtts_jax.io import write_json
 
+    if args.beyond_stable_stretch:
+        import vtts_jax.soil.solver.sem_setup as sem_setup
+
+        sem_setup.STABLE_SEM_STRETCH = float("inf")
+
     out_path = Path(args.out)
     results = json.loads(out_path.read_text()) if out_path.exists() else []
     for v in args.variants:
@@ -121,7 +133,8 @@ def main(argv: list[str] | None = None) -> list[dict]:
         r["variant"] = v
         hist = r["energy_over_initial"]
         print(f"N={r['order']} h={r['h_m']} size={r['size_m']} x={r['length_x_m']}"
-              f" xi={r['damping_ratio']} cp={r['cp']} cs={r['cs']}"
+              f" xi={r['damping_ratio']} d0/alpha={r['low_frequency_stretch']}"
+              f" cp={r['cp']} cs={r['cs']}"
               f" {v}: dt {r['dt_s']:.3g} s (undamped {r['dt_undamped_s']:.3g}), energy "
               + " ".join(f"{e:.2g}" for e in hist[:: max(1, len(hist) // 10)])
               + f" last {hist[-1]:.2g} -> {'GROWS' if r['grows'] else 'decays'}"

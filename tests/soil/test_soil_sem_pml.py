@@ -297,24 +297,53 @@ def test_hex8_pml_keys_set_on_an_order_n_model_are_named_in_a_warning():
     nothing."""
     import warnings
 
-    spec = AbsorbingSpec(kind="pml", thickness=2.0, pml_alpha_hz=15.0)
+    spec = AbsorbingSpec(kind="pml", thickness=2.0, pml_reflection=0.246, pml_alpha_hz=15.0)
     with pytest.warns(UserWarning, match=r"'absorbing.pml_alpha_hz' = 15 is not read at "
                                          r"mesh.order = 2.*'absorbing.pml_sem_alpha_hz' = 20"):
         setup(_quarter(2), MAT, SolverTable(symmetry_x0=True), absorbing=spec)
     with warnings.catch_warnings():
         warnings.simplefilter("error", UserWarning)
         setup(_quarter(2), MAT, SolverTable(symmetry_x0=True),
-              absorbing=AbsorbingSpec(kind="pml", thickness=2.0))
+              absorbing=AbsorbingSpec(kind="pml", thickness=2.0, pml_reflection=0.246))
 
 
-def test_the_default_alpha_removes_the_growing_mode_of_a_long_edge():
+def test_a_layer_whose_low_frequency_stretch_is_above_the_bound_is_refused_naming_its_key():
+    """d_0 grows with Cp: at nu = 0.48 (Cp / Cs = 5.1) a 2 m layer with the default R and alpha
+    has d_0 / alpha = 26.7, above STABLE_SEM_STRETCH; the error names the key, its value, the
+    smallest alpha and R allowed (their closed forms), and each of those sets up."""
+    import re
+
+    from vtts_jax.config import ConfigError
+    from vtts_jax.soil.boundary.sem_pml import STABLE_SEM_STRETCH
+
+    mat = MaterialTable.from_velocities(("soil",), [1275.0], [250.0], [RHO], [0.0])
+    spec = AbsorbingSpec(kind="pml", thickness=2.0)
+    with pytest.raises(ConfigError, match=r"'absorbing.pml_sem_alpha_hz' = 20 is too low") as e:
+        setup(_quarter(2), mat, SolverTable(symmetry_x0=True), absorbing=spec)
+    text = str(e.value)
+    assert f"above {STABLE_SEM_STRETCH:g}" in text
+    alpha_min = float(re.search(r"pml_sem_alpha_hz >= ([0-9.]+) Hz", text).group(1))
+    r_min = float(re.search(r"pml_reflection in \[([0-9.]+), 1\)", text).group(1))
+    # d_0 = 3 Cp ln(1/R) / (2 L) at the 2 m layer: the closed forms of the two bounds
+    d0 = 3 * 1275.0 * np.log(1 / 3e-2) / (2 * 2.0)
+    assert alpha_min == pytest.approx(d0 / (2 * np.pi * STABLE_SEM_STRETCH), rel=2e-3)
+    assert r_min == pytest.approx(np.exp(-2 * 2.0 * STABLE_SEM_STRETCH * 2 * np.pi * 20.0
+                                         / (3 * 1275.0)), rel=2e-3)
+    for ok in (AbsorbingSpec(kind="pml", thickness=2.0, pml_sem_alpha_hz=1.01 * alpha_min),
+               AbsorbingSpec(kind="pml", thickness=2.0, pml_reflection=1.01 * r_min)):
+        setup(_quarter(2), mat, SolverTable(symmetry_x0=True), absorbing=ok)
+
+
+def test_the_default_alpha_removes_the_growing_mode_of_a_long_edge(monkeypatch):
     """A 60 m long quarter box (15 x 15 m section, 2.5 m elements, N = 2, 5 m PML on x_max,
     y_max, z_min; the bottom soil of the paper's layers, Cp 728, Cs 389 m/s), seeded with noise
     in every dof: with alpha = 10 Hz the edge where the y and z layers meet carries a mode that
     grows (measured: energy x 1e5 from step 1,000 to 2,000); with the default (20 Hz) the
     energy decays."""
+    from vtts_jax.soil.solver import sem_setup as ssm
     from vtts_jax.soil.solver.explicit import State
 
+    monkeypatch.setattr(ssm, "STABLE_SEM_STRETCH", np.inf)  # 10 Hz: d_0 / alpha = 12.2
     b = box_mesh(60.0, 15.0, 15.0, 2.5, y_min=0.0)
     m = ExtrudedMesh(b.section_nodes, b.section_quads, b.section_material, b.x_nodes,
                      b.material_names, symmetric_y0=True, node_sets=b.node_sets)
@@ -368,6 +397,7 @@ def test_one_step_map_of_the_order_n_pml_has_no_growing_mode(order, faces, bare_
 
     orig = ssm.sem_pml_geometry
     monkeypatch.setattr(ssm, "sem_pml_geometry", lambda s, spec, _f: orig(s, spec, faces))
+    monkeypatch.setattr(ssm, "STABLE_SEM_STRETCH", np.inf)  # the 10 Hz and bare layers
     with jax.enable_x64(True):
         radius = {}
         for name, alpha in (("default", None), ("alpha 10 Hz", 10.0), ("bare", 0.0)):

@@ -79,6 +79,12 @@ from vtts_jax.soil.mesh.quad import edge_lengths
 
 _AX = {"x": 0, "y": 1, "z": 2}
 
+#: The largest low-frequency stretch ``d_0 / alpha`` of the order-N PML measured stable: below
+#: its CFS frequency the stretching is real, ``s = 1 + d / alpha``, and an edge where two layers
+#: meet carries a growing mode above it (noise-seeded runs of 60-200 m edges at N = 2-4 with
+#: 2.5 m elements: stable to 6.94, growing from 8.1; docs/soil_pml.md, "Order N").
+STABLE_SEM_STRETCH = 7.0
+
 
 @dataclass(frozen=True)
 class SemPMLGroup:
@@ -493,7 +499,27 @@ class SemPML(AbstractBoundary):
         return SemPMLMemory(U_new, tuple(psi_new))
 
 
+def low_frequency_stretch(spec: PMLSpec, geom: SemPMLGeometry, cp_q: np.ndarray
+                          ) -> tuple[float, float]:
+    """(the largest ``d_0 / alpha`` over the layer's elements, that largest d_0 [1/s]) for the
+    elements' P-wave speeds ``cp_q`` (nq,) [m/s] (d_0 as the set-up takes it:
+    :func:`~vtts_jax.soil.boundary.pml.element_d0`, the host soil's Cp in stiffer elements).
+    The stretch is infinite for the classical PML (alpha = 0)."""
+    in_pml = np.zeros(np.shape(cp_q)[0], bool)
+    for g in geom.groups:
+        in_pml[g.quads] = True
+    if not in_pml.any():
+        return 0.0, 0.0
+    d0 = np.asarray(element_d0(spec, jnp.asarray(cp_q, jnp.float32), geom.host_quads, None,
+                               jnp.float32), np.float64)
+    d0_max = float(d0[in_pml].max())
+    alpha = 2.0 * np.pi * spec.alpha_hz
+    return (d0_max / alpha if alpha > 0 else float("inf")), d0_max
+
+
 __all__ = [
+    "STABLE_SEM_STRETCH",
+    "low_frequency_stretch",
     "SemPML",
     "SemPMLGeometry",
     "SemPMLGroup",

@@ -41,7 +41,13 @@ from vtts_jax.config import ConfigError
 from vtts_jax.soil.boundary.absorbing import absorbing_faces
 from vtts_jax.soil.boundary.base import DiagonalBoundary
 from vtts_jax.soil.boundary.sem_absorbing import sem_absorbing_damping, sem_absorbing_geometry
-from vtts_jax.soil.boundary.sem_pml import SemPML, sem_pml_arrays, sem_pml_geometry
+from vtts_jax.soil.boundary.sem_pml import (
+    STABLE_SEM_STRETCH,
+    SemPML,
+    low_frequency_stretch,
+    sem_pml_arrays,
+    sem_pml_geometry,
+)
 from vtts_jax.soil.boundary.spec import AbsorbingSpec
 from vtts_jax.soil.fem import sem_system as ss
 from vtts_jax.soil.fem.materials import MaterialTable, rayleigh_coefficients
@@ -71,6 +77,29 @@ def constraint_faces(sem: ExtrudedSem, solver: SolverTable) -> tuple[tuple[str, 
     bottom "z0" fixed for ``fixed_bottom``."""
     rollers = (("y0",) if sem.symmetric_y0 else ()) + (("x0",) if solver.symmetry_x0 else ())
     return rollers, (("z0",) if solver.fixed_bottom else ())
+
+
+def check_pml_stretch(pml: SemPML, cp_q: np.ndarray) -> None:
+    """ConfigError when the order-N PML's low-frequency stretch ``d_0 / alpha``
+    (:func:`~vtts_jax.soil.boundary.sem_pml.low_frequency_stretch`, the elements' P-wave speeds
+    ``cp_q`` [m/s]) is above the largest measured stable
+    (:data:`~vtts_jax.soil.boundary.sem_pml.STABLE_SEM_STRETCH`), naming the allowed ranges of
+    ``absorbing.pml_sem_alpha_hz`` and ``absorbing.pml_reflection``."""
+    spec = pml.spec
+    stretch, d0_max = low_frequency_stretch(spec, pml.geom, cp_q)
+    if stretch <= STABLE_SEM_STRETCH:
+        return
+    alpha_min_hz = d0_max / (2.0 * np.pi * STABLE_SEM_STRETCH)
+    # d_0 is proportional to ln(1/R): the weakest layer within the bound at this alpha
+    r_min = float(np.exp(-np.log(1.0 / spec.reflection) * STABLE_SEM_STRETCH / stretch))
+    raise ConfigError(
+        f"config key 'absorbing.pml_sem_alpha_hz' = {spec.alpha_hz:g} is too low for this "
+        f"model's order-N PML: its stiffest stretched soil gets d_0 = {d0_max:.4g} /s "
+        f"(absorbing.pml_reflection = {spec.reflection:g}, thickness {spec.thickness:g} m), "
+        f"a low-frequency stretch d_0 / (2 pi alpha) = {stretch:.3g}, above "
+        f"{STABLE_SEM_STRETCH:g}, the largest measured stable (docs/soil_pml.md, 'Order N'): "
+        f"allowed pml_sem_alpha_hz >= {alpha_min_hz:.3g} Hz, or pml_reflection in "
+        f"[{r_min:.3g}, 1) at this alpha")
 
 
 def pml_beta_cap(pml: SemPML, omega_q: np.ndarray, beta_q: np.ndarray) -> np.ndarray:
@@ -207,6 +236,7 @@ def sem_setup(
         if unused:
             warnings.warn(unused, UserWarning, stacklevel=3)
         pml = SemPML(sem, pspec, sem_pml_geometry(sem, pspec, faces), geom)
+        check_pml_stretch(pml, np.sqrt((lam + 2.0 * mu) / rho))
         if pspec.stiffness_xi > 0:
             cap = pml_beta_cap(pml, omega_q, beta_q)
 
@@ -245,4 +275,5 @@ def sem_setup(
     return check_stability(info, scheme_for, check_steps)
 
 
-__all__ = ["SemSetupInfo", "constraint_faces", "pml_beta_cap", "sem_setup", "sem_system_arrays"]
+__all__ = ["SemSetupInfo", "check_pml_stretch", "constraint_faces", "pml_beta_cap", "sem_setup",
+           "sem_system_arrays"]
