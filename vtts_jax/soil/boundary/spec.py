@@ -41,7 +41,9 @@ class AbsorbingSpec(ConfigTable):
         pml_sem_alpha_hz: the CFS frequency on order-N elements (``mesh.order`` > 1), default
             20 Hz: at 10 Hz the order-N PML has a growing mode along the edges where two
             layers meet (about 10 /s at N = 2, 3 and 4 on 60-100 m edges, whatever the step),
-            which 20 Hz removes on edges to 200 m (docs/soil_pml.md, "Order N").
+            which 20 Hz removes on edges to 200 m (docs/soil_pml.md, "Order N"). The set-up
+            refuses a layer whose ``d_0 / (2 pi f_a)`` is above 7 (stiff soils: nu > 0.45 at
+            the defaults).
         pml_stiffness_xi: stabilising Rayleigh ``beta K`` in the PML elements, as the damping
             ratio at each element's grid frequency ``2 Cp / h``: ``beta_e = xi h / Cp`` [s].
         pml_stiffness_power: grading power of that beta over the depth (0: constant; linear by
