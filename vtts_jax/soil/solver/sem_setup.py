@@ -16,7 +16,9 @@ The same choices as the hex8 set-up, made on the order-N element (docs/soil_sem.
 * the absorbing boundary's damping layer and dashpots at the GLL nodes
   (:mod:`vtts_jax.soil.boundary.sem_absorbing`);
 * the PML (``absorbing.kind = "pml"``) with the stretching at every GLL point
-  (:mod:`vtts_jax.soil.boundary.sem_pml`): d_0 from the host soil's Cp in stiffer elements,
+  (:mod:`vtts_jax.soil.boundary.sem_pml`), refused where its low-frequency stretch
+  ``d_0 / alpha`` is above the measured stable bound (:func:`check_pml_stretch`): d_0 from the
+  host soil's Cp in stiffer elements,
   its stabilising beta bounded in the stiff concrete as for hex8 (:func:`pml_beta_cap`) and
   counted in the stable step, the fine level's concrete unstretched under LTS;
 * local time stepping where it pays (``solver.time_stepping``: the hex8 level choice on the
