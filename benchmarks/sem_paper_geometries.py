@@ -39,7 +39,7 @@ def set_up(name: str, order: int, element_size: float, rule_fmax: float) -> dict
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         solver, _, report = from_config(cfg, base_dir=path.parent)
-    info = solver.setup_info if hasattr(solver, "setup_info") else solver.info
+    info = solver.info
     ts = info.time_stepping_info()
     stability = ts.get("stability") or {}
     return {"model": name, "order": order, "element_size_m": element_size,

@@ -146,6 +146,15 @@ def layer_depth(coord: np.ndarray, lo: float | None, hi: float | None, L: float)
     return s
 
 
+def layer_quads(groups, n_quads: int) -> np.ndarray:
+    """(n_quads,) bool: the section elements of any of the PML's element ``groups`` (hex8's or
+    order N's: each with its ``quads``)."""
+    out = np.zeros(n_quads, bool)
+    for g in groups:
+        out[g.quads] = True
+    return out
+
+
 def slab_runs(slabs: np.ndarray) -> tuple[tuple[int, int, int], ...]:
     """Contiguous runs of the sorted slab indices ``slabs``: (first slab, end slab, offset of
     the run's first slab in ``slabs``)."""

@@ -62,6 +62,7 @@ from vtts_jax.soil.boundary.pml_geometry import (
     face_bounds,
     host_quads,
     layer_depth,
+    layer_quads,
     nodal_memory_rows,
     slab_runs,
     third_direction,
@@ -505,9 +506,7 @@ def low_frequency_stretch(spec: PMLSpec, geom: SemPMLGeometry, cp_q: np.ndarray
     elements' P-wave speeds ``cp_q`` (nq,) [m/s] (d_0 as the set-up takes it:
     :func:`~vtts_jax.soil.boundary.pml.element_d0`, the host soil's Cp in stiffer elements).
     The stretch is infinite for the classical PML (alpha = 0)."""
-    in_pml = np.zeros(np.shape(cp_q)[0], bool)
-    for g in geom.groups:
-        in_pml[g.quads] = True
+    in_pml = layer_quads(geom.groups, np.shape(cp_q)[0])
     if not in_pml.any():
         return 0.0, 0.0
     d0 = np.asarray(element_d0(spec, jnp.asarray(cp_q, jnp.float32), geom.host_quads, None,

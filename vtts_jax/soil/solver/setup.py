@@ -18,6 +18,7 @@ import numpy as np
 from vtts_jax.config import ConfigError
 from vtts_jax.soil.boundary.pml_geometry import (
     STABLE_STRENGTH,
+    layer_quads,
     min_stable_reflection,
     pml_strength,
 )
@@ -121,9 +122,7 @@ def stiff_pml_quads(mesh: ExtrudedMesh, pml, omega_q: np.ndarray) -> np.ndarray:
     """(nq,) bool: the section quads stiffer than the PML's soil, those whose highest element
     frequency ``omega_q`` [rad/s] is more than twice the median over the PML's quads (the
     structural concrete that crosses the x-end layers)."""
-    in_pml = np.zeros(mesh.n_section_quads, bool)
-    for g in pml.geom.groups:
-        in_pml[g.quads] = True
+    in_pml = layer_quads(pml.geom.groups, mesh.n_section_quads)
     return omega_q > 2.0 * np.median(omega_q[in_pml])
 
 
