@@ -22,7 +22,8 @@ physics), so that a mesh coarser than the 80 Hz rule may be run and measured.
 
 ``compare`` writes benchmarks/results/sem_frf_convergence.json (atomic): per run and receiver
 the amplitude error [dB] and phase error [deg] of H = U_z / F against the reference per 1 Hz,
-their rms / max over 5-40 and 40-80 Hz, the highest frequency up to which every receiver is
+their rms / max over 5-40 and 40-80 Hz, the largest |H - H_ref| over the band's rms |H_ref|
+(which a notch does not dominate), the highest frequency up to which every receiver is
 within 0.5 dB and 5 deg, and each run's wall, step, unknowns and memory from its summary.json.
 """
 
@@ -149,7 +150,13 @@ def compare(args) -> dict:
                "bands": {}}
         for band, (lo, hi) in BANDS_HZ.items():
             m = (FREQS_HZ >= lo) & (FREQS_HZ <= hi)
+            # |H - H_ref| over the band's rms |H_ref| at that receiver: an error measure that
+            # a notch of |H_ref| (where dB and phase errors are unbounded) does not dominate
+            scale = np.sqrt(np.mean(np.abs(h_ref[:, m]) ** 2, axis=1, keepdims=True))
+            rel = np.abs(h[:, m] - h_ref[:, m]) / scale
             row["bands"][band] = {
+                "max_relative_complex_error_per_receiver": rel.max(axis=1),
+                "max_relative_complex_error": float(rel.max()),
                 "rms_db_per_receiver": np.sqrt(np.mean(db[:, m] ** 2, axis=1)),
                 "max_abs_db": float(np.abs(db[:, m]).max()),
                 "rms_deg_per_receiver": np.sqrt(np.mean(ph[:, m] ** 2, axis=1)),
@@ -159,7 +166,9 @@ def compare(args) -> dict:
         print(f"{run_dir}: within {DB_TOL} dB / {DEG_TOL} deg at every receiver up to "
               f"{row['within_tolerance_up_to_hz']} Hz; max |dB| / |deg| 5-40 Hz "
               f"{b['5-40']['max_abs_db']:.2f} / {b['5-40']['max_abs_deg']:.1f}, 40-80 Hz "
-              f"{b['40-80']['max_abs_db']:.2f} / {b['40-80']['max_abs_deg']:.1f}; "
+              f"{b['40-80']['max_abs_db']:.2f} / {b['40-80']['max_abs_deg']:.1f}; max "
+              f"|H - H_ref| / rms|H_ref| {b['5-40']['max_relative_complex_error']:.3f} (5-40), "
+              f"{b['40-80']['max_relative_complex_error']:.3f} (40-80); "
               f"run {facts['run_wall_s']} s, dt {facts['dt_s']:.3g} s", flush=True)
     write_json(args.json, out)
     return out
