@@ -264,3 +264,34 @@ def test_paper_model_vtu(tmp_path):
     counts = {n: int((ids == i).sum()) for i, n in enumerate(table.names)}
     assert counts == {n: v["n_elements"] for n, v in report.materials.items()}
     assert counts["lining"] == 3_200 and counts["base"] == 1_000
+
+
+def test_user_section_file_at_order_n_through_vtts_mesh_and_vtts_soil(tmp_path):
+    """A user's straight-sided section at order 2: `vtts mesh` writes its GLL nodes as Lagrange
+    hexahedra (one per section quad and x slab) and `vtts soil` runs it to a nonzero, finite
+    response at a surface receiver."""
+    from vtts_jax.soil.cli import run_mesh, run_soil
+
+    _user_section(tmp_path, "sec.vtu")
+    cfg_text = (
+        '[domain]\nlength_x = 3.0\n[absorbing]\nthickness = 1.0\n'
+        '[mesh]\nsection_file = "sec.vtu"\nfmax_hz = 10.0\norder = 2\n'
+        '[mesh.section_materials]\n"1" = "soil_0_8m"\n"7" = "soil_16_36m"\n'
+        '"2" = "lining"\n"3" = "base"\n'
+        '[time]\nduration = 0.03\n[output]\nfigure = false\n'
+        '[[loads.point]]\nposition = [1.5, 3.0, -2.0]\ncomponent = "z"\n'
+        'time_function = "ricker"\namplitude = 1.0\nf0 = 60.0\nt0 = 0.02\n'
+        '[[receivers]]\nname = "S"\nx = 1.5\ny = 1.0\nz = 0.0\n'
+    )
+    (tmp_path / "c.toml").write_text(cfg_text)
+    vtu = run_mesh(tmp_path / "c.toml", tmp_path / "mesh.vtu")
+    m = meshio.read(vtu)
+    lagrange = m.get_cells_type("VTK_LAGRANGE_HEXAHEDRON")
+    assert lagrange.shape == (22 * 3, 27)
+    assert {c.type for c in m.cells} == {"VTK_LAGRANGE_HEXAHEDRON"}
+    out = run_soil(tmp_path / "c.toml", tmp_path / "run", progress=False)
+    rec = np.load(out / "receivers.npz")
+    uz = np.asarray(rec["displacement"])[0, :, 2]
+    assert np.all(np.isfinite(uz)) and np.abs(uz).max() > 0.0
+    resolved = json.loads((out / "config.resolved.json").read_text())
+    assert resolved["derived"]["time_stepping"]["order"] == 2
