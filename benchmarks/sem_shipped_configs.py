@@ -83,10 +83,19 @@ def order_n_config(cfg: dict, order: int, element_size: float) -> dict:
     return cfg
 
 
-def _run(cmd: list[str]) -> tuple[int, str, float]:
+def _vtts(command: str, cfg: dict, cfg_path: Path, out: Path) -> tuple[dict, str | None]:
+    """Write ``cfg`` to ``cfg_path`` and run ``vtts <command> cfg_path --out out``: (the row's
+    rc, wall and, on failure, the output's tail; the output's tail on success, else None)."""
+    cfg_path.write_text(dump_toml(cfg))
     t0 = time.perf_counter()
-    p = subprocess.run(cmd, capture_output=True, text=True)
-    return p.returncode, (p.stdout + p.stderr)[-2000:], time.perf_counter() - t0
+    p = subprocess.run([sys.executable, "-m", "vtts_jax.cli", command, str(cfg_path), "--out",
+                        str(out)], capture_output=True, text=True)
+    tail = (p.stdout + p.stderr)[-2000:]
+    row = {"rc": p.returncode, "wall_s": time.perf_counter() - t0}
+    if p.returncode != 0:
+        row["output"] = tail
+        return row, None
+    return row, tail
 
 
 def check_config(path: Path, args, work: Path) -> dict:
@@ -99,16 +108,11 @@ def check_config(path: Path, args, work: Path) -> dict:
     rel = str(path.relative_to(ROOT))
     row: dict = {"config": rel, "order": args.order, "element_size_m": h}
     stem = rel.replace("/", "_").removesuffix(".toml")
-    mesh_cfg = work / f"{stem}_mesh.toml"
     mesh_only = {k: v for k, v in cfg.items()
                  if k in ("domain", "mesh", "tunnel", "layers", "materials", "absorbing")}
-    mesh_cfg.write_text(dump_toml(mesh_only))
     vtu = work / f"{stem}.vtu"
-    rc, tail, wall = _run([sys.executable, "-m", "vtts_jax.cli", "mesh", str(mesh_cfg),
-                           "--out", str(vtu)])
-    row["mesh"] = {"rc": rc, "wall_s": wall}
-    if rc != 0:
-        row["mesh"]["output"] = tail
+    row["mesh"], tail = _vtts("mesh", mesh_only, work / f"{stem}_mesh.toml", vtu)
+    if tail is None:
         return row
     m = meshio.read(vtu)
     cells = {c.type: len(c.data) for c in m.cells}
@@ -122,14 +126,9 @@ def check_config(path: Path, args, work: Path) -> dict:
     soil = dict(cfg)
     soil["time"] = {**cfg.get("time", {}), "duration": args.duration, "dt": "auto"}
     soil["output"] = {**cfg.get("output", {}), "figure": False}
-    soil_cfg = work / f"{stem}_soil.toml"
-    soil_cfg.write_text(dump_toml(soil))
     out = work / f"{stem}_soil"
-    rc, tail, wall = _run([sys.executable, "-m", "vtts_jax.cli", "soil", str(soil_cfg),
-                           "--out", str(out)])
-    row["soil"] = {"rc": rc, "wall_s": wall}
-    if rc != 0:
-        row["soil"]["output"] = tail
+    row["soil"], tail = _vtts("soil", soil, work / f"{stem}_soil.toml", out)
+    if tail is None:
         return row
     rec = np.load(out / "receivers.npz")
     summary = json.loads((out / "summary.json").read_text())
