@@ -62,13 +62,16 @@ def _sub(text: str, pattern: str, repl: str) -> str:
 
 
 def config_text(order: int, element_size: float, dtype: str, cfl: float, rule_fmax: float,
-                duration: float) -> str:
+                duration: float, dt: str = "auto") -> str:
     """The benchmark config with this run's mesh, dtype, step fraction and the shared physics."""
     text = (ROOT / "configs/paper/mfs_benchmark.toml").read_text()
     text = _sub(text, r"^element_size = .*$", f"element_size = {element_size}\norder = {order}")
     text = _sub(text, r"^fmax_hz = .*$", f"fmax_hz = {rule_fmax}")
     text = _sub(text, r"^duration = .*$",
                 f"duration = {duration}\ndtype = \"{dtype}\"\ncfl = {cfl}")
+    if dt != "auto":
+        # a number: the LTS coarse step itself (a cfl below 1/sqrt(2) runs single rate)
+        text = _sub(text, r"^dt = \"auto\"$", f"dt = {float(dt)}")
     text = _sub(text, r"^symmetry_x0 = true$",
                 "symmetry_x0 = true\nstiffness_damping = \"none\"")
     text = _sub(text, r"^f0 = .*$", f"f0 = {F0_HZ}")
@@ -86,7 +89,7 @@ def run(args) -> None:
     # the config beside the run folder: `vtts soil` replaces its --out folder as a whole
     cfg = out_dir.parent / f"{out_dir.name}.toml"
     cfg.write_text(config_text(args.order, args.element_size, args.dtype, args.cfl,
-                               args.rule_fmax, args.duration))
+                               args.rule_fmax, args.duration, args.dt))
     t0 = time.perf_counter()
     subprocess.run([sys.executable, "-m", "vtts_jax.cli", "soil", str(cfg), "--out",
                     str(out_dir)], check=True)
@@ -184,6 +187,7 @@ def main(argv: list[str] | None = None) -> None:
     r.add_argument("--cfl", type=float, default=0.9)
     r.add_argument("--rule-fmax", type=float, default=40.0)
     r.add_argument("--duration", type=float, default=0.5)
+    r.add_argument("--dt", default="auto", help="[s] or auto (time.dt)")
     r.add_argument("--out-dir", required=True)
     c = sub.add_parser("compare", help="runs against a reference run")
     c.add_argument("--reference", required=True)
