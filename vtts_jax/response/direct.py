@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from vtts_jax.response.greens import unabsorbed_x_planes
+from vtts_jax.response.greens import greens_planes
 from vtts_jax.response.model import SoilModel
 from vtts_jax.response.passage import PassageLayout, PassageRecord, TrackForces
 
@@ -28,8 +28,8 @@ def direct_record(soil: SoilModel, forces: TrackForces, layout: PassageLayout, *
 
     mesh, setup = soil.mesh, soil.setup
     thick = soil.absorbing.thickness if soil.absorbing.enabled else 0.0
-    planes = unabsorbed_x_planes(mesh, thick)
-    x_c = float(mesh.x_nodes[planes[planes.size // 2]])
+    # the Green's runs' load plane (an element boundary): the two modes' models coincide
+    x_c = float(mesh.x_nodes[greens_planes(mesh, thick)[0]])
     T = float(forces.t[1] - forces.t[0])
     pts = np.array([[x_c, y, z] for y, z in zip(setup.receiver_y, setup.receiver_z,
                                                  strict=True)])

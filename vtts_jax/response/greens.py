@@ -28,10 +28,24 @@ that alias to the lowest ones; it costs a delay of ~T / 2 and sinc(f T) in the b
 **Where.** The load goes where :func:`~vtts_jax.soil.sources.train_loads.fastener_loads` puts a
 support at ``x_c``: on the ``track`` node set at ``y_c +- rail_half_gauge`` (both rails in a
 full model; the one rail at y > 0 in a half model, whose symmetry plane supplies the other). The
-receivers are every node plane inside the unabsorbed region (offsets ``dx`` from ``x_c``) times
-a list of (y, z) points (default: the surface from the tunnel axis every 2 m to the unabsorbed
-edge; the response is symmetric in y for the symmetric rail pair). Between planes the hex8 shape
-functions are linear in x, so a fastener between two planes is the weighted sum of the two.
+receivers are every element-boundary node plane inside the unabsorbed region (offsets ``dx``
+from ``x_c``) times a list of (y, z) points (default: the surface from the tunnel axis every 2 m
+to the unabsorbed edge; the response is symmetric in y for the symmetric rail pair). A fastener
+inside an element loads the element's node planes with the element's shape functions along x
+(hex8: linear, two planes; order N: the GLL Lagrange polynomials, N + 1 planes), so it is the
+weighted sum of unit loads on those planes.
+
+**Order N: one run per plane class.** The model is invariant under shifts by whole elements
+only, and an order-N element has N node planes per element length (``x_nodes[e N + j]``, class
+j = 0..N-1, at the GLL points of the element) that are not shifts of one another. The Green's
+functions are therefore N runs on one set-up: class j loads plane ``ic + j`` (``ic`` the
+element-boundary plane nearest the middle of the unabsorbed region) and records at the same
+element-boundary planes ``ic + N d``. Each (class, d) pair is one entry of the offset axis, with
+its offset in node planes (``plane_offset = N d - j``) and in metres (``dx``), so the
+superposition (:mod:`.superpose`) is the same sum over offsets for every order and exact against
+a direct moving-load run to rounding (tests/response/test_response_sem.py). Hex8 is the case
+N = 1 (one class, ``plane_offset = d``). The cost is N FE runs of the Green's record length,
+one set-up.
 
 **How long.** Until the mechanical energy left in the model (kinetic + strain, checked after
 every chunk) is below ``energy_tolerance`` of its maximum, capped at ``max_record`` [s]; the
@@ -54,7 +68,7 @@ from vtts_jax.io import write_npz
 from vtts_jax.soil.sources import STANDARD_HALF_GAUGE
 
 #: Bumped whenever what a Green's file holds or how it is computed changes (old caches miss).
-SCHEMA_VERSION = 3
+SCHEMA_VERSION = 4
 
 ARRAYS = ("displacement", "velocity", "acceleration")
 
@@ -65,7 +79,8 @@ class Greens:
 
     Attributes:
         t: (n_t,) lag after the unit sample's peak [s], ``t_k = k dt``.
-        dx: (n_dx,) receiver x minus load x [m] (whole multiples of the element size).
+        dx: (n_dx,) receiver x minus load x [m] of each offset (hex8: whole multiples of the
+            element size; order N: N classes of load plane times the receiver planes).
         receiver_y, receiver_z: (n_r,) the receivers' y, z in the cross-section [m].
         displacement: G, (n_dx, n_r, 3, n_t) [m/N]: components x, y, z of the response to a
             unit upward force (1 N on each rail) sampled as one hat of width 2 dt.
@@ -75,6 +90,10 @@ class Greens:
         load_point: (n_rails, 3) [m] the points of the unit forces.
         key: hash of everything that determines the functions (cache key).
         info: mesh and material summary, record length, energy ratio reached, timings.
+        plane_offset: (n_dx,) receiver node plane minus load node plane of each offset
+            (integers; None: ``dx`` in whole elements, the hex8 files' layout).
+        element_size: the element length along x [m] (None: from ``dx``).
+        order: the element order N along x (1: hex8).
     """
 
     t: np.ndarray
@@ -89,15 +108,21 @@ class Greens:
     load_point: np.ndarray
     key: str
     info: dict[str, Any] = field(default_factory=dict)
+    plane_offset: np.ndarray | None = None
+    element_size: float | None = None
+    order: int = 1
 
-    @property
-    def element_size(self) -> float:
-        return float(self.dx[1] - self.dx[0]) if self.dx.size > 1 else 1.0
+    def __post_init__(self):
+        if self.element_size is None:
+            self.element_size = float(self.dx[1] - self.dx[0]) if self.dx.size > 1 else 1.0
+        if self.plane_offset is None:
+            self.plane_offset = np.rint(self.dx / self.element_size).astype(int)
+        self.plane_offset = np.asarray(self.plane_offset, int)
 
     @property
     def plane_offsets(self) -> np.ndarray:
-        """(n_dx,) ``dx`` in node planes (integers)."""
-        return np.rint(self.dx / self.element_size).astype(int)
+        """(n_dx,) receiver node plane minus load node plane of each offset (integers)."""
+        return self.plane_offset
 
     @property
     def reach(self) -> float:
@@ -144,6 +169,7 @@ def greens_key(mesh, materials: dict[str, dict[str, float]], setup: GreensSetup)
             np.asarray(mesh.section_material, np.int64), np.asarray(mesh.x_nodes, np.float64),
         ),
         "symmetric_y0": bool(mesh.symmetric_y0),
+        "order": element_order(mesh),
         "track_nodes": _array_digest(np.asarray(mesh.node_sets.get(setup.track_set, []))),
         "materials": {k: {p: float(v) for p, v in d.items()} for k, d in materials.items()},
         "setup": asdict(setup),
@@ -160,6 +186,27 @@ def unabsorbed_x_planes(mesh, absorbing_thickness: float) -> np.ndarray:
     return np.flatnonzero(inside)
 
 
+def element_order(mesh) -> int:
+    """The element order along x: N of an order-N mesh, 1 for hex8."""
+    return int(getattr(mesh, "order", 1))
+
+
+def greens_planes(mesh, absorbing_thickness: float) -> tuple[int, np.ndarray]:
+    """(load plane, receiver planes): the element-boundary node planes (every N-th plane of an
+    order-N mesh) at least ``absorbing_thickness`` from both x ends, and the one of them nearest
+    their middle, where the Green's runs put their loads (class j at ``load + j``)."""
+    n = element_order(mesh)
+    planes = unabsorbed_x_planes(mesh, absorbing_thickness)
+    planes = planes[planes % n == 0]
+    if planes.size < 3:
+        raise ConfigError(
+            f"config key 'domain.length_x' gives {mesh.x_nodes.size} node planes, of which "
+            f"{planes.size} element-boundary planes lie outside the absorbing layers: allowed a "
+            "model with at least 3"
+        )
+    return int(planes[planes.size // 2]), planes
+
+
 def compute_greens(
     mesh, materials_table, materials: dict[str, dict[str, float]], setup: GreensSetup,
     *, progress: bool = True, log=print,
@@ -173,14 +220,9 @@ def compute_greens(
 
     key = greens_key(mesh, materials, setup)
     T = float(setup.sample_interval)
-    planes = unabsorbed_x_planes(mesh, setup.absorbing.thickness if setup.absorbing.enabled
-                                 else 0.0)
-    if planes.size < 3:
-        raise ConfigError(
-            f"config key 'domain.length_x' gives {mesh.x_nodes.size} node planes, of which "
-            f"{planes.size} lie outside the absorbing layers: allowed a model with at least 3"
-        )
-    ic = int(planes[planes.size // 2])
+    n_class = element_order(mesh)
+    ic, planes = greens_planes(mesh, setup.absorbing.thickness if setup.absorbing.enabled
+                               else 0.0)
     x_c = float(mesh.x_nodes[ic])
     dx = mesh.x_nodes[planes] - x_c
     ry = np.asarray(setup.receiver_y, float)
@@ -189,13 +231,18 @@ def compute_greens(
     names = [f"dx{d:+g}_y{y:g}_z{z:g}" for d in dx for y, z in zip(ry, rz, strict=True)]
     keys = [f"response receiver (y = {y:g}, z = {z:g}) at dx = {d:g}"
             for d in dx for y, z in zip(ry, rz, strict=True)]
-    # one support at x_c whose fastener force is -1 N (soil force +1 N up) for one sample
+    # one support on plane ic + j whose fastener force is -1 N (soil force +1 N up) for one
+    # sample: class j's unit load
     t_series = T * np.arange(4)
-    unit = fastener_loads(
-        mesh, t_series, np.array([[0.0, -1.0, 0.0, 0.0]]), np.array([x_c]),
-        rail_half_gauge=setup.rail_half_gauge, track_set=setup.track_set,
-        key="response",
-    )
+
+    def unit_load(j: int):
+        return fastener_loads(
+            mesh, t_series, np.array([[0.0, -1.0, 0.0, 0.0]]),
+            np.array([float(mesh.x_nodes[ic + j])]), rail_half_gauge=setup.rail_half_gauge,
+            track_set=setup.track_set, key="response",
+        )
+
+    unit = unit_load(0)
     float64 = setup.dtype == "float64"
     t0 = time.perf_counter()
     with jax.enable_x64(float64):
@@ -218,15 +265,22 @@ def compute_greens(
             return done * solver.dt > 3 * T and e <= setup.energy_tolerance * e_max
 
         res = solver.run(n_max, progress=progress, stop_when=stop)
+        # the other classes for the same number of steps (one record length for all)
+        runs = [res] + [solver.run(int(res.steps_done), progress=progress,
+                                   loads=unit_load(j).load) for j in range(1, n_class)]
     wall = time.perf_counter() - t0
     n_rec = res.displacement.shape[1]
     shape = (dx.size, ry.size, n_rec, 3)
     arrays = {
-        name: np.ascontiguousarray(
-            np.transpose(getattr(res, name).reshape(shape), (0, 1, 3, 2))[..., 1:]
-        )
+        name: np.ascontiguousarray(np.concatenate([
+            np.transpose(getattr(r, name).reshape(shape), (0, 1, 3, 2))[..., 1:] for r in runs
+        ]))
         for name in ARRAYS
     }
+    # class j's offsets: receiver plane ic + N d minus load plane ic + j
+    x_load = mesh.x_nodes[ic + np.arange(n_class)]
+    dx_all = np.concatenate([mesh.x_nodes[planes] - xl for xl in x_load])
+    plane_offset = np.concatenate([planes - (ic + j) for j in range(n_class)])
     energies = np.array(history)
     e_ratio = float(energies[-1, 1] / energies[:, 1].max()) if energies.size else float("nan")
     info = {
@@ -236,13 +290,14 @@ def compute_greens(
         "energy_tolerance": setup.energy_tolerance,
         "stopped_by": "energy" if e_ratio <= setup.energy_tolerance else "max_record",
         "steps": int(res.steps_done),
+        "load_plane_classes": n_class,
         "steps_per_sample": p,
         "dt_stable": float(solver.dt_stable),
         "dt": float(solver.dt),
         "time_stepping": solver.time_stepping_info(),
         "setup_s": setup_s,
         "compile_s": float(res.compile_time),
-        "run_s": float(res.wall_time),
+        "run_s": float(sum(r.wall_time for r in runs)),
         "wall_s": wall,
         "n_elements": int(mesh.n_elements),
         "n_receivers": int(pts.shape[0]),
@@ -257,12 +312,14 @@ def compute_greens(
     log(
         f"Green's functions: {res.steps_done} steps of {solver.dt:.4g} s "
         f"({info['record_length_s']:.3f} s recorded, energy left {e_ratio:.2e} of its peak, "
-        f"stopped by {info['stopped_by']}) in {wall:.1f} s"
+        f"stopped by {info['stopped_by']})"
+        + (f", {n_class} runs (one per node-plane class of the order-{n_class} elements)"
+           if n_class > 1 else "") + f" in {wall:.1f} s"
     )
     return Greens(
-        t=T * np.arange(n_rec - 1), dx=dx, receiver_y=ry, receiver_z=rz,
+        t=T * np.arange(n_rec - 1), dx=dx_all, receiver_y=ry, receiver_z=rz,
         dt=T, dt_soil=float(solver.dt), load_point=np.asarray(unit.points), key=key, info=info,
-        **arrays,
+        plane_offset=plane_offset, element_size=float(mesh.dx), order=n_class, **arrays,
     )
 
 
@@ -273,8 +330,10 @@ def save_greens(path: str | Path, g: Greens) -> Path:
         path, t=g.t, dx=g.dx, receiver_y=g.receiver_y, receiver_z=g.receiver_z,
         G=g.displacement, G_velocity=g.velocity, G_acceleration=g.acceleration, dt=g.dt,
         dt_soil=g.dt_soil, load_point=g.load_point, key=g.key, array_sha256=digest,
-        schema=SCHEMA_VERSION, info=json.dumps(_plain(g.info)),
-        axes="G[dx, receiver, component (x, y, z), t]; unit: per N of upward force on each rail",
+        schema=SCHEMA_VERSION, info=json.dumps(_plain(g.info)), plane_offset=g.plane_offset,
+        element_size=g.element_size, order=g.order,
+        axes="G[offset (dx, plane_offset), receiver, component (x, y, z), t]; unit: per N of "
+             "upward force on each rail",
     )
 
 
@@ -308,6 +367,9 @@ def load_greens(path: str | Path, expected_key: str | None = None) -> Greens:
         displacement=d["G"], velocity=d["G_velocity"], acceleration=d["G_acceleration"],
         dt=float(d["dt"]), dt_soil=float(d.get("dt_soil", np.nan)),
         load_point=d.get("load_point", np.zeros((0, 3))), key=key, info=info,
+        plane_offset=d.get("plane_offset"),
+        element_size=float(d["element_size"]) if "element_size" in d else None,
+        order=int(d.get("order", 1)),
     )
 
 

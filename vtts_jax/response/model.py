@@ -9,7 +9,7 @@ import numpy as np
 
 from vtts_jax.config import ConfigError
 from vtts_jax.response.config import RunConfig
-from vtts_jax.response.greens import GreensSetup, unabsorbed_x_planes
+from vtts_jax.response.greens import GreensSetup, element_order, unabsorbed_x_planes
 from vtts_jax.soil.sources import STANDARD_HALF_GAUGE
 
 
@@ -80,6 +80,7 @@ def build_soil(rc: RunConfig, sample_interval: float,
     rz = [0.0] * line_y.size + [e["z"] for e in extra]
     names = [f"y{y - y0:g}" for y in line_y] + [e["name"] for e in extra]
     planes = unabsorbed_x_planes(mesh, absorbing.thickness if absorbing.enabled else 0.0)
+    planes = planes[planes % element_order(mesh) == 0]  # element boundaries
     h = float(mesh.dx)
     # map sections lie on node planes: the step is rounded to a whole number of elements
     r = dict(r)

@@ -250,11 +250,13 @@ def trim_supports(forces: TrackForces, layout: PassageLayout) -> TrackForces:
     )
 
 
-def plane_forces(forces: TrackForces, element_size: float, planes: np.ndarray) -> np.ndarray:
-    """(B, n_planes_sel, n_t) per-rail upward soil force on the node planes ``planes``
-    (plane k at track x = k h) from the fastener forces (shape-function weights along x)."""
-    n_all = int(planes.max()) + 2
-    w = plane_weights(forces.support_x, 0.0, element_size, n_all)[planes]  # (n_sel, n_s)
+def plane_forces(forces: TrackForces, element_size: float, planes: np.ndarray,
+                 order: int = 1) -> np.ndarray:
+    """(B, n_planes_sel, n_t) per-rail upward soil force on the node planes ``planes`` from the
+    fastener forces (shape-function weights along x). Plane k = e N + j is node plane j of the
+    element at track x [e h, (e + 1) h] (hex8, N = 1: plane k at track x = k h)."""
+    n_all = int(planes.max()) + order + 1
+    w = plane_weights(forces.support_x, 0.0, element_size, n_all, order)[planes]  # (n_sel, n_s)
     return -np.einsum("ps,bst->bpt", w, forces.fastener_force, optimize=True)
 
 
@@ -266,14 +268,21 @@ def superpose_passage(greens: Greens, forces: TrackForces, layout: PassageLayout
             f"config key 'simulation.output_interval' = {forces.t[1] - forces.t[0]:g} s differs "
             f"from the Green's functions' sample interval {greens.dt:g} s: allowed {greens.dt:g}"
         )
-    h = element_size
+    h = float(greens.element_size)
+    if abs(h - element_size) > 1e-9 * h:
+        raise ConfigError(
+            f"the Green's functions are of elements {h:g} m long along x, the soil model's "
+            f"{element_size:g} m: allowed the Green's functions of this model (clear the cache)"
+        )
+    n = int(greens.order)
     d = greens.plane_offsets
-    k_sec = int(round(layout.x_section / h))
-    k_map = k_sec + np.rint(layout.map_x / h).astype(int)
+    # receivers on element-boundary planes (every N-th node plane)
+    k_sec = n * int(round(layout.x_section / h))
+    k_map = k_sec + n * np.rint(layout.map_x / h).astype(int)
     lo = min(k_sec, int(k_map.min(initial=k_sec))) - int(d.max())
     hi = max(k_sec, int(k_map.max(initial=k_sec))) - int(d.min())
     planes = np.arange(max(lo, 0), hi + 1)
-    pf = plane_forces(forces, h, planes)
+    pf = plane_forces(forces, h, planes, n)
     line = receiver_histories(greens, pf, np.array([k_sec - planes[0]]))
     line = {q: v[:, 0] for q, v in line.items()}
     mp = None

@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from vtts_jax.response.config import RunConfig
-from vtts_jax.response.greens import Greens, cached_greens, unabsorbed_x_planes
+from vtts_jax.response.greens import Greens, cached_greens, greens_planes
 from vtts_jax.response.model import SoilModel, build_soil, parse_soil
 from vtts_jax.response.passage import (
     PassageLayout,
@@ -102,9 +102,9 @@ def prepare(rc: RunConfig, speeds_kmh, stages: Stages, progress: bool = True) ->
     stages.start("soil mesh")
     soil = build_soil(rc, T, spec=spec, run=run)
     h = float(soil.mesh.dx)
-    planes = unabsorbed_x_planes(soil.mesh, soil.absorbing.thickness
-                                 if soil.absorbing.enabled else 0.0)
-    xc = soil.mesh.x_nodes[planes[planes.size // 2]]
+    ic, planes = greens_planes(soil.mesh, soil.absorbing.thickness
+                               if soil.absorbing.enabled else 0.0)
+    xc = soil.mesh.x_nodes[ic]
     reach = float(np.abs(soil.mesh.x_nodes[planes] - xc).max())
     stages.log(f"{soil.mesh.n_elements} elements, x step {h:g} m, Green's reach {reach:g} m")
     track_cfg, layout = resolve_track(

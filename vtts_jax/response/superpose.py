@@ -1,11 +1,16 @@
 """Superposition of Green's functions over fasteners: every scenario's receiver histories.
 
-For node planes ``x_k = x_0 + k h`` along the (infinite, uniform) tunnel, receivers at planes
-``r`` and the per-rail soil force on plane k, ``P_k(t) = sum_s w_sk (-F_s(t))`` (``F_s`` the
-fastener force, + pushing the base down; ``w_sk`` the hex8's linear shape functions along x of
-the support's position between two planes),
+For node planes k along the (infinite, uniform) tunnel (hex8: ``x_k = x_0 + k h``; order N:
+plane ``k = e N + j`` at the GLL point j of element e, ``x = x_0 + e h + (1 + zeta_j) h / 2``),
+receivers at element-boundary planes ``r`` and the per-rail soil force on plane k,
+``P_k(t) = sum_s w_sk (-F_s(t))`` (``F_s`` the fastener force, + pushing the base down;
+``w_sk`` the element's shape functions along x at the support's position: hex8's linear pair,
+order N's GLL Lagrange polynomials on the element's N + 1 planes),
 
-    u(x_r, y, z, t_n) = sum_d sum_j G(d, y, z, n - j) P_{r - d}(j)          (d = plane offset)
+    u(x_r, y, z, t_n) = sum_o sum_j G(o, y, z, n - j) P_{r - p_o}(j)
+
+over the Green's functions' offsets o, each with its offset in node planes ``p_o`` (hex8: the
+plane offset d; order N: ``N d - c`` for load-plane class c, :mod:`.greens`),
 
 a discrete convolution in time, done by FFT with zero padding (no wrap-around), for all
 scenarios at once (a leading batch axis: ``vmap`` of the same function). Forces farther than
@@ -25,16 +30,26 @@ from vtts_jax.metrics._fft import next_fast_len
 from vtts_jax.response.greens import Greens
 
 
-def plane_weights(support_x: np.ndarray, x0: float, h: float, n_planes: int) -> np.ndarray:
-    """(n_planes, n_s) linear shape-function weights of supports at ``support_x`` [m] on the
-    planes ``x0 + k h``; a support outside [x0, x0 + (n_planes - 1) h] gets no weight."""
+def plane_weights(support_x: np.ndarray, x0: float, h: float, n_planes: int,
+                  order: int = 1) -> np.ndarray:
+    """(n_planes, n_s) shape-function weights along x of supports at ``support_x`` [m] on the
+    node planes of elements ``[x0 + e h, x0 + (e + 1) h]``: hex8 (``order`` 1) the linear pair
+    on planes e, e + 1; order N the GLL Lagrange polynomials on planes ``e N .. e N + N``. A
+    support outside the planes' range gets no weight (a weight on a plane past ``n_planes``
+    is dropped)."""
+    from vtts_jax.soil.fem.gll import lagrange_weights
+
+    n = int(order)
     s = (np.asarray(support_x, float) - x0) / h
-    k = np.floor(s + 1e-9).astype(int)
-    xi = np.clip(s - k, 0.0, 1.0)
+    e = np.floor(s + 1e-9).astype(int)
+    xi = np.clip(s - e, 0.0, 1.0)
+    # (n_s, N + 1): the element's 1D basis at the support (order 1: 1 - xi, xi)
+    lw = np.stack([1.0 - xi, xi], axis=1) if n == 1 else lagrange_weights(n, 2.0 * xi - 1.0)
     w = np.zeros((n_planes, s.size))
     cols = np.arange(s.size)
-    for kk, ww in ((k, 1.0 - xi), (k + 1, xi)):
-        ok = (kk >= 0) & (kk < n_planes) & (ww > 0)
+    for j in range(n + 1):
+        kk, ww = e * n + j, lw[:, j]
+        ok = (kk >= 0) & (kk < n_planes) & (ww != 0)
         w[kk[ok], cols[ok]] += ww[ok]
     return w
 

@@ -329,6 +329,7 @@ class SoilSolver:
         write_every_s: float = 2.0,
         stop_when: Callable[[State, int], bool] | None = None,
         watch_growth: bool = True,
+        loads: Load | Sequence[Load] | None = None,
     ) -> SimulationResult:
         """Run ``n_steps`` steps from rest (or ``state``) in chunks; see the module docstring.
 
@@ -343,7 +344,19 @@ class SoilSolver:
         With ``watch_growth`` a run whose energy grows by orders of magnitude while no load
         feeds it (:class:`~vtts_jax.soil.solver.growth.GrowthWatch`) is stopped with a
         SimulationError naming the time, the place and the growth rate, as a NaN/Inf is.
+        ``loads`` replaces the set-up's loads for this run (the same kinds and shapes run
+        without a new compile: e.g. one unit load after another on one set-up).
         """
+        if loads is not None:
+            loads = LoadSet([loads] if isinstance(loads, Load) else list(loads))
+            saved = self.loads
+            self.loads = loads
+            try:
+                return self.run(n_steps, out_dir=out_dir, progress=progress, callback=callback,
+                                state=state, materials=materials, write_every_s=write_every_s,
+                                stop_when=stop_when, watch_growth=watch_growth)
+            finally:
+                self.loads = saved
         if materials is None:
             sys = self.arrays
         else:

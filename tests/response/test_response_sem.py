@@ -1,0 +1,129 @@
+"""The response stage on order-N spectral elements: the superposition of the N plane-class
+Green's runs equals a direct FE run with the same fastener forces (float64, <= 1e-5 of the
+peak) at fasteners everywhere inside the elements, and the plane weights along x are the GLL
+Lagrange polynomials (order 1: hex8's linear pair)."""
+
+import dataclasses
+
+import jax
+import numpy as np
+import pytest
+
+from vtts_jax.response.direct import direct_record
+from vtts_jax.response.greens import GreensSetup, compute_greens, load_greens, save_greens
+from vtts_jax.response.model import SoilModel
+from vtts_jax.response.passage import PassageLayout, TrackForces, superpose_passage
+from vtts_jax.response.superpose import plane_weights
+from vtts_jax.soil.boundary.absorbing import AbsorbingSpec
+from vtts_jax.soil.fem.materials import MaterialTable
+from vtts_jax.soil.fem.sem_extruded import ExtrudedSem
+from vtts_jax.soil.mesh.types import box_mesh
+
+T = 2e-3  # [s]
+SOIL = {"density": 1900.0, "youngs_modulus": 200e6, "poisson_ratio": 0.3, "damping_ratio": 0.02}
+ORDER = 3
+H = 2.0  # [m] element size
+
+
+@pytest.fixture(scope="module")
+def sem_model():
+    """A homogeneous half model (y >= 0) of order-3 elements 2 m long, surface = track level:
+    x 0..40 m, 4 m damping layers; supports 12-28 m along the track, receivers at mid length."""
+    mesh = box_mesh(40.0, 8.0, 6.0, H, y_min=0.0)
+    mesh = dataclasses.replace(
+        mesh, symmetric_y0=True, node_sets={**mesh.node_sets, "track": mesh.node_sets["surface"]}
+    )
+    sem = ExtrudedSem.from_extruded(mesh, ORDER)
+    materials = {"soil": SOIL}
+    setup = GreensSetup(
+        sample_interval=T, receiver_y=(0.0, 2.0, 4.0, 1.0), receiver_z=(0.0, 0.0, 0.0, -2.0),
+        absorbing=AbsorbingSpec(enabled=True, thickness=4.0, kind="damping"),
+        solver={"cfl": 0.9}, dtype="float64", rail_half_gauge=0.75, energy_tolerance=1e-2,
+        max_record=0.3, chunk_steps=40,
+    )
+    with jax.enable_x64(True):
+        table = MaterialTable.from_dicts(materials)
+        greens = compute_greens(sem, table, materials, setup, progress=False, log=lambda s: None)
+    return sem, table, materials, setup, greens
+
+
+def _forces(n_t=61, seed=1):
+    """Smooth random bursts on supports every 0.6 m (not aligned with the GLL planes: every
+    position inside the 2 m elements occurs), zero at t = 0."""
+    rng = np.random.default_rng(seed)
+    sx = 0.6 * np.arange(67)
+    t = T * np.arange(n_t)
+    ff = np.zeros((sx.size, n_t))
+    for s in np.flatnonzero((sx >= 12.0) & (sx <= 28.0)):
+        t0, f0 = rng.uniform(0.02, 0.05), rng.uniform(40.0, 80.0)
+        ff[s] = rng.uniform(0.5, 1.5) * np.exp(-((t - t0) * f0) ** 2) * 1e4
+    ff[:, 0] = 0.0
+    return TrackForces(t=t, fastener_force=ff[None], support_x=sx, wheel_force=np.zeros(
+        (1, 1, n_t)), speed_kmh=np.array([60.0]), track_class=np.array([6]), seed=np.array([0]),
+        static_wheel_load=0.0)
+
+
+def test_order_n_greens_have_one_run_per_plane_class(sem_model):
+    sem, _, _, _, g = sem_model
+    assert g.order == ORDER and g.element_size == H
+    assert g.info["load_plane_classes"] == ORDER
+    # every class's receivers sit on element-boundary planes; the offsets in planes follow
+    recv_planes = g.plane_offsets + np.repeat(np.arange(ORDER), g.dx.size // ORDER)
+    assert np.all((recv_planes - recv_planes[0]) % ORDER == 0)
+    np.testing.assert_allclose(np.diff(np.unique(np.rint(g.dx[: g.dx.size // ORDER] / H))), 1.0)
+    # the classes differ (they are not shifts of one another)
+    n_d = g.dx.size // ORDER
+    a, b = g.displacement[:n_d], g.displacement[n_d:2 * n_d]
+    assert np.abs(a - b).max() > 0.05 * np.abs(a).max()
+
+
+def test_order_n_superposition_equals_direct_run(sem_model):
+    sem, table, materials, setup, greens = sem_model
+    forces = _forces()
+    layout = PassageLayout(x_section=20.0, map_x=np.zeros(0), duration=0.12, max_speed_kmh=60,
+                           reach=greens.reach, settle_time=0.0, train_length=0.0)
+    soil = SoilModel(mesh=sem, materials_table=table, materials=materials, report=None,
+                     spec=None, run={}, absorbing=setup.absorbing, setup=setup,
+                     receiver_names=["a", "b", "c", "d"], tunnel_depth=None, fmax_hz=40.0)
+    with jax.enable_x64(True):
+        sup = superpose_passage(greens, forces, layout, H, 3, with_map=False)
+        ref = direct_record(soil, forces, layout, progress=False)
+    # nearest load 8 m from the absorbing layer, its echo >= 24 m from the receivers: at
+    # Cp = 376 m/s not before 0.064 s
+    n = int(0.055 / T)
+    for q in ("displacement", "velocity", "acceleration"):
+        a = ref.line[q][0, :, :, :n]
+        b = sup.line[q][0, :, :, :n]
+        scale = np.abs(a).max()
+        assert scale > 0
+        assert np.abs(b - a).max() <= 1e-5 * scale, (q, np.abs(b - a).max() / scale)
+
+
+def test_order_n_greens_file_round_trip(sem_model, tmp_path):
+    *_, g = sem_model
+    path = save_greens(tmp_path / "g.npz", g)
+    back = load_greens(path, g.key)
+    assert back.order == ORDER and back.element_size == H
+    np.testing.assert_array_equal(back.plane_offsets, g.plane_offsets)
+    np.testing.assert_array_equal(back.displacement, g.displacement)
+
+
+@pytest.mark.parametrize("order", [1, 2, 4])
+def test_plane_weights_interpolate_polynomials_of_the_order(order):
+    """Weights on the planes of 2 m elements reproduce x^k (k <= N) at any support position,
+    sum to one, and at order 1 are the linear hat pair."""
+    from vtts_jax.soil.fem.gll import nodes_weights
+
+    h, n_el = 2.0, 5
+    z, _ = nodes_weights(order)
+    x_planes = np.concatenate([e * h + (1 + z[:order]) * h / 2 for e in range(n_el)]
+                              + [[n_el * h]])
+    sx = np.linspace(0.05, n_el * h - 0.05, 37)
+    w = plane_weights(sx, 0.0, h, x_planes.size, order)
+    np.testing.assert_allclose(w.sum(axis=0), 1.0, atol=1e-12)
+    for k in range(order + 1):
+        np.testing.assert_allclose(x_planes ** k @ w, sx ** k, rtol=1e-10, atol=1e-10)
+    if order == 1:
+        s = sx / h
+        e = np.floor(s).astype(int)
+        np.testing.assert_allclose(w[e, np.arange(sx.size)], 1 - (s - e), atol=1e-12)
