@@ -52,7 +52,7 @@ class FRFModel:
     def __init__(self, cfg: Mapping[str, Any], params: Sequence[Parameter], freqs: np.ndarray,
                  *, base_dir: str | Path | None = None, duration: float | None = None,
                  extra_tables: Sequence[str] = ("calibration",), progress: bool = False):
-        from vtts_jax.soil.factory import solver_dtype, solver_from_run
+        from vtts_jax.soil.factory import element_mesh, solver_dtype, solver_from_run
         from vtts_jax.soil.mesh.build import build_mesh
         from vtts_jax.soil.mesh.config import parse_geometry
         from vtts_jax.soil.run_config import parse_run
@@ -94,6 +94,7 @@ class FRFModel:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             mesh, base_table, self.report = build_mesh(spec)
+        mesh = element_mesh(mesh, spec)  # [mesh] order N: the GLL mesh
         self.mesh = mesh
         self.names = tuple(base_table.names)
         d = base_table.to_dicts()

@@ -29,7 +29,12 @@ def run_report(summary: dict[str, Any], prep, cols: dict[str, np.ndarray],
         fe = (f"- Direct mode: the fastener forces applied inside the FE time loop "
               f"({prep.soil.mesh.n_elements} elements, {summary['direct']['steps']} steps of "
               f"{summary['direct']['dt_soil']:.4g} s).")
-    fmax = prep.soil.fmax_hz
+    fmax = prep.soil.fmax_valid_hz
+    vb = prep.soil.valid_band
+    why = (f"{vb.points_per_wavelength:g} points per shear wavelength at order {vb.order} in "
+           f"'{vb.material}' (Cs {vb.cs_m_s:.0f} m/s, {vb.element_size_m:g} m elements), the "
+           "rule measured for 0.5 dB and 5° to 30 m, docs/response.md" if vb is not None
+           else "`[mesh] fmax_hz`")
     lines = [
         "# Ground vibration of a train passage",
         "",
@@ -45,7 +50,7 @@ def run_report(summary: dict[str, Any], prep, cols: dict[str, np.ndarray],
         fe,
         f"- Every history high-passed at {prep.rc.metrics['highpass_hz']:g} Hz (zero phase; "
         "docs/response.md) before the metrics.",
-        f"- Valid band: the mesh resolves up to **{fmax:g} Hz** (`[mesh] fmax_hz`); 1/3-octave "
+        f"- Valid band: the mesh resolves up to **{fmax:.3g} Hz** ({why}); 1/3-octave "
         "bands above it are computed but flagged (`valid_in_mesh_band = false` in "
         "spectra.csv).",
         "",

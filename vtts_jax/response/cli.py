@@ -63,7 +63,10 @@ def _resolved(prep) -> dict[str, Any]:
         "reach_m": lay.reach,
         "receiver_y": prep.soil.setup.receiver_y,
         "receiver_z": prep.soil.setup.receiver_z,
-        "fmax_valid_hz": prep.soil.fmax_hz,
+        "fmax_valid_hz": prep.soil.fmax_valid_hz,
+        "valid_band": (prep.soil.valid_band.as_dict() if prep.soil.valid_band is not None
+                       else None),
+        "element_order": int(getattr(prep.soil.mesh, "order", 1)),
     }
     if g is not None:
         out["derived"]["greens"] = {
@@ -120,7 +123,7 @@ def run_main(config_path, out_dir, progress: bool = True) -> dict[str, Any]:
     prep = prepare(rc, speeds, stages, progress=progress)
     rec = simulate(prep, speeds, classes, seeds, stages)
     stages.start("metrics and report")
-    cols, spec = scenario_metrics(rec, prep.soil.fmax_hz, rc.metrics["vlz_curve"])
+    cols, spec = scenario_metrics(rec, prep.soil.fmax_valid_hz, rc.metrics["vlz_curve"])
     mp = map_peaks(rec)
     names = prep.soil.receiver_names
     n_line = prep.soil.n_line
@@ -208,7 +211,9 @@ def run_main(config_path, out_dir, progress: bool = True) -> dict[str, Any]:
                 "fe_wall_s": prep.greens.info.get("wall_s")},
             "direct": rec.info if prep.greens is None else None,
             "passage": {"duration_s": prep.layout.duration, "n_t": int(rec.t.size)},
-            "fmax_valid_hz": prep.soil.fmax_hz,
+            "fmax_valid_hz": prep.soil.fmax_valid_hz,
+            "valid_band": (prep.soil.valid_band.as_dict() if prep.soil.valid_band is not None
+                           else None),
             "tunnel_depth_m": prep.soil.tunnel_depth,
             "above_tunnel": {k: float(v[0][0]) for k, v in cols.items()
                              if np.asarray(v[0][0]).dtype.kind in "fb"},
@@ -255,7 +260,9 @@ def sweep_main(config_path, out_dir, progress: bool = True) -> dict[str, Any]:
             "wall_s": time.perf_counter() - t0,
             "greens": {"file": str(res.prep.greens_path), "reused": res.prep.greens_reused,
                        "record_length_s": res.prep.greens.info.get("record_length_s")},
-            "fmax_valid_hz": res.prep.soil.fmax_hz,
+            "fmax_valid_hz": res.prep.soil.fmax_valid_hz,
+            "valid_band": (res.prep.soil.valid_band.as_dict()
+                           if res.prep.soil.valid_band is not None else None),
             "files": files["files"],
         }
         write_json(out / "summary.json", summary)

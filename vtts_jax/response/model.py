@@ -27,7 +27,14 @@ class SoilModel:
     setup: GreensSetup
     receiver_names: list[str]
     tunnel_depth: float | None  # H [m] (tunnel centre depth) or None
-    fmax_hz: float  # the band the mesh resolves ([mesh] fmax_hz)
+    fmax_hz: float  # [mesh] fmax_hz: the frequency the mesher's size rule is checked at
+    valid_band: Any = None  # :class:`~vtts_jax.soil.mesh.valid_band.ValidBand`
+
+    @property
+    def fmax_valid_hz(self) -> float:
+        """The valid band's upper end [Hz] (the measured points-per-wavelength rule for the
+        softest material the receivers see; ``fmax_hz`` where no band was derived)."""
+        return self.fmax_hz if self.valid_band is None else float(self.valid_band.fmax_hz)
 
     @property
     def n_line(self) -> int:
@@ -50,12 +57,14 @@ def build_soil(rc: RunConfig, sample_interval: float,
                rail_half_gauge: float = STANDARD_HALF_GAUGE,
                spec=None, run=None) -> SoilModel:
     """Mesh the config's soil model and fix its Green's-function setup."""
+    from vtts_jax.soil.factory import element_mesh
     from vtts_jax.soil.mesh.build import build_mesh
     from vtts_jax.soil.run_config import solver_options
 
     if spec is None:
         spec, run = parse_soil(rc)
     mesh, materials_table, report = build_mesh(spec)
+    mesh = element_mesh(mesh, spec)  # [mesh] order N: the GLL mesh on the mesher's section
     absorbing = run["absorbing"]
     r = rc.response
     ys = mesh.section_nodes[:, 0]
@@ -111,10 +120,15 @@ def build_soil(rc: RunConfig, sample_interval: float,
             f"config key 'domain.length_x' = {spec.domain['length_x']:g} m leaves no unabsorbed "
             "length for the Green's functions: allowed > 2 x absorbing.thickness + 2 elements"
         )
+    from vtts_jax.soil.mesh.valid_band import valid_band
+
+    depth_seen = max([-z for z in rz] + ([float(spec.tunnel["centre_depth"])
+                                          + float(spec.tunnel["outer_radius"])]
+                                         if spec.tunnel else []))
     return SoilModel(
         mesh=mesh, materials_table=materials_table, materials=dict(spec.materials),
         report=report, spec=spec, run=run, absorbing=absorbing, setup=setup,
         receiver_names=names,
         tunnel_depth=float(spec.tunnel["centre_depth"]) if spec.tunnel else None,
-        fmax_hz=float(spec.mesh["fmax_hz"]),
+        fmax_hz=float(spec.mesh["fmax_hz"]), valid_band=valid_band(spec, depth_seen),
     )

@@ -87,7 +87,7 @@ def run_sweep(rc, stages: Stages, progress: bool = True, forces: list | None = N
             prep.greens, f, prep.layout, float(prep.soil.mesh.dx), prep.soil.n_line,
             rc.response["map"] if with_map is None else with_map), rc.metrics["highpass_hz"])
         t2 = time.perf_counter()
-        c, s = scenario_metrics(rec, prep.soil.fmax_hz, rc.metrics["vlz_curve"])
+        c, s = scenario_metrics(rec, prep.soil.fmax_valid_hz, rc.metrics["vlz_curve"])
         m = map_peaks(rec)
         t3 = time.perf_counter()
         t_track, t_sup, t_met = t_track + t1 - t0, t_sup + t2 - t1, t_met + t3 - t2

@@ -100,6 +100,27 @@ class SolverTable(ConfigTable):
     #: the spectral radius of the step map, estimated at set-up: "auto" where local time
     #: stepping runs (docs/soil_lts.md, "Stability check")
     stability_check: str = option("auto", choices=STABILITY_CHECK)
+    #: "rayleigh": C = alpha M + beta K with each material's damping_ratio at rayleigh_f1_hz
+    #: and rayleigh_f2_hz; "constant_q": each material's damping_ratio as a frequency-
+    #: independent xi (Q^-1 = 2 xi) over [constant_q_f1_hz, constant_q_f2_hz], a generalised
+    #: Maxwell body of constant_q_mechanisms relaxation mechanisms, its wave speeds the phase
+    #: velocities at constant_q_reference_hz (order-N meshes; docs/soil_attenuation.md)
+    damping: str = option("rayleigh", choices=("rayleigh", "constant_q"))
+    constant_q_f1_hz: float = option(1.0, unit="Hz", positive=True)
+    constant_q_f2_hz: float = option(100.0, unit="Hz", lo="constant_q_f1_hz", lo_open=True,
+                                     hi=10000.0)
+    constant_q_mechanisms: int = option(3, lo=1, hi=8)
+    constant_q_reference_hz: float = option(10.0, unit="Hz", positive=True, hi=10000.0)
+
+    def constant_q(self):
+        """The :class:`~vtts_jax.soil.fem.attenuation.ConstantQ` of ``damping =
+        "constant_q"``, else None."""
+        if self.damping != "constant_q":
+            return None
+        from vtts_jax.soil.fem.attenuation import ConstantQ
+
+        return ConstantQ(float(self.constant_q_f1_hz), float(self.constant_q_f2_hz),
+                         int(self.constant_q_mechanisms), float(self.constant_q_reference_hz))
 
 
 @dataclass(frozen=True)

@@ -369,7 +369,9 @@ def make_internal_force(
     ``u`` (3, n2N, nxn) [m] in the canonical layout; ``lam_q, mu_q`` (nq,) [Pa] per section
     element (scalars broadcast; may be traced). With ``v`` (the layout of u) and ``beta_q``
     (nq,) [s] it returns ``K u + sum_e beta_e K_e v``, evaluated per element as
-    ``K_e (u_e + beta_e v_e)`` (the solver core's per-element Rayleigh beta, ``explicit.py``).
+    ``K_e (u_e + beta_e v_e)`` (the solver core's per-element Rayleigh beta, ``explicit.py``);
+    with ``memory`` (L, 3, n2N, nxn) [m] and ``y_q`` (L, nq) it subtracts
+    ``sum_e K_e sum_l Y_le z_le`` in the same product (constant Q, ``fem/attenuation.py``).
     ``f.element_forces(ue, lam_q, mu_q)`` is the element part alone, on element arrays
     (3, nq, N+1, N+1, n_slabs, N+1) (or with 1 in place of n_slabs: one slab of every section
     element, as the element stable-step bound uses). Materials are arguments rather than closed
@@ -450,12 +452,18 @@ def make_internal_force(
     def gather(u):
         return _split_slabs(jnp.asarray(u).astype(dtype)[:, sec], n, ns)  # (i, q, a, b, s, c)
 
-    def internal_force(u, lam_q, mu_q, v=None, beta_q=None):
+    def internal_force(u, lam_q, mu_q, v=None, beta_q=None, memory=None, y_q=None):
         ue = gather(u)
         if beta_q is not None:
             # K u + sum_e beta_e K_e v = sum_e K_e (u_e + beta_e v_e): one product per element
             b = jnp.broadcast_to(jnp.asarray(beta_q).astype(dtype), (nq,))
             ue = ue + b[:, None, None, None, None] * gather(v)
+        if memory is not None:
+            # constant Q: K_U u - sum_l K_U^{Y_l} z_l = sum_e K_e (u_e - sum_l Y_le z_le)
+            # (fem/attenuation.py); z (L, 3, n2N, nxn), y_q (L, nq)
+            ze = _split_slabs(jnp.asarray(memory).astype(dtype)[:, :, sec], n, ns)
+            y = jnp.asarray(y_q).astype(dtype)[:, None, :, None, None, None, None]
+            ue = ue - jnp.sum(y * ze, axis=0)
         fe = element_forces(ue, lam_q, mu_q)
         fx = _join_slabs(fe, n).reshape(3, nq * (n + 1) ** 2, nxn)
         return jnp.zeros((3, n2, nxn), dtype).at[:, sec_flat].add(fx)

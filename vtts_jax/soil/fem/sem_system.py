@@ -100,8 +100,8 @@ def sem_internal_force(sem: ExtrudedSem, dtype=jnp.float32, *,
     else ``internal_force(u, ke, v, beta_q)`` (``explicit.make_forced_step``)."""
     f = make_internal_force(sem, dtype, geom=geom, contraction=contraction)
 
-    def internal_force(u, ke, v=None, beta_q=None):
-        return f(u, *ke, v, beta_q)
+    def internal_force(u, ke, v=None, beta_q=None, memory=None, y_q=None):
+        return f(u, *ke, v, beta_q, memory, y_q)
 
     return internal_force
 
@@ -138,6 +138,7 @@ def sem_arrays(
     geom: ExtrudedSemGeometry | None = None,
     keep=None,
     per_element: bool | None = None,
+    constant_q=None,
 ) -> SystemArrays:
     """The ``SystemArrays`` of the order-N model for the core.
 
@@ -154,11 +155,26 @@ def sem_arrays(
     default 1); ``per_element``: True / False forces the per-element / uniform form (None:
     uniform where the kept betas are equal).
 
+    ``constant_q`` (a :class:`~vtts_jax.soil.fem.attenuation.ConstantQ`): each material's
+    damping ratio as constant Q instead of Rayleigh damping (``rayleigh_hz`` is then unused):
+    ``ke`` the unrelaxed moduli, ``attenuation`` the per-element anelastic coefficients, no
+    alpha M and no beta K.
+
     Differentiable in ``materials``.
     """
     geom = geometry(sem) if geom is None else geom
     q = jnp.asarray(sem.section_material, jnp.int32)
     lam, mu = materials.lame()
+    attenuation = None
+    if constant_q is not None:
+        from vtts_jax.soil.fem import attenuation as at
+
+        y_m = at.anelastic_coefficients(materials.damping_ratio, constant_q)  # (n_mat, L)
+        r_m = at.unrelaxed_factor(y_m, constant_q)
+        lam, mu = lam * r_m, mu * r_m
+        attenuation = at.AttenuationArrays(jnp.asarray(y_m)[q].T.astype(dtype),
+                                           jnp.asarray(constant_q.omega_l, dtype))
+        rayleigh_hz = None
     lam_q = jnp.asarray(lam)[q].astype(dtype)
     mu_q = jnp.asarray(mu)[q].astype(dtype)
     rho_q = jnp.asarray(materials.density)[q].astype(dtype)
@@ -187,7 +203,8 @@ def sem_arrays(
         damping = jnp.broadcast_to(lumped_mass(sem, rho_q * alpha_q, geom).astype(dtype)[None],
                                    sem.field_shape)
     return SystemArrays(ke=(lam_q, mu_q), beta_q=beta_el, beta=beta, inv_mass=inv_mass,
-                        damping=damping, mass=mass, mask=mask, boundary=None)
+                        damping=damping, mass=mass, mask=mask, boundary=None,
+                        attenuation=attenuation)
 
 
 def sem_omega_max(sem: ExtrudedSem, system: SystemArrays, *, n_iter: int = 400,

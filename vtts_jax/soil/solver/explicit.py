@@ -45,6 +45,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from vtts_jax.soil.boundary.base import AbstractBoundary, DiagonalBoundary
+from vtts_jax.soil.fem.attenuation import update_memory
 from vtts_jax.soil.mesh.receivers import PointWeights
 from vtts_jax.soil.mesh.types import ExtrudedMesh
 from vtts_jax.soil.sources.loads import Load
@@ -65,6 +66,8 @@ class SystemArrays(eqx.Module):
         boundary: the boundary's material-dependent arrays (the PML's
             :class:`~vtts_jax.soil.boundary.pml.PMLArrays`), or None for a boundary without
             explicit terms.
+        attenuation: the constant-Q body's
+            :class:`~vtts_jax.soil.fem.attenuation.AttenuationArrays` (order N), or None.
     """
 
     ke: jax.Array
@@ -75,16 +78,19 @@ class SystemArrays(eqx.Module):
     mass: jax.Array
     mask: jax.Array
     boundary: Any = None
+    attenuation: Any = None
 
 
 class State(eqx.Module):
     """Displacement u_n [m] and the velocity v_{n-1/2} [m/s], canonical layout (3, n2, nxn);
     ``memory``: the boundary's memory variables at t_n (the PML's
-    :class:`~vtts_jax.soil.boundary.pml.PMLMemory`), or None for a boundary without memory."""
+    :class:`~vtts_jax.soil.boundary.pml.PMLMemory`), or None for a boundary without memory;
+    ``anelastic``: the constant-Q memory fields z_l at t_n (L, 3, n2, nxn) [m], or None."""
 
     u: jax.Array
     v: jax.Array
     memory: Any = None
+    anelastic: Any = None
 
 
 def zero_state(mesh: ExtrudedMesh, dtype=jnp.float32,
@@ -219,10 +225,12 @@ def make_forced_step(
         u, v = state.u, state.v
         dtype = u.dtype
         t = n.astype(dtype) * jnp.asarray(dt, dtype)
+        att = sys.attenuation
+        extra = {} if att is None else {"memory": state.anelastic, "y_q": att.y_q}
         if sys.beta_q is None:
-            ku = internal_force(u + sys.beta.astype(dtype) * v, sys.ke)
+            ku = internal_force(u + sys.beta.astype(dtype) * v, sys.ke, **extra)
         else:
-            ku = internal_force(u, sys.ke, v, sys.beta_q)
+            ku = internal_force(u, sys.ke, v, sys.beta_q, **extra)
         r = -ku
         h = jnp.asarray(dt, dtype)
         # centred diagonal damping (module docstring): g = dt C_d / (2 m) per dof
@@ -254,6 +262,8 @@ def make_forced_step(
             v_new = ((1.0 - g + kk) * v + h * acc) / (1.0 + g + kk)
         u_new = u + h * v_new
         mem_new = boundary.update_memory(sys.boundary, state.memory, u, u_new, dt)
+        anel_new = (None if att is None
+                    else update_memory(att, dt, state.anelastic, u, u_new))
         if receivers is None:
             rec = ()
         else:
@@ -262,7 +272,7 @@ def make_forced_step(
                 receivers.sample(0.5 * (v + v_new)),
                 receivers.sample((v_new - v) / jnp.asarray(dt, dtype)),
             )
-        return State(u_new, v_new, mem_new), rec
+        return State(u_new, v_new, mem_new, anel_new), rec
 
     return step
 

@@ -136,7 +136,7 @@ def noise_energy_history(problem, arrays, mask, loads, steps: int, chunk: int = 
     ``loads``) from a random initial displacement: ``SoilSolver.noise_energy_history``."""
     u0 = amplitude * np.random.default_rng(seed).standard_normal(problem.field_shape)
     rest = problem.zero_state()
-    state = State(jnp.asarray(u0, problem.dtype) * mask, rest.v, rest.memory)
+    state = State(jnp.asarray(u0, problem.dtype) * mask, rest.v, rest.memory, rest.anelastic)
     e0 = float(problem.energy(arrays, state))
     run, _ = compiled_chunk(problem, SaveAt(), chunk, arrays, loads, state)
     ratios = []

@@ -27,6 +27,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
+from vtts_jax.config import ConfigError
 from vtts_jax.soil.boundary.absorbing import absorbing_faces, absorbing_geometry
 from vtts_jax.soil.boundary.base import DiagonalBoundary
 from vtts_jax.soil.boundary.pml import PML
@@ -112,6 +113,11 @@ def setup(
     time = TimeTable() if time is None else time
     absorbing = AbsorbingSpec() if absorbing is None else absorbing
     check_choices(solver)
+    if solver.damping != "rayleigh":
+        raise ConfigError(
+            f"config key 'solver.damping' = {solver.damping!r} needs spectral elements: "
+            "allowed 'rayleigh' with [mesh] order = 1 (hex8), or [mesh] order in [2, 6] for "
+            "'constant_q' (docs/soil_attenuation.md)")
     dtype = jnp.dtype(time.dtype)
     rayleigh_hz = (float(solver.rayleigh_f1_hz), float(solver.rayleigh_f2_hz))
     geom = (absorbing_geometry(mesh, absorbing, solver.symmetry_x0)

@@ -118,11 +118,19 @@ def pml_beta_cap(pml: SemPML, omega_q: np.ndarray, beta_q: np.ndarray) -> np.nda
     return cap
 
 
-def _element_arrays(sem: ExtrudedSem, materials: MaterialTable):
-    """(lam_q, mu_q, rho_q) per section element, float64 numpy."""
+def _element_arrays(sem: ExtrudedSem, materials: MaterialTable, constant_q=None):
+    """(lam_q, mu_q, rho_q) per section element, float64 numpy: with ``constant_q`` the
+    unrelaxed moduli (what the stable step is bounded by)."""
     q = np.asarray(sem.section_material)
-    lam, mu = (np.asarray(x, np.float64)[q] for x in materials.lame())
-    return lam, mu, np.asarray(materials.density, np.float64)[q]
+    lam, mu = (np.asarray(x, np.float64) for x in materials.lame())
+    if constant_q is not None:
+        from vtts_jax.soil.fem import attenuation as at
+
+        with jax.enable_x64(True):
+            r = np.asarray(at.unrelaxed_factor(at.anelastic_coefficients(
+                np.asarray(materials.damping_ratio, np.float64), constant_q), constant_q))
+        lam, mu = lam * r, mu * r
+    return lam[q], mu[q], np.asarray(materials.density, np.float64)[q]
 
 
 @dataclass
@@ -171,7 +179,8 @@ def sem_system_arrays(sem: ExtrudedSem, materials: MaterialTable, dtype, rayleig
     bounded by ``pml_beta_cap``, the elements of ``pml_unstretched_q`` unstretched)."""
     rollers, fixed = constraint_faces(sem, solver)
     sys = ss.sem_arrays(sem, materials, dtype, rayleigh_hz=rayleigh_hz, rollers=rollers,
-                        fixed=fixed, geom=geom, keep=keep, per_element=per_element)
+                        fixed=fixed, geom=geom, keep=keep, per_element=per_element,
+                        constant_q=solver.constant_q())
     if absorbing_geom is None:
         return sys
     q = jnp.asarray(sem.section_material, jnp.int32)
@@ -188,7 +197,7 @@ def sem_system_arrays(sem: ExtrudedSem, materials: MaterialTable, dtype, rayleig
                                   unstretched_q=pml_unstretched_q)
     return SystemArrays(ke=sys.ke, beta_q=sys.beta_q, beta=sys.beta, inv_mass=sys.inv_mass,
                         damping=sys.damping + extra.astype(dtype), mass=sys.mass,
-                        mask=sys.mask, boundary=boundary)
+                        mask=sys.mask, boundary=boundary, attenuation=sys.attenuation)
 
 
 def sem_setup(
@@ -216,9 +225,12 @@ def sem_setup(
                       if absorbing.enabled else None)
     mode = check_stiffness_damping(solver.stiffness_damping, sem.n_section_elements)
 
-    lam, mu, rho = _element_arrays(sem, materials)
+    constant_q = solver.constant_q()
+    lam, mu, rho = _element_arrays(sem, materials, constant_q)
     _, beta_m = rayleigh_coefficients(np.asarray(materials.damping_ratio, np.float64),
                                       *rayleigh_hz)
+    if constant_q is not None:
+        beta_m = np.zeros_like(beta_m)  # constant Q replaces Rayleigh's alpha M and beta K
     beta_material_q = np.asarray(beta_m, np.float64)[np.asarray(sem.section_material)]
     omega_q = ss.sem_element_omega_max(sem, lam, mu, rho, geom=geom)
     policy = stiffness_damping_policy(sem, materials.names, beta_material_q, omega_q, mode,

@@ -194,6 +194,12 @@ class SetupInfo:
             for name, a, b in zip(self.materials.names, np.asarray(alpha), np.asarray(beta),
                                   strict=True)
         }
+        cq = self.solver.constant_q()
+        if cq is not None:
+            from vtts_jax.soil.fem.attenuation import describe
+
+            out["rayleigh"] = "not applied: solver.damping = 'constant_q'"
+            out["constant_q"] = describe(self.materials.names, self.materials.damping_ratio, cq)
         out["absorbing_faces"] = list(self.geom.faces) if self.geom is not None else []
         out["time_stepping"] = self.time_stepping_info()
         return out
@@ -270,5 +276,7 @@ def check_stability(info: SetupInfo, scheme_for: Callable, check_steps: int = CH
 
 def problem_of(info: SetupInfo) -> Problem:
     """The :class:`~vtts_jax.soil.solver.solve.Problem` of a set-up's choices."""
+    att = getattr(info.arrays, "attenuation", None)
     return Problem.build(info.internal_force, info.dt, info.mesh.field_shape, info.dtype,
-                         info.boundary, info.lts)
+                         info.boundary, info.lts,
+                         anelastic=0 if att is None else att.mechanisms)

@@ -76,22 +76,29 @@ class Problem(eqx.Module):
     boundary: AbstractBoundary = eqx.field(static=True)
     lts: Any = eqx.field(static=True)
     key: str = eqx.field(static=True)
+    anelastic: int = eqx.field(static=True, default=0)
 
     @classmethod
     def build(cls, internal_force: Callable, dt: float, field_shape, dtype,
-              boundary: AbstractBoundary | None = None, lts=None) -> Problem:
-        """The problem of these parts; its key is their digest."""
+              boundary: AbstractBoundary | None = None, lts=None,
+              anelastic: int = 0) -> Problem:
+        """The problem of these parts; its key is their digest. ``anelastic``: the number of
+        constant-Q memory fields of the state (0: none)."""
         boundary = DiagonalBoundary() if boundary is None else boundary
         shape = tuple(int(n) for n in field_shape)
         name = jnp.dtype(dtype).name
         step = make_forced_step(internal_force, float(dt), boundary=boundary, lts=lts)
-        key = value_digest((internal_force, float(dt), shape, name, boundary, lts))
-        return cls(step, internal_force, float(dt), shape, name, boundary, lts, key)
+        key = value_digest((internal_force, float(dt), shape, name, boundary, lts,
+                            int(anelastic)))
+        return cls(step, internal_force, float(dt), shape, name, boundary, lts, key,
+                   int(anelastic))
 
     def zero_state(self) -> State:
-        """The state at rest (with the boundary's zero memory)."""
+        """The state at rest (with the boundary's zero memory and zero constant-Q memory)."""
         z = jnp.zeros(self.field_shape, self.dtype)
-        return State(z, z, self.boundary.zero_memory(jnp.dtype(self.dtype)))
+        anel = (jnp.zeros((self.anelastic,) + self.field_shape, self.dtype) if self.anelastic
+                else None)
+        return State(z, z, self.boundary.zero_memory(jnp.dtype(self.dtype)), anel)
 
     def energy(self, system: SystemArrays, state: State) -> jax.Array:
         """Kinetic + strain energy [J] of ``state``: ``1/2 v^T M v + 1/2 u^T K u`` with the

@@ -80,7 +80,7 @@ def _random_like(key, state, mask):
     out = [jax.random.normal(k, x.shape, x.dtype) for k, x in zip(keys, leaves, strict=True)]
     state = jax.tree_util.tree_unflatten(treedef, out)
     # fixed dofs never move: a random value there would be a constant (eigenvalue 1) mode
-    return type(state)(state.u * mask, state.v * mask, state.memory)
+    return type(state)(state.u * mask, state.v * mask, state.memory, state.anelastic)
 
 
 def _norm(x):

@@ -1,0 +1,93 @@
+"""The valid band of a meshed model: up to which frequency its surface response can be trusted.
+
+The band is the highest frequency at which the softest material the receivers see still has
+``G_N`` grid points per shear wavelength (N GLL intervals per element, hex8 one),
+
+    f_valid = N Cs / (G_N h)            [Hz]
+
+with ``h`` the element size [m] in that material (the longest edge of a user section's cells of
+it) and ``G_N`` :data:`VALID_BAND_POINTS_PER_WAVELENGTH`: the points per S wavelength at which
+the Section 3 benchmark's surface FRFs stayed within 0.5 dB and 5 degrees of a converged
+reference at every point to 30 m, 5-80 Hz (``benchmarks/sem_frf_convergence.py``,
+``benchmarks/results/sem_frf_convergence.json``; docs/soil_sem.md, "The benchmark's surface
+FRFs to 80 Hz"). The measurement includes what a plane-wave rule leaves out: surface waves, the
+tunnel, the absorbing layer and the leapfrog at the default step.
+
+"The materials the receivers see" are the layers from the surface down to the deepest of the
+receivers and the tunnel's bottom (the waves from the tunnel to the receivers cross them); a
+model without layers (a user section) counts every material but the lining and the base.
+
+``[mesh] fmax_hz`` is what the mesher's size rule is checked at (docs/soil_mesh.md); it is not
+the valid band: hex8 at the paper's Cs / (6 fmax) is off by several dB well below fmax.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+
+from vtts_jax.soil.fem.materials import wave_speeds_from_dict
+
+#: Points per shear wavelength for 0.5 dB and 5 degrees to 30 m, by element order (measured on
+#: the benchmark, sem_frf_convergence.json). Order 1 (hex8): the 0.5 m mesh met it to 11 Hz
+#: (45.5 points; the 1 m mesh missed already at 5 Hz). Order 2: 2 m to 9 Hz (27.8). Order 3:
+#: 3 m to 36 Hz (6.9). Order 4: 3 m to 59 Hz (5.65; 2 m met it over the whole band to 80 Hz,
+#: <= 6.25). Order 5: 3 m to 79 Hz (5.3). Order 6 was the reference and is given order 5's.
+VALID_BAND_POINTS_PER_WAVELENGTH = {1: 46.0, 2: 28.0, 3: 7.0, 4: 6.0, 5: 6.0, 6: 6.0}
+
+
+@dataclass(frozen=True)
+class ValidBand:
+    """The valid band and what set it (SI)."""
+
+    fmax_hz: float  # [Hz]
+    material: str  # the governing material
+    cs_m_s: float  # its shear-wave speed [m/s]
+    element_size_m: float  # its element size [m]
+    order: int
+    points_per_wavelength: float
+
+    def text(self) -> str:
+        return (f"{self.fmax_hz:.3g} Hz: {self.points_per_wavelength:g} points per shear "
+                f"wavelength at order {self.order} in {self.material!r} (Cs = "
+                f"{self.cs_m_s:.1f} m/s, elements {self.element_size_m:g} m), the measured "
+                "rule for 0.5 dB and 5 degrees to 30 m")
+
+    def as_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def _section_edge(spec, index: int) -> float:
+    from vtts_jax.soil.mesh.quad import edge_lengths
+
+    sec = spec.section
+    sel = sec.material == index
+    if not np.any(sel):
+        return 0.0
+    return float(edge_lengths(sec.nodes[sec.quads[sel]]).max())
+
+
+def valid_band(spec, depth_seen: float) -> ValidBand:
+    """The :class:`ValidBand` of a geometry spec whose receivers and sources reach down to
+    ``depth_seen`` [m below the surface]."""
+    order = int(spec.mesh.get("order", 1))
+    g = VALID_BAND_POINTS_PER_WAVELENGTH[order]
+    h = float(spec.mesh["element_size"])
+    names = list(spec.materials)
+    if spec.layers:
+        seen = [name for top, _, name in spec.layers if top < depth_seen - 1e-9] or [
+            spec.layers[0][2]]
+    else:
+        seen = [n for n in names if n not in (spec.lining_material, spec.base_material)] or names
+    best = None
+    for name in dict.fromkeys(seen):
+        size = h
+        if spec.section is not None:
+            size = max(h, _section_edge(spec, names.index(name)))
+        cs = float(wave_speeds_from_dict(spec.materials[name])[1])
+        f = order * cs / (g * size)
+        if best is None or f < best.fmax_hz:
+            best = ValidBand(f, name, cs, size, order, g)
+    return best
