@@ -10,6 +10,16 @@ benchmarks/results/sem_mfs_frf.json: per frequency 5..40 Hz (1 Hz) at A and B th
 ``--stiffness-xi-max`` is ``solver.stiffness_xi_max``: with the default 0.25 the order-N soil
 elements lose their beta K (their highest frequency is ~N^2 times hex8's) and the soil is
 damped by alpha M alone; 1.0 keeps the soil's and drops the lining's (docs/soil_sem.md).
+
+``--damping constant_q`` runs ``[solver] damping = "constant_q"`` (the data's xi as constant Q
+over ``--q-band`` with the wave speeds the phase velocities at ``--reference-hz``;
+docs/soil_attenuation.md): the like-for-like comparison with the data's hysteretic damping,
+except that a causal constant-Q body disperses where the hysteretic one does not. The JSON
+then also lists that dispersion's phase estimate: the S wave's travel-time change over the
+straight path r, ``2 pi f r / Cs (c(f) / c_r - 1)`` [rad] (and the P wave's, with Cp).
+
+    python benchmarks/sem_mfs_frf.py --order 4 --element-size 3 --damping constant_q \
+        --reference-hz 14.14 --out-dir out/mfs_n4_cq --json benchmarks/results/sem_mfs_frf_cq.json
 """
 
 from __future__ import annotations
@@ -41,8 +51,13 @@ def _config(args) -> str:
     text = text.replace("element_size = 1.0    # [m] dx < Cs/(6 fmax) = 250/240 = 1.04 m",
                         f"element_size = {args.element_size}\norder = {args.order}")
     text = text.replace("duration = 1.0        # [s]", f"duration = {args.duration}")
+    extra = ""
+    if args.damping == "constant_q":
+        extra = (f'\ndamping = "constant_q"\nconstant_q_f1_hz = {args.q_band[0]}\n'
+                 f"constant_q_f2_hz = {args.q_band[1]}\n"
+                 f"constant_q_reference_hz = {args.reference_hz}")
     text = text.replace("symmetry_x0 = true",
-                        f"symmetry_x0 = true\nstiffness_xi_max = {args.stiffness_xi_max}")
+                        f"symmetry_x0 = true\nstiffness_xi_max = {args.stiffness_xi_max}{extra}")
     assert f"order = {args.order}" in text and "stiffness_xi_max" in text
     return text
 
@@ -53,6 +68,9 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--element-size", type=float, default=3.0)
     ap.add_argument("--duration", type=float, default=0.5)
     ap.add_argument("--stiffness-xi-max", type=float, default=1.0)
+    ap.add_argument("--damping", choices=("rayleigh", "constant_q"), default="rayleigh")
+    ap.add_argument("--reference-hz", type=float, default=10.0)
+    ap.add_argument("--q-band", type=float, nargs=2, default=(1.0, 100.0))
     ap.add_argument("--out-dir", default="out/mfs_sem")
     ap.add_argument("--skip-run", action="store_true")
     ap.add_argument("--json", default=str(ROOT / "benchmarks/results/sem_mfs_frf.json"))
@@ -86,6 +104,7 @@ def main(argv: list[str] | None = None) -> dict:
     xi_r = xi * (f1 * f2 / freqs + freqs) / (f1 + f2)
     depth, cs = 11.7, 250.0
     out = {"config": _config(args), "order": args.order, "element_size_m": args.element_size,
+           "damping": args.damping, "reference_hz": args.reference_hz,
            "duration_s": args.duration, "stiffness_xi_max": args.stiffness_xi_max,
            "dt_s": dt, "run_wall_s": wall,
            "summary": {k: summary[k] for k in ("setup_time_s", "compile_time_s", "wall_time_s",
@@ -101,6 +120,17 @@ def main(argv: list[str] | None = None) -> dict:
         db, ph = error_db(got, want), phase_error_deg(got, want)
         r = float(np.hypot(depth, data.y[k]))
         est = 20.0 * np.log10(np.exp((xi - xi_r) * 2.0 * np.pi * freqs * r / cs))
+        disp = None
+        if args.damping == "constant_q":
+            from vtts_jax.soil.fem import attenuation as at
+
+            cq = at.ConstantQ(args.q_band[0], args.q_band[1], 3, args.reference_hz)
+            ratio = np.asarray(at.phase_velocity_ratio(at.anelastic_coefficients(xi, cq), cq,
+                                                       2 * np.pi * freqs))
+            # a faster wave arrives earlier: phase(H) = -w r / c rises by w r / c (c/c_r - 1)
+            disp = np.degrees(2.0 * np.pi * freqs * r / cs * (ratio - 1.0))
+            disp_p = np.degrees(2.0 * np.pi * freqs * r / 468.0 * (ratio - 1.0))
+            est = np.zeros_like(est)  # the damping is the data's
         out["points"][p] = {
             "f_hz": freqs, "h_re": got.real, "h_im": got.imag, "data_re": want.real,
             "data_im": want.imag, "error_db": db, "phase_error_deg": ph,
@@ -110,13 +140,23 @@ def main(argv: list[str] | None = None) -> dict:
             "rayleigh_damping_estimate_db": est,
             "rms_db_less_estimate": float(np.sqrt(np.mean((db - est) ** 2))),
         }
+        if disp is not None:
+            out["points"][p]["dispersion_phase_estimate_deg"] = disp
+            out["points"][p]["dispersion_phase_estimate_p_wave_deg"] = disp_p
+            out["points"][p]["max_abs_phase_less_dispersion_deg"] = float(
+                np.abs(ph - disp).max())
         print(f"{p}: rms / max {out['points'][p]['rms_db']:.2f} / "
               f"{out['points'][p]['max_abs_db']:.2f} dB, phase rms "
               f"{out['points'][p]['rms_phase_deg']:.1f} deg; every 5 Hz dB "
               + " ".join(f"{x:.1f}" for x in db[::5]) + "; deg "
               + " ".join(f"{x:.0f}" for x in ph[::5]) + "; Rayleigh-damping estimate dB "
               + " ".join(f"{x:.1f}" for x in est[::5])
-              + f"; rms less it {out['points'][p]['rms_db_less_estimate']:.2f} dB", flush=True)
+              + f"; rms less it {out['points'][p]['rms_db_less_estimate']:.2f} dB"
+              + ("" if disp is None else "; dispersion phase estimate S / P deg "
+                 + " ".join(f"{x:.0f}" for x in disp[::5]) + " / "
+                 + " ".join(f"{x:.0f}" for x in disp_p[::5]) + f"; max |phase| "
+                 f"{out['points'][p]['max_abs_phase_deg']:.1f}, less it "
+                 f"{out['points'][p]['max_abs_phase_less_dispersion_deg']:.1f} deg"), flush=True)
     write_json(args.json, out)
     return out
 

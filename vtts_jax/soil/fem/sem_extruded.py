@@ -461,9 +461,9 @@ def make_internal_force(
         if memory is not None:
             # constant Q: K_U u - sum_l K_U^{Y_l} z_l = sum_e K_e (u_e - sum_l Y_le z_le)
             # (fem/attenuation.py); z (L, 3, n2N, nxn), y_q (L, nq)
-            ze = _split_slabs(jnp.asarray(memory).astype(dtype)[:, :, sec], n, ns)
-            y = jnp.asarray(y_q).astype(dtype)[:, None, :, None, None, None, None]
-            ue = ue - jnp.sum(y * ze, axis=0)
+            y = jnp.asarray(y_q).astype(dtype)
+            for ll in range(y.shape[0]):  # one gather per mechanism, like u's
+                ue = ue - y[ll][:, None, None, None, None] * gather(memory[ll])
         fe = element_forces(ue, lam_q, mu_q)
         fx = _join_slabs(fe, n).reshape(3, nq * (n + 1) ** 2, nxn)
         return jnp.zeros((3, n2, nxn), dtype).at[:, sec_flat].add(fx)
