@@ -33,8 +33,8 @@ def run_report(summary: dict[str, Any], prep, cols: dict[str, np.ndarray],
     vb = prep.soil.valid_band
     why = (f"{vb.points_per_wavelength:g} points per shear wavelength at order {vb.order} in "
            f"'{vb.material}' (Cs {vb.cs_m_s:.0f} m/s, {vb.element_size_m:g} m elements), the "
-           "rule measured for 0.5 dB and 5° to 30 m, docs/response.md" if vb is not None
-           else "`[mesh] fmax_hz`")
+           "rule measured for 1/3-octave levels within 1 dB to 30 m, docs/response.md"
+           if vb is not None else "`[mesh] fmax_hz`")
     lines = [
         "# Ground vibration of a train passage",
         "",

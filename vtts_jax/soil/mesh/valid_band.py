@@ -7,11 +7,12 @@ The band is the highest frequency at which the softest material the receivers se
 
 with ``h`` the element size [m] in that material (the longest edge of a user section's cells of
 it) and ``G_N`` :data:`VALID_BAND_POINTS_PER_WAVELENGTH`: the points per S wavelength at which
-the Section 3 benchmark's surface FRFs stayed within 0.5 dB and 5 degrees of a converged
-reference at every point to 30 m, 5-80 Hz (``benchmarks/sem_frf_convergence.py``,
-``benchmarks/results/sem_frf_convergence.json``; docs/soil_sem.md, "The benchmark's surface
-FRFs to 80 Hz"). The measurement includes what a plane-wave rule leaves out: surface waves, the
-tunnel, the absorbing layer and the leapfrog at the default step.
+the 1/3-octave band levels of the Section 3 benchmark's surface FRFs stayed within 1 dB of a
+converged reference at every point to 30 m (``benchmarks/valid_band_rule.py`` on
+``benchmarks/results/sem_frf_convergence.json``; docs/response.md, "The valid band"). Band
+levels are what ``spectra.csv`` and the broadband metrics are made of; the measurement includes
+what a plane-wave rule leaves out (surface waves, the tunnel, the absorbing layer, the leapfrog
+at the default step).
 
 "The materials the receivers see" are the layers from the surface down to the deepest of the
 receivers and the tunnel's bottom (the waves from the tunnel to the receivers cross them); a
@@ -30,12 +31,14 @@ import numpy as np
 
 from vtts_jax.soil.fem.materials import wave_speeds_from_dict
 
-#: Points per shear wavelength for 0.5 dB and 5 degrees to 30 m, by element order (measured on
-#: the benchmark, sem_frf_convergence.json). Order 1 (hex8): the 0.5 m mesh met it to 11 Hz
-#: (45.5 points; the 1 m mesh missed already at 5 Hz). Order 2: 2 m to 9 Hz (27.8). Order 3:
-#: 3 m to 36 Hz (6.9). Order 4: 3 m to 59 Hz (5.65; 2 m met it over the whole band to 80 Hz,
-#: <= 6.25). Order 5: 3 m to 79 Hz (5.3). Order 6 was the reference and is given order 5's.
-VALID_BAND_POINTS_PER_WAVELENGTH = {1: 46.0, 2: 28.0, 3: 7.0, 4: 6.0, 5: 6.0, 6: 6.0}
+#: Points per shear wavelength for 1/3-octave band levels within 1 dB to 30 m, by element order
+#: (benchmarks/results/valid_band_rule.json, rounded up). Order 1 (hex8): the 0.5 m mesh to
+#: 35.5 Hz (14.09; the 1 m mesh is 1.7 dB off in the 5 Hz band at 30 m already, an error that
+#: no points-per-wavelength rule describes, and 1.1-1.3 dB at 12.5-16 Hz). Order 2: 2 m to
+#: 28.2 Hz (8.87). Order 3: 3 m to 56.2 Hz (4.45). Orders 4 and 5 passed every band to the
+#: study's 80 Hz, so their values are bounds: order 4 at 3 m (4.17), order 5 at 3 m (5.21).
+#: Order 6 was the reference and takes order 5's.
+VALID_BAND_POINTS_PER_WAVELENGTH = {1: 14.1, 2: 8.9, 3: 4.5, 4: 4.2, 5: 5.3, 6: 5.3}
 
 
 @dataclass(frozen=True)
@@ -53,7 +56,7 @@ class ValidBand:
         return (f"{self.fmax_hz:.3g} Hz: {self.points_per_wavelength:g} points per shear "
                 f"wavelength at order {self.order} in {self.material!r} (Cs = "
                 f"{self.cs_m_s:.1f} m/s, elements {self.element_size_m:g} m), the measured "
-                "rule for 0.5 dB and 5 degrees to 30 m")
+                "rule for 1/3-octave levels within 1 dB to 30 m")
 
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)
