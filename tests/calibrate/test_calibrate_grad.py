@@ -61,3 +61,33 @@ def test_misfit_gradient_matches_float64_central_differences():
         print("relative error reverse", rel_rev, "forward", rel_fwd)
         assert np.all(np.abs(fd) > 0)
         assert rel_rev.max() <= 1e-4 and rel_fwd.max() <= 1e-4
+
+
+def test_order_n_constant_q_misfit_gradient_matches_central_differences():
+    """The same on order-2 spectral elements with constant-Q damping: the gradient reaches
+    Cs, Cp and xi through the unrelaxed moduli and the fitted anelastic coefficients."""
+    with jax.enable_x64(True):
+        cfg = tiny_config()
+        cfg["mesh"].update(order=2, fmax_hz=20.0)
+        cfg["solver"].update(damping="constant_q", constant_q_reference_hz=30.0)
+        cfg["time"]["duration"] = 0.04
+        params = parse_parameters(PARAMS, ["soil"])
+        freqs = np.array([35.0, 40.0, 45.0])
+        m = FRFModel(cfg, params, freqs)
+        assert m.mesh.order == 2 and m.solver.arrays.attenuation is not None
+        data = m.predict_complex(m.true_theta()) * (1.0 + 0.1j)
+        mis = Misfit(data, np.ones(data.shape), "log", 1.0)
+
+        def loss(z):
+            re, im = m.predict(m.transform.to_physical(z))
+            return mis.loss(re, im)
+
+        z0 = jnp.asarray(m.transform.start())
+        g_rev = np.asarray(jax.jit(jax.grad(loss))(z0))
+        f = jax.jit(loss)
+        h = 1e-5
+        fd = np.array([(f(z0 + h * e) - f(z0 - h * e)) / (2 * h) for e in np.eye(3)])
+    rel = np.abs(g_rev - fd) / np.abs(fd)
+    print("order 2, constant Q: grad", g_rev, "fd", fd, "relative error", rel)
+    assert np.all(np.abs(fd) > 0)
+    assert rel.max() <= 1e-4, (g_rev, fd, rel)
