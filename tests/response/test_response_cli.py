@@ -142,3 +142,26 @@ def test_bad_receiver_and_forces_file_are_refused(tmp_path):
     assert r.returncode == 2 and "response.forces_file" in r.stderr
     assert "2-car train" in r.stderr and "1-car" in r.stderr
     assert not (tmp_path / "o").exists()
+
+
+def test_run_on_order_n_elements_with_constant_q(tmp_path):
+    """`vtts run` on order-2 spectral elements with constant-Q damping: N = 2 Green's runs, the
+    valid band of the order-2 rule, the files written."""
+    cfg = _config(tmp_path)
+    text = cfg.read_text().replace("element_size = 1.0", "element_size = 2.0\norder = 2", 1)
+    text = text.replace("fmax_hz = 30.0", "fmax_hz = 15.0", 1)
+    text = text.replace("[absorbing]", '[solver]\ndamping = "constant_q"\n\n[absorbing]', 1)
+    text = text.replace("energy_tolerance = 1e-4", "energy_tolerance = 1e-3\nmax_record = 0.4")
+    assert "order = 2" in text and 'damping = "constant_q"' in text
+    cfg.write_text(text)
+    r = _vtts("run", str(cfg), "--out", str(tmp_path / "run"))
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert "2 runs (one per node-plane class" in r.stderr
+    s = json.loads((tmp_path / "run" / "summary.json").read_text())
+    vb = s["valid_band"]
+    assert vb["order"] == 2 and vb["points_per_wavelength"] == 8.9
+    assert s["fmax_valid_hz"] == pytest.approx(2 * vb["cs_m_s"] / (8.9 * 2.0))
+    assert 0 < s["above_tunnel"]["peak_a_z_m_s2"] < 1.0
+    res = json.loads((tmp_path / "run" / "config.resolved.json").read_text())
+    assert res["derived"]["element_order"] == 2
+    assert "valid_in_mesh_band" in (tmp_path / "run" / "spectra.csv").read_text()
