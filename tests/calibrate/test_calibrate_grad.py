@@ -35,6 +35,24 @@ PARAMS = [dict(material="soil", name="cs", lower=150.0, upper=350.0, start=230.0
           dict(material="soil", name="xi", lower=0.005, upper=0.1, start=0.03)]
 
 
+def _gradients(m: FRFModel, forward: bool, h: float = 1e-5):
+    """(reverse-mode, forward-mode or None, central-difference) gradients of the log misfit at
+    the start against data = the true model's FRF x (1 + 0.1 i)."""
+    data = m.predict_complex(m.true_theta()) * (1.0 + 0.1j)
+    mis = Misfit(data, np.ones(data.shape), "log", 1.0)
+
+    def loss(z):
+        re, im = m.predict(m.transform.to_physical(z))
+        return mis.loss(re, im)
+
+    z0 = jnp.asarray(m.transform.start())
+    g_rev = np.asarray(jax.jit(jax.grad(loss))(z0))
+    g_fwd = np.asarray(jax.jit(jax.grad(forward_mode(loss)))(z0)) if forward else None
+    f = jax.jit(loss)
+    fd = np.array([(f(z0 + h * e) - f(z0 - h * e)) / (2 * h) for e in np.eye(z0.size)])
+    return g_rev, g_fwd, fd
+
+
 @pytest.mark.slow
 def test_misfit_gradient_matches_float64_central_differences():
     with jax.enable_x64(True):
@@ -42,19 +60,7 @@ def test_misfit_gradient_matches_float64_central_differences():
         params = parse_parameters(PARAMS, ["soil"])
         freqs = np.array([35.0, 40.0, 45.0])
         m = FRFModel(cfg, params, freqs)
-        data = m.predict_complex(m.true_theta()) * (1.0 + 0.1j)
-        mis = Misfit(data, np.ones(data.shape), "log", 1.0)
-
-        def loss(z):
-            re, im = m.predict(m.transform.to_physical(z))
-            return mis.loss(re, im)
-
-        z0 = jnp.asarray(m.transform.start())
-        g_rev = np.asarray(jax.jit(jax.grad(loss))(z0))
-        g_fwd = np.asarray(jax.jit(jax.grad(forward_mode(loss)))(z0))
-        f = jax.jit(loss)
-        h = 1e-5
-        fd = np.array([(f(z0 + h * e) - f(z0 - h * e)) / (2 * h) for e in np.eye(3)])
+        g_rev, g_fwd, fd = _gradients(m, forward=True)
         print("grad rev", g_rev, "fwd", g_fwd, "fd", fd)
         rel_rev = np.abs(g_rev - fd) / np.abs(fd)
         rel_fwd = np.abs(g_fwd - fd) / np.abs(fd)
@@ -75,18 +81,7 @@ def test_order_n_constant_q_misfit_gradient_matches_central_differences():
         freqs = np.array([35.0, 40.0, 45.0])
         m = FRFModel(cfg, params, freqs)
         assert m.mesh.order == 2 and m.solver.arrays.attenuation is not None
-        data = m.predict_complex(m.true_theta()) * (1.0 + 0.1j)
-        mis = Misfit(data, np.ones(data.shape), "log", 1.0)
-
-        def loss(z):
-            re, im = m.predict(m.transform.to_physical(z))
-            return mis.loss(re, im)
-
-        z0 = jnp.asarray(m.transform.start())
-        g_rev = np.asarray(jax.jit(jax.grad(loss))(z0))
-        f = jax.jit(loss)
-        h = 1e-5
-        fd = np.array([(f(z0 + h * e) - f(z0 - h * e)) / (2 * h) for e in np.eye(3)])
+        g_rev, _, fd = _gradients(m, forward=False)
     rel = np.abs(g_rev - fd) / np.abs(fd)
     print("order 2, constant Q: grad", g_rev, "fd", fd, "relative error", rel)
     assert np.all(np.abs(fd) > 0)

@@ -12,7 +12,7 @@ import pytest
 from vtts_jax.response.direct import direct_record
 from vtts_jax.response.greens import GreensSetup, compute_greens, load_greens, save_greens
 from vtts_jax.response.model import SoilModel
-from vtts_jax.response.passage import PassageLayout, TrackForces, superpose_passage
+from vtts_jax.response.passage import PassageLayout, superpose_passage
 from vtts_jax.response.superpose import plane_weights
 from vtts_jax.soil.boundary.absorbing import AbsorbingSpec
 from vtts_jax.soil.fem.materials import MaterialTable
@@ -47,21 +47,6 @@ def sem_model():
     return sem, table, materials, setup, greens
 
 
-def _forces(n_t=61, seed=1):
-    """Smooth random bursts on supports every 0.6 m (not aligned with the GLL planes: every
-    position inside the 2 m elements occurs), zero at t = 0."""
-    rng = np.random.default_rng(seed)
-    sx = 0.6 * np.arange(67)
-    t = T * np.arange(n_t)
-    ff = np.zeros((sx.size, n_t))
-    for s in np.flatnonzero((sx >= 12.0) & (sx <= 28.0)):
-        t0, f0 = rng.uniform(0.02, 0.05), rng.uniform(40.0, 80.0)
-        ff[s] = rng.uniform(0.5, 1.5) * np.exp(-((t - t0) * f0) ** 2) * 1e4
-    ff[:, 0] = 0.0
-    return TrackForces(t=t, fastener_force=ff[None], support_x=sx, wheel_force=np.zeros(
-        (1, 1, n_t)), speed_kmh=np.array([60.0]), track_class=np.array([6]), seed=np.array([0]),
-        static_wheel_load=0.0)
-
 
 def test_order_n_greens_have_one_run_per_plane_class(sem_model):
     sem, _, _, _, g = sem_model
@@ -77,9 +62,9 @@ def test_order_n_greens_have_one_run_per_plane_class(sem_model):
     assert np.abs(a - b).max() > 0.05 * np.abs(a).max()
 
 
-def test_order_n_superposition_equals_direct_run(sem_model):
+def test_order_n_superposition_equals_direct_run(sem_model, burst_forces):
     sem, table, materials, setup, greens = sem_model
-    forces = _forces()
+    forces = burst_forces(T, 12.0, 28.0, seed=1)
     layout = PassageLayout(x_section=20.0, map_x=np.zeros(0), duration=0.12, max_speed_kmh=60,
                            reach=greens.reach, settle_time=0.0, train_length=0.0)
     soil = SoilModel(mesh=sem, materials_table=table, materials=materials, report=None,

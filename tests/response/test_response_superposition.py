@@ -18,7 +18,7 @@ from vtts_jax.response.greens import (
     save_greens,
 )
 from vtts_jax.response.model import SoilModel
-from vtts_jax.response.passage import PassageLayout, TrackForces, superpose_passage
+from vtts_jax.response.passage import PassageLayout, superpose_passage
 from vtts_jax.soil.boundary.absorbing import AbsorbingSpec
 from vtts_jax.soil.fem.materials import MaterialTable
 from vtts_jax.soil.mesh.types import box_mesh
@@ -54,28 +54,12 @@ def model():
     return mesh, table, materials, setup, greens
 
 
-def _forces(n_t=61, seed=0):
-    """Smooth random fastener-force bursts on supports 14-26 m along a 40 m track (0.6 m
-    spacing), zero at t = 0 (a direct run starts at rest: a force already acting at t = 0
-    would be a step there, which the hat of the first sample does not describe)."""
-    rng = np.random.default_rng(seed)
-    sx = 0.6 * np.arange(67)
-    t = T * np.arange(n_t)
-    ff = np.zeros((sx.size, n_t))
-    for s in np.flatnonzero((sx >= 14.0) & (sx <= 26.0)):
-        t0, f0 = rng.uniform(0.02, 0.05), rng.uniform(40.0, 80.0)
-        ff[s] = rng.uniform(0.5, 1.5) * np.exp(-((t - t0) * f0) ** 2) * 1e4
-    ff[:, 0] = 0.0
-    return TrackForces(t=t, fastener_force=ff[None], support_x=sx, wheel_force=np.zeros(
-        (1, 1, n_t)), speed_kmh=np.array([60.0]), track_class=np.array([6]), seed=np.array([0]),
-        static_wheel_load=0.0)
 
-
-def test_superposition_equals_direct_run(model):
+def test_superposition_equals_direct_run(model, burst_forces):
     mesh, table, materials, setup, greens = model
     assert greens.info["steps_per_sample"] >= 2  # the hat spans several soil steps
     assert greens.dx.min() == -17.0 and greens.dx.max() == 17.0
-    forces = _forces()
+    forces = burst_forces(T, 14.0, 26.0, seed=0)
     layout = PassageLayout(x_section=20.0, map_x=np.zeros(0), duration=0.12, max_speed_kmh=60,
                            reach=greens.reach, settle_time=0.0, train_length=0.0)
     soil = SoilModel(mesh=mesh, materials_table=table, materials=materials, report=None,
@@ -100,10 +84,10 @@ def test_superposition_equals_direct_run(model):
         ref.line["velocity"][0, :, :, :n]).max()
 
 
-def test_superposition_is_linear_and_shift_invariant(model):
+def test_superposition_is_linear_and_shift_invariant(model, burst_forces):
     """Doubling the forces doubles the response; delaying them by k samples delays it."""
     _, _, _, _, greens = model
-    f = _forces()
+    f = burst_forces(T, 14.0, 26.0, seed=0)
     layout = PassageLayout(x_section=20.0, map_x=np.zeros(0), duration=0.12, max_speed_kmh=60,
                            reach=greens.reach, settle_time=0.0, train_length=0.0)
     with jax.enable_x64(True):

@@ -20,6 +20,7 @@ from vtts_jax.soil.fem.sem_extruded import ExtrudedSem
 from vtts_jax.soil.mesh.types import box_mesh
 from vtts_jax.soil.solver.explicit import State
 from vtts_jax.soil.solver.solve import Problem, solve
+from vtts_jax.verification.box_modes import roller_box_mode
 
 L = 20.0  # box edge [m]: x in [0, L], y in [-L/2, L/2], z in [-L, 0]
 H = 10.0
@@ -62,17 +63,8 @@ def _coords(sem):
 
 
 def _mode(kind, x, y, z):
-    """Exact eigenmodes of the box with sliding walls: P = grad(cos cos cos), S = curl(...)."""
-    xp, yp, zp = x, y + L / 2, z + L
-    k = np.pi / L
-    if kind == "P":
-        u = np.stack([-k * np.sin(k * xp) * np.cos(k * yp) * np.cos(k * zp),
-                      -k * np.cos(k * xp) * np.sin(k * yp) * np.cos(k * zp),
-                      -k * np.cos(k * xp) * np.cos(k * yp) * np.sin(k * zp)])
-        return 1e-3 * u, k * np.sqrt(3.0), CP
-    u = np.stack([-k * np.sin(k * xp) * np.cos(k * zp), 0.0 * xp,
-                  k * np.cos(k * xp) * np.sin(k * zp)])
-    return 1e-3 * u, k * np.sqrt(2.0), CS
+    """Exact eigenmodes of the box with sliding walls: (u, |k|, speed)."""
+    return roller_box_mode(kind, x, y, z, L, CP, CS)
 
 
 @cache

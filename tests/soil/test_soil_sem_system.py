@@ -22,6 +22,7 @@ from vtts_jax.soil.fem.sem_extruded import ExtrudedSem
 from vtts_jax.soil.mesh.types import ExtrudedMesh, box_mesh
 from vtts_jax.soil.solver.explicit import State, discrete_energy
 from vtts_jax.soil.solver.solve import Problem, solve
+from vtts_jax.verification.box_modes import roller_box_mode
 
 L = 1.0  # box edge [m]: x in [0, L], y in [-L/2, L/2], z in [-L, 0]
 H = 0.5  # bilinear element size [m]
@@ -95,22 +96,10 @@ def test_node_points_sample_polynomials_exactly(n):
 
 
 def _mode(kind, x, y, z):
-    """An exact eigenmode of the box with sliding walls (normal displacement 0 on every face,
-    tangential traction 0), (3, ...), and its omega [rad/s].
-
-    P: ``u = grad(cos kx x' cos ky y' cos kz z')`` (x' = x - x_min, ...), omega = cp |k|;
-    S: ``u = curl(0, sin kx x' sin kz z', 0)`` (divergence free, u_y = 0), omega = cs |k|.
-    """
-    xp, yp, zp = x, y + L / 2, z + L
-    k = np.pi / L
-    if kind == "P":
-        u = np.stack([-k * np.sin(k * xp) * np.cos(k * yp) * np.cos(k * zp),
-                      -k * np.cos(k * xp) * np.sin(k * yp) * np.cos(k * zp),
-                      -k * np.cos(k * xp) * np.cos(k * yp) * np.sin(k * zp)])
-        return 1e-3 * u, CP * k * np.sqrt(3.0)
-    u = np.stack([-k * np.sin(k * xp) * np.cos(k * zp), 0.0 * xp,
-                  k * np.cos(k * xp) * np.sin(k * zp)])
-    return 1e-3 * u, CS * k * np.sqrt(2.0)
+    """An exact eigenmode of the box with sliding walls, (3, ...), and its omega [rad/s]
+    (:func:`~vtts_jax.verification.box_modes.roller_box_mode`)."""
+    u, k, c = roller_box_mode(kind, x, y, z, L, CP, CS)
+    return u, c * k
 
 
 @cache
