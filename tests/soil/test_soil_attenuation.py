@@ -142,3 +142,32 @@ def test_constant_q_on_hex8_is_a_config_error():
     mat = MaterialTable.from_velocities(("soil",), [CP], [CS], [RHO], [0.02])
     with pytest.raises(ConfigError, match="solver.damping"):
         setup(mesh, mat, SolverTable().replace(damping="constant_q"))
+
+
+def test_constant_q_tunnel_with_the_pml_under_lts_is_stable_and_decays():
+    """The benchmark's ring (a cut of it: 21 x 21 x 30 m quarter model) at order 2 with the PML
+    and constant Q: the set-up keeps local time stepping, the stability check of the one-step
+    map (memory fields included) passes, and the record decays after the pulse."""
+    import tomllib
+    from pathlib import Path
+
+    from vtts_jax.soil.factory import from_config
+
+    root = Path(__file__).resolve().parents[2]
+    cfg = tomllib.loads((root / "configs/paper/mfs_benchmark.toml").read_text())
+    cfg["domain"].update(length_x=21.0, width_y=42.0, depth=30.0)
+    cfg["layers"][0]["bottom"] = 30.0
+    cfg["mesh"].update(element_size=3.0, order=2, fmax_hz=12.0)
+    cfg["solver"].update(damping="constant_q")
+    cfg["time"]["duration"] = 0.3
+    cfg.pop("output", None)
+    solver, run, _ = from_config(cfg)
+    assert solver.arrays.attenuation is not None
+    info = solver.time_stepping_info()
+    assert info["scheme"] == "lts" and info["stability"]["stable"], info
+    res = solver.run(solver.n_steps_for(0.3), progress=False)
+    v = np.abs(np.asarray(res.velocity)[:, :, 2])  # (P, n_t)
+    n = v.shape[1]
+    assert np.all(np.isfinite(v)) and v.max() > 0
+    # the 20 Hz Ricker (peak at 0.075 s) has passed the points by 0.2 s
+    assert v[:, int(0.85 * n):].max() < 0.2 * v.max()
