@@ -31,10 +31,7 @@ def run_report(summary: dict[str, Any], prep, cols: dict[str, np.ndarray],
               f"{summary['direct']['dt_soil']:.4g} s).")
     fmax = prep.soil.fmax_valid_hz
     vb = prep.soil.valid_band
-    why = (f"{vb.points_per_wavelength:g} points per shear wavelength at order {vb.order} in "
-           f"'{vb.material}' (Cs {vb.cs_m_s:.0f} m/s, {vb.element_size_m:g} m elements), the "
-           "rule measured for 1/3-octave levels within 1 dB to 30 m, docs/response.md"
-           if vb is not None else "`[mesh] fmax_hz`")
+    why = vb.text() if vb is not None else "`[mesh] fmax_hz`"
     lines = [
         "# Ground vibration of a train passage",
         "",

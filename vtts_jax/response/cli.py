@@ -20,6 +20,7 @@ import numpy as np
 
 from vtts_jax.config import load_toml
 from vtts_jax.io import write_json, write_npz
+from vtts_jax.response.greens import element_order
 
 
 def _load(config_path):
@@ -64,9 +65,8 @@ def _resolved(prep) -> dict[str, Any]:
         "receiver_y": prep.soil.setup.receiver_y,
         "receiver_z": prep.soil.setup.receiver_z,
         "fmax_valid_hz": prep.soil.fmax_valid_hz,
-        "valid_band": (prep.soil.valid_band.as_dict() if prep.soil.valid_band is not None
-                       else None),
-        "element_order": int(getattr(prep.soil.mesh, "order", 1)),
+        "valid_band": prep.soil.valid_band_info(),
+        "element_order": element_order(prep.soil.mesh),
     }
     if g is not None:
         out["derived"]["greens"] = {
@@ -212,8 +212,7 @@ def run_main(config_path, out_dir, progress: bool = True) -> dict[str, Any]:
             "direct": rec.info if prep.greens is None else None,
             "passage": {"duration_s": prep.layout.duration, "n_t": int(rec.t.size)},
             "fmax_valid_hz": prep.soil.fmax_valid_hz,
-            "valid_band": (prep.soil.valid_band.as_dict() if prep.soil.valid_band is not None
-                           else None),
+            "valid_band": prep.soil.valid_band_info(),
             "tunnel_depth_m": prep.soil.tunnel_depth,
             "above_tunnel": {k: float(v[0][0]) for k, v in cols.items()
                              if np.asarray(v[0][0]).dtype.kind in "fb"},
@@ -261,8 +260,7 @@ def sweep_main(config_path, out_dir, progress: bool = True) -> dict[str, Any]:
             "greens": {"file": str(res.prep.greens_path), "reused": res.prep.greens_reused,
                        "record_length_s": res.prep.greens.info.get("record_length_s")},
             "fmax_valid_hz": res.prep.soil.fmax_valid_hz,
-            "valid_band": (res.prep.soil.valid_band.as_dict()
-                           if res.prep.soil.valid_band is not None else None),
+            "valid_band": res.prep.soil.valid_band_info(),
             "files": files["files"],
         }
         write_json(out / "summary.json", summary)

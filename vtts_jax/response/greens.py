@@ -191,13 +191,17 @@ def element_order(mesh) -> int:
     return int(getattr(mesh, "order", 1))
 
 
-def greens_planes(mesh, absorbing_thickness: float) -> tuple[int, np.ndarray]:
-    """(load plane, receiver planes): the element-boundary node planes (every N-th plane of an
-    order-N mesh) at least ``absorbing_thickness`` from both x ends, and the one of them nearest
-    their middle, where the Green's runs put their loads (class j at ``load + j``)."""
-    n = element_order(mesh)
+def element_boundary_planes(mesh, absorbing_thickness: float) -> np.ndarray:
+    """Indices of the element-boundary node planes (every N-th plane of an order-N mesh) at
+    least ``absorbing_thickness`` from both x ends."""
     planes = unabsorbed_x_planes(mesh, absorbing_thickness)
-    planes = planes[planes % n == 0]
+    return planes[planes % element_order(mesh) == 0]
+
+
+def greens_planes(mesh, absorbing_thickness: float) -> tuple[int, np.ndarray]:
+    """(load plane, receiver planes): :func:`element_boundary_planes` and the one of them
+    nearest their middle, where the Green's runs put their loads (class j at ``load + j``)."""
+    planes = element_boundary_planes(mesh, absorbing_thickness)
     if planes.size < 3:
         raise ConfigError(
             f"config key 'domain.length_x' gives {mesh.x_nodes.size} node planes, of which "

@@ -9,7 +9,7 @@ import numpy as np
 
 from vtts_jax.config import ConfigError
 from vtts_jax.response.config import RunConfig
-from vtts_jax.response.greens import GreensSetup, element_order, unabsorbed_x_planes
+from vtts_jax.response.greens import GreensSetup, element_boundary_planes
 from vtts_jax.soil.sources import STANDARD_HALF_GAUGE
 
 
@@ -35,6 +35,10 @@ class SoilModel:
         """The valid band's upper end [Hz] (the measured points-per-wavelength rule for the
         softest material the receivers see; ``fmax_hz`` where no band was derived)."""
         return self.fmax_hz if self.valid_band is None else float(self.valid_band.fmax_hz)
+
+    def valid_band_info(self) -> dict[str, Any] | None:
+        """The valid band as ``summary.json`` lists it (None where none was derived)."""
+        return None if self.valid_band is None else self.valid_band.as_dict()
 
     @property
     def n_line(self) -> int:
@@ -88,8 +92,7 @@ def build_soil(rc: RunConfig, sample_interval: float,
     ry = [float(y) for y in line_y] + [e["y"] for e in extra]
     rz = [0.0] * line_y.size + [e["z"] for e in extra]
     names = [f"y{y - y0:g}" for y in line_y] + [e["name"] for e in extra]
-    planes = unabsorbed_x_planes(mesh, absorbing.thickness if absorbing.enabled else 0.0)
-    planes = planes[planes % element_order(mesh) == 0]  # element boundaries
+    planes = element_boundary_planes(mesh, absorbing.thickness if absorbing.enabled else 0.0)
     h = float(mesh.dx)
     # map sections lie on node planes: the step is rounded to a whole number of elements
     r = dict(r)

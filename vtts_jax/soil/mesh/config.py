@@ -209,6 +209,13 @@ def size_rule_text(order: int = 1) -> str:
             f"{POINTS_PER_WAVELENGTH[n]:g} GLL points per shear wavelength, docs/soil_sem.md)")
 
 
+def longest_edges_by_material(section, n_materials: int) -> list[float]:
+    """The longest edge [m] of a user section's cells of each material id 0..n-1 (0 where a
+    material has no cell)."""
+    edge = edge_lengths(section.nodes[section.quads]).max(axis=1)
+    return [float(edge[section.material == i].max(initial=0.0)) for i in range(n_materials)]
+
+
 # ---------------------------------------------------------------------------------------------
 def _require_str(key: str, value: Any) -> str:
     if not isinstance(value, str):
@@ -346,10 +353,8 @@ def parse_geometry(cfg: Mapping[str, Any], base_dir: str | Path | None = None) -
     # The built-in sections have no edge longer than element_size; a file's own edges count too.
     file_size: dict[str, float] = {}
     if section is not None:
-        p = section.nodes[section.quads]
-        edge = edge_lengths(p).max(axis=1)
-        for i, name in enumerate(used):
-            file_size[name] = float(edge[section.material == i].max())
+        edge = longest_edges_by_material(section, len(used))
+        file_size = {name: edge[i] for i, name in enumerate(used)}
     for name in used:
         limit = element_size_limit(used[name], fmax, order)
         size = max(h, file_size.get(name, 0.0))

@@ -27,8 +27,6 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 from typing import Any
 
-import numpy as np
-
 from vtts_jax.soil.fem.materials import wave_speeds_from_dict
 
 #: Points per shear wavelength for 1/3-octave band levels within 1 dB to 30 m, by element order
@@ -53,23 +51,14 @@ class ValidBand:
     points_per_wavelength: float
 
     def text(self) -> str:
-        return (f"{self.fmax_hz:.3g} Hz: {self.points_per_wavelength:g} points per shear "
-                f"wavelength at order {self.order} in {self.material!r} (Cs = "
-                f"{self.cs_m_s:.1f} m/s, elements {self.element_size_m:g} m), the measured "
-                "rule for 1/3-octave levels within 1 dB to 30 m")
+        """What set the band, in words (the report's line)."""
+        return (f"{self.points_per_wavelength:g} points per shear wavelength at order "
+                f"{self.order} in '{self.material}' (Cs {self.cs_m_s:.0f} m/s, "
+                f"{self.element_size_m:g} m elements), the rule measured for 1/3-octave levels "
+                "within 1 dB to 30 m, docs/response.md")
 
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)
-
-
-def _section_edge(spec, index: int) -> float:
-    from vtts_jax.soil.mesh.quad import edge_lengths
-
-    sec = spec.section
-    sel = sec.material == index
-    if not np.any(sel):
-        return 0.0
-    return float(edge_lengths(sec.nodes[sec.quads[sel]]).max())
 
 
 def valid_band(spec, depth_seen: float) -> ValidBand:
@@ -84,11 +73,13 @@ def valid_band(spec, depth_seen: float) -> ValidBand:
             spec.layers[0][2]]
     else:
         seen = [n for n in names if n not in (spec.lining_material, spec.base_material)] or names
+    from vtts_jax.soil.mesh.config import longest_edges_by_material
+
+    edges = (longest_edges_by_material(spec.section, len(names)) if spec.section is not None
+             else [0.0] * len(names))
     best = None
     for name in dict.fromkeys(seen):
-        size = h
-        if spec.section is not None:
-            size = max(h, _section_edge(spec, names.index(name)))
+        size = max(h, edges[names.index(name)])
         cs = float(wave_speeds_from_dict(spec.materials[name])[1])
         f = order * cs / (g * size)
         if best is None or f < best.fmax_hz:

@@ -265,12 +265,14 @@ class SoilSolver:
         state = self.last_state if state is None else state
         return float(self.problem.energy(self.arrays, state))
 
-    def _load_peak(self, t0: float, t1: float) -> float:
-        """The loads' largest absolute amplitude [N] at 16 times in [t0, t1] (0 without loads)."""
-        if self.loads is None:
+    def _load_peak(self, t0: float, t1: float, loads=None) -> float:
+        """The largest absolute amplitude [N] of ``loads`` (default the set-up's) at 16 times in
+        [t0, t1] (0 without loads)."""
+        loads = self.loads if loads is None else loads
+        if loads is None:
             return 0.0
         tt = jnp.linspace(t0, t1, 16).astype(self.dtype)
-        return float(_loads_peak(self.loads, tt))
+        return float(_loads_peak(loads, tt))
 
     def noise_energy_history(
         self, steps: int, chunk: int = 1000, seed: int = 0, amplitude: float = 1e-6,
@@ -347,16 +349,8 @@ class SoilSolver:
         ``loads`` replaces the set-up's loads for this run (the same kinds and shapes run
         without a new compile: e.g. one unit load after another on one set-up).
         """
-        if loads is not None:
-            loads = LoadSet([loads] if isinstance(loads, Load) else list(loads))
-            saved = self.loads
-            self.loads = loads
-            try:
-                return self.run(n_steps, out_dir=out_dir, progress=progress, callback=callback,
-                                state=state, materials=materials, write_every_s=write_every_s,
-                                stop_when=stop_when, watch_growth=watch_growth)
-            finally:
-                self.loads = saved
+        loads = self.loads if loads is None else LoadSet(
+            [loads] if isinstance(loads, Load) else list(loads))
         if materials is None:
             sys = self.arrays
         else:
@@ -386,7 +380,8 @@ class SoilSolver:
                 self._raise_nonfinite(state, recs, done, take)
             if watch is not None:
                 t_a, t_b = (done - take) * self.dt, done * self.dt
-                grown = watch.update(t_b, float(energy(sys, state)), self._load_peak(t_a, t_b))
+                grown = watch.update(t_b, float(energy(sys, state)),
+                                     self._load_peak(t_a, t_b, loads))
                 if grown is not None:
                     raise growth_error(grown, self.mesh, np.asarray(state.u),
                                        f"{self.scheme.words()}, stable step "
@@ -395,7 +390,7 @@ class SoilSolver:
         def result(run: Streamed, complete: bool) -> SimulationResult:
             return simulation_result(
                 run.records, run.snapshots, run.steps_done, run.n_steps, saveat=saveat,
-                mesh=self.mesh, loads=self.loads, dt=self.dt, dt_stable=self.dt_stable,
+                mesh=self.mesh, loads=loads, dt=self.dt, dt_stable=self.dt_stable,
                 dt_undamped=self.dt_undamped, dtype=self.dtype, wall=run.wall_time,
                 compile_time=run.compile_time, complete=complete)
 
@@ -403,7 +398,7 @@ class SoilSolver:
             self.write_records(out, result(run, False))
 
         self.last_state = state
-        run = stream(self.problem, sys, self.loads, saveat, n_steps, chunk_steps=chunk_steps,
+        run = stream(self.problem, sys, loads, saveat, n_steps, chunk_steps=chunk_steps,
                      state=state, check=check, save=save if out is not None else None,
                      write_every_s=write_every_s, callback=callback, stop_when=stop_when,
                      progress=progress)
