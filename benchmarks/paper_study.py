@@ -5,11 +5,18 @@ the CSV behind each under docs/paper_study/.
 
     python benchmarks/paper_study.py                 # everything (Green's runs are cached)
     python benchmarks/paper_study.py --stage greens  # only the four Green's-function runs
+    python benchmarks/paper_study.py --depths 13 --order 3 --element-size 3 --rule-fmax 24 \
+        --damping constant_q --max-record 0.5    # H = 13 m on spectral elements
 
 The paper configs (configs/paper/h*.toml) are used as they are, except: their impulse-run tables
 ([time], [[loads.*]], [receivers]) are dropped (the train is the load) and the model is meshed as
 a half model (y >= 0): the tunnel and the two rails' equal forces are symmetric about y = 0, so
 the half model is exact for this loading and half the cost.
+
+A spectral-element variant (``--order`` > 1, :class:`Variant`) changes only ``[mesh] order``,
+``element_size`` and ``fmax_hz`` (which sets only the dispersion size rule), ``[solver]
+damping`` and ``[response] max_record``; its outputs go to ``docs/paper_study<tag>/`` and
+``docs/paper_study<tag>.md`` beside the hex8 study's, and its cached metrics to their own file.
 """
 
 from __future__ import annotations
@@ -18,6 +25,7 @@ import argparse
 import sys
 import time
 import tomllib
+from dataclasses import dataclass
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -25,7 +33,67 @@ DEPTHS = (13, 9, 17, 21)  # Section 4's main case first
 SAMPLE_INTERVAL = 1e-3  # [s] the track model's output interval = the Green's sample interval
 
 
-def paper_config(depth: int) -> dict:
+@dataclass(frozen=True)
+class Variant:
+    """The soil discretisation of the study: the paper configs' own (all fields None) or the
+    given element order and size [m], size-rule frequency [Hz], damping model and longest
+    Green's record [s]."""
+
+    order: int | None = None
+    element_size: float | None = None
+    rule_fmax: float | None = None
+    damping: str | None = None
+    max_record: float | None = None
+
+    @property
+    def tag(self) -> str:
+        """'' for the configs' own discretisation, else e.g. '_n3_h3_constant_q'."""
+        if self == Variant():
+            return ""
+        size = "cfg" if self.element_size is None else f"{self.element_size:g}"
+        return f"_n{self.order or 1}_h{size}_{self.damping or 'rayleigh'}".replace(".", "p")
+
+    def title(self) -> str:
+        """' on order-N elements (h m, damping)' for a variant, '' for the configs' own."""
+        if not self.tag:
+            return ""
+        return (f" on order-{self.order or 1} elements ({self.element_size or 0:g} m, "
+                f"{(self.damping or 'rayleigh').replace('_', '-')} damping)")
+
+    def changes(self) -> str:
+        """The config keys the variant sets, as text ('' for none)."""
+        keys = [f"{k} = {v}" for k, v in (
+            ("[mesh] order", self.order), ("[mesh] element_size", self.element_size),
+            ("[mesh] fmax_hz", self.rule_fmax), ("[solver] damping", self.damping and
+                                                 f'"{self.damping}"'),
+            ("[response] max_record", self.max_record)) if v is not None]
+        return f" with {', '.join(keys)}" if keys else ""
+
+    def arguments(self, depths=()) -> str:
+        """The paper_study.py arguments that run this variant at ``depths`` [m] ('' for the
+        configs' own)."""
+        args = [f"--{k} {v}" for k, v in (
+            ("order", self.order), ("element-size", self.element_size),
+            ("rule-fmax", self.rule_fmax), ("damping", self.damping),
+            ("max-record", self.max_record)) if v is not None]
+        if args and depths:
+            args.insert(0, "--depths " + " ".join(map(str, depths)))
+        return "".join(" " + a for a in args)
+
+    def apply(self, cfg: dict) -> dict:
+        mesh = cfg["mesh"]
+        for key, value in (("order", self.order), ("element_size", self.element_size),
+                           ("fmax_hz", self.rule_fmax)):
+            if value is not None:
+                mesh[key] = value
+        if self.damping is not None:
+            cfg.setdefault("solver", {})["damping"] = self.damping
+        if self.max_record is not None:
+            cfg["response"]["max_record"] = self.max_record
+        return cfg
+
+
+def paper_config(depth: int, variant: Variant = Variant()) -> dict:
     """configs/paper/h{depth}.toml as a vtts run config (see the module docstring)."""
     with open(ROOT / "configs" / "paper" / f"h{depth}.toml", "rb") as fh:
         cfg = tomllib.load(fh)
@@ -33,15 +101,15 @@ def paper_config(depth: int) -> dict:
         cfg.pop(k, None)
     cfg["domain"]["half_model"] = True
     cfg["response"] = {"map": True, "map_x_half_length": 20.0, "map_x_step": 2.0}
-    return cfg
+    return variant.apply(cfg)
 
 
-def greens_for(depth: int, progress: bool = True):
+def greens_for(depth: int, progress: bool = True, variant: Variant = Variant()):
     from vtts_jax.response.config import parse_run_config
     from vtts_jax.response.greens import cached_greens
     from vtts_jax.response.model import build_soil
 
-    rc = parse_run_config(paper_config(depth), ROOT / "configs" / "paper")
+    rc = parse_run_config(paper_config(depth, variant), ROOT / "configs" / "paper")
     t0 = time.perf_counter()
     sm = build_soil(rc, SAMPLE_INTERVAL)
     mesh_s = time.perf_counter() - t0
@@ -54,9 +122,17 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--stage", choices=("greens", "all"), default="all")
     ap.add_argument("--depths", type=int, nargs="*", default=list(DEPTHS))
+    ap.add_argument("--order", type=int, default=None, help="[mesh] order (default: config's)")
+    ap.add_argument("--element-size", type=float, default=None, help="[mesh] element_size [m]")
+    ap.add_argument("--rule-fmax", type=float, default=None,
+                    help="[mesh] fmax_hz [Hz]: sets only the element-size rule")
+    ap.add_argument("--damping", choices=("rayleigh", "constant_q"), default=None)
+    ap.add_argument("--max-record", type=float, default=None, help="[response] max_record [s]")
     args = ap.parse_args(argv)
+    variant = Variant(args.order, args.element_size, args.rule_fmax, args.damping,
+                      args.max_record)
     for h in args.depths:
-        _, sm, g, path, reused, mesh_s = greens_for(h)
+        _, sm, g, path, reused, mesh_s = greens_for(h, variant=variant)
         print(f"H = {h} m: {sm.mesh.n_elements} elements, G {g.displacement.shape}, "
               f"record {g.info['record_length_s']:.3f} s, wall {g.info.get('wall_s', 0):.0f} s"
               f"{' (cached)' if reused else ''} -> {path}", flush=True)
@@ -64,7 +140,7 @@ def main(argv=None) -> int:
         return 0
     from study_report import run_study  # noqa: E402  (benchmarks/study_report.py)
 
-    return run_study(args.depths)
+    return run_study(args.depths, variant)
 
 
 if __name__ == "__main__":

@@ -12,7 +12,6 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-OUT = ROOT / "docs" / "paper_study"
 SPEEDS = [60.0, 80.0, 100.0]
 CLASSES = [1, 2, 3, 4, 5, 6]
 #: seeds per (speed, class): the irregularity is random; 2 give a mean and a spread (reported
@@ -20,7 +19,7 @@ CLASSES = [1, 2, 3, 4, 5, 6]
 SEEDS = 2
 
 
-def _sweep_depth(depth: int):
+def _sweep_depth(depth: int, variant):
     """Every scenario at one depth, one speed at a time: each speed gets its own passage (the
     track model runs that speed's whole passage on a rail sized for it, about half the cost of
     one layout for all speeds), its forces computed once and reused for every depth."""
@@ -32,7 +31,7 @@ def _sweep_depth(depth: int):
 
     parts = []
     for v in SPEEDS:
-        cfg = paper_config(depth)
+        cfg = paper_config(depth, variant)
         cfg["sweep"] = {"speed_kmh": [v], "track_class": CLASSES, "seeds": SEEDS, "batch": 6}
         rc = parse_run_config(cfg, ROOT / "configs" / "paper")
         forces, layout = _forces_cache(v)
@@ -120,14 +119,15 @@ def _forces_cache(speed, res=None, layout=None):
     return res, layout
 
 
-def _result_path(depth: int) -> Path:
+def _result_path(depth: int, tag: str = "") -> Path:
     import os
 
     cache = Path(os.environ.get("VTTS_CACHE_DIR") or Path("~/.cache/vtts").expanduser())
-    return cache / f"paper_study_h{depth}_s{SEEDS}_{'_'.join(f'{v:g}' for v in SPEEDS)}.npz"
+    return cache / (f"paper_study_h{depth}{tag}_s{SEEDS}_"
+                    f"{'_'.join(f'{v:g}' for v in SPEEDS)}.npz")
 
 
-def _save_result(depth: int, res) -> None:
+def _save_result(depth: int, res, tag: str = "") -> None:
     """A depth's metrics, kept so that a later run of the study (other depths) reuses them."""
     from vtts_jax.io import write_npz
 
@@ -145,14 +145,14 @@ def _save_result(depth: int, res) -> None:
                      ("p", res.map or {})):
         for k, v in d.items():
             arrays[f"{group}:{k}"] = v
-    write_npz(_result_path(depth), **arrays)
+    write_npz(_result_path(depth, tag), **arrays)
 
 
-def _load_result(depth: int):
+def _load_result(depth: int, tag: str = ""):
     """A saved depth as a light stand-in for a SweepResult (what the report reads), or None."""
     from types import SimpleNamespace
 
-    path = _result_path(depth)
+    path = _result_path(depth, tag)
     if not path.is_file():
         return None
     with np.load(path) as z:
@@ -171,27 +171,31 @@ def _load_result(depth: int):
                            times=json.loads(str(d["times"])))
 
 
-def run_study(depths) -> int:
+def run_study(depths, variant) -> int:
+    """Every depth's sweep (cached metrics reused), the figures, CSVs, timings.json and the
+    markdown report of ``variant`` (paper_study.Variant): docs/paper_study<tag>[.md]."""
     from vtts_jax.report import figures
     from vtts_jax.response.sweep import write_sweep
     from vtts_jax.response.zones import amplification_zones
 
-    OUT.mkdir(parents=True, exist_ok=True)
+    tag = variant.tag
+    out = ROOT / "docs" / f"paper_study{tag}"
+    out.mkdir(parents=True, exist_ok=True)
     results = {}
     t_all = time.perf_counter()
     for h in depths:
-        res = _load_result(h)
+        res = _load_result(h, tag)
         if res is not None:
-            print(f"H = {h} m: metrics reused from {_result_path(h)}", flush=True)
+            print(f"H = {h} m: metrics reused from {_result_path(h, tag)}", flush=True)
             results[h] = res
             continue
         t0 = time.perf_counter()
-        res = _sweep_depth(h)
-        sub = OUT / f"h{h}"
+        res = _sweep_depth(h, variant)
+        sub = out / f"h{h}"
         sub.mkdir(exist_ok=True)
         write_sweep(sub, res)
         res.times["depth_total_s"] = time.perf_counter() - t0
-        _save_result(h, res)
+        _save_result(h, res, tag)
         results[h] = res
         print(f"H = {h} m: {res.speed_kmh.size} scenarios in {res.times['depth_total_s']:.0f} s",
               flush=True)
@@ -210,7 +214,7 @@ def run_study(depths) -> int:
                 curves[f"H = {h} m"] = m[(v, c)]
             name = f"fig11_{v:g}kmh_class{c}.png"
             figures.profile(y, curves, "distance from the tunnel axis [m]",
-                            "peak vertical acceleration [m/s$^2$]", OUT / name, hline=0.04,
+                            "peak vertical acceleration [m/s$^2$]", out / name, hline=0.04,
                             title=f"{v:g} km/h, AAR class {c} (mean of {SEEDS} seeds)")
             fig11.append(name)
     # CSV behind Fig. 11 (and Figs. 7, 8, 10: per depth, speed, class, receiver, seed mean)
@@ -230,7 +234,7 @@ def run_study(depths) -> int:
                 rows["y_over_H"].append(y[i] / h)
                 for k in list(rows)[5:]:
                     rows[k].append(ms[k][(v, c)][i])
-    write_csv(OUT / "seed_means.csv", rows)
+    write_csv(out / "seed_means.csv", rows)
 
     # the paper's claims against the model
     claims = []
@@ -287,25 +291,30 @@ def run_study(depths) -> int:
                    "greens_energy_ratio": r.prep.greens.info.get("energy_ratio_at_end"),
                    "n_elements": r.prep.soil.mesh.n_elements, **r.times}
                for h, r in results.items()}
-    (OUT / "timings.json").write_text(json.dumps(timings, indent=2, default=float) + "\n")
-    _write_markdown(results, claims, timings, fig11, wall)
+    (out / "timings.json").write_text(json.dumps(timings, indent=2, default=float) + "\n")
+    _write_markdown(results, claims, timings, fig11, wall, out, variant)
     return 0
 
 
-def _write_markdown(results, claims, timings, fig11, wall):
+def _write_markdown(results, claims, timings, fig11, wall, out, variant):
     ref = next(iter(results.values()))
     g = ref.prep.greens
+    fmax = float(np.min(ref.metrics["fmax_valid_hz"]))
     lines = [
-        "# The paper's Section 4 study, by superposition",
+        f"# The paper's Section 4 study{variant.title()}, by superposition",
         "",
-        "`python benchmarks/paper_study.py` (Green's functions: `--stage greens`; cached). "
-        "Configs `configs/paper/h{9,13,17,21}.toml` meshed as half models (y >= 0, exact for "
+        f"`python benchmarks/paper_study.py{variant.arguments(sorted(results))}` (Green's "
+        "functions: "
+        "`--stage greens`; cached). "
+        f"Configs `configs/paper/h{{9,13,17,21}}.toml`{variant.changes()} meshed as half models "
+        "(y >= 0, exact for "
         "the symmetric rail pair), their PML, the 6-car type-B train of `configs/forces.toml` "
         f"at {', '.join(f'{v:g}' for v in SPEEDS)} km/h on AAR classes 1-6, {SEEDS} irregularity "
         "seeds each (the mean and the seeds' spread are reported), receivers every 2 m from "
         f"the tunnel axis to the unabsorbed edge ({g.receiver_y.max():g} m), peak maps "
         "+-20 m along the track. Every history is high-passed at 1 Hz (docs/response.md). "
-        "Metrics: docs/metrics.md; the mesh resolves up to 40 Hz.",
+        f"Metrics: docs/metrics.md; the mesh resolves up to {fmax:.0f} Hz (the valid band, "
+        "docs/response.md).",
         "",
         "## The paper's claims and what the model gives",
         "",
@@ -330,13 +339,17 @@ def _write_markdown(results, claims, timings, fig11, wall):
     lines += [
         "- The paper has the peak above the tunnel, decaying after 0.4 H with local "
         "amplification zones within 0.4-1.4 H and less than 0.04 m/s² beyond 1.4 H. This model "
-        "has its zones farther out and larger amplitudes there. That the minimum and the "
-        "second maximum fall at similar distances in metres at different depths (the items "
-        "above), not at similar y / H, points to the model (the "
-        "cross-section mesh's O-grid transition, a reflection from the y-side absorbing layer "
-        "at the low frequencies where the PML absorbs least, or the top layer, whose 1 m "
-        "elements break the Cs / (6 fmax) rule at 40 Hz: 0.82 m allowed) rather than to the "
-        "tunnel; which one was not measured this session. The paper's own receivers, soil "
+        "has its zones farther out and larger amplitudes there. " + (
+            "That the minimum and the "
+            "second maximum fall at similar distances in metres at different depths (the items "
+            "above), not at similar y / H, points to the model (the "
+            "cross-section mesh's O-grid transition, a reflection from the y-side absorbing "
+            "layer at the low frequencies where the PML absorbs least, or the top layer, whose "
+            "1 m elements break the Cs / (6 fmax) rule at 40 Hz: 0.82 m allowed) rather than to "
+            "the tunnel; which one was not measured this session." if not variant.tag else
+            "The far maximum is there on these elements too, so it is not the hex8 mesh's "
+            "dispersion; docs/paper_study_sem.md compares the two studies.") +
+        " The paper's own receivers, soil "
         "damping and infinite elements are not fully specified either (its Figure 3 is not in "
         "the text), so the absolute levels are not comparable one to one.",
         "- The trends the paper states (faster, rougher, shallower: more vibration above the "
@@ -344,10 +357,9 @@ def _write_markdown(results, claims, timings, fig11, wall):
     ]
     if missing:
         lines.append(
-            f"- Not computed: H = {', '.join(map(str, missing))} m (each Green's-function FE "
-            "run is ~30 min on this 2-core CPU under load and did not fit this session); "
-            "`python benchmarks/paper_study.py` computes what is missing and reuses the rest "
-            "from the cache.")
+            f"- Not computed: H = {', '.join(map(str, missing))} m; `python "
+            f"benchmarks/paper_study.py{variant.arguments()}` computes what is "
+            "missing and reuses the rest from the cache.")
     lines += ["", "Seed spread (max over speed and class of (max - min) / mean of the peak "
               "acceleration above the tunnel): " + ", ".join(
                   f"H = {h} m: {_spread(r, 'peak_a_z_m_s2', 0):.0%}" for h, r in
@@ -358,15 +370,15 @@ def _write_markdown(results, claims, timings, fig11, wall):
         for f in ("peak_a_vs_speed.png", "peak_v_vs_speed.png", "peak_a_vs_distance_60kmh.png",
                   "peak_a_vs_distance_80kmh.png", "peak_a_vs_distance_100kmh.png",
                   "vlz_vs_distance_80kmh.png", "map_80kmh_class1.png", "map_80kmh_class6.png"):
-            if (OUT / f"h{h}" / f).exists():
-                lines.append(f"![{f}](paper_study/h{h}/{f})")
+            if (out / f"h{h}" / f).exists():
+                lines.append(f"![{f}]({out.name}/h{h}/{f})")
         lines.append("")
-        lines.append(f"CSV: `paper_study/h{h}/sweep.csv` (every scenario and receiver), "
+        lines.append(f"CSV: `{out.name}/h{h}/sweep.csv` (every scenario and receiver), "
                      "`sweep_spectra.csv`, `sweep_map.csv`.")
         lines.append("")
     lines += ["### Fig. 11: depths compared", ""]
-    lines += [f"![{f}](paper_study/{f})" for f in fig11]
-    lines += ["", "CSV behind Figs. 7, 8, 10, 11: `paper_study/seed_means.csv`.", "",
+    lines += [f"![{f}]({out.name}/{f})" for f in fig11]
+    lines += ["", f"CSV behind Figs. 7, 8, 10, 11: `{out.name}/seed_means.csv`.", "",
               "## Wall time of every stage", "",
               "| H [m] | elements | Green's FE run [s] | record [s] | track model [s] | "
               "superposition [s] | metrics [s] |", "|---|---|---|---|---|---|---|"]
@@ -383,6 +395,6 @@ def _write_markdown(results, claims, timings, fig11, wall):
               f"Green's runs: {greens:.0f} s. The track forces are computed once and reused for "
               "every depth (same train, layout and reach). Each figure is from the run that "
               "produced the cached result, on a 2-core machine that ran two or three such "
-              "processes at once: upper figures. `paper_study/timings.json` has every figure.",
+              f"processes at once: upper figures. `{out.name}/timings.json` has every figure.",
               ""]
-    (ROOT / "docs" / "paper_study.md").write_text("\n".join(lines))
+    out.with_suffix(".md").write_text("\n".join(lines))
