@@ -132,7 +132,47 @@ def _fmt_zones(z) -> str:
     return ", ".join(f"{a:.2f}-{b:.2f} H" for a, b in z) or "none"
 
 
-def markdown(ref: dict, variants: list[tuple[dict, dict, str]]) -> str:
+def rayleigh_xi(f_hz, xi: float = 0.02, f1: float = 5.0, f2: float = 40.0):
+    """The damping ratio of Rayleigh damping fitted to ``xi`` at f1 and f2 [Hz] (the paper
+    configs' [solver] rayleigh_f1_hz / rayleigh_f2_hz), at f [Hz]: alpha / (2 w) + beta w / 2."""
+    w1, w2 = 2 * np.pi * f1, 2 * np.pi * f2
+    alpha, beta = 2 * xi * w1 * w2 / (w1 + w2), 2 * xi / (w1 + w2)
+    w = 2 * np.pi * np.asarray(f_hz, float)
+    return alpha / (2 * w) + beta * w / 2
+
+
+def _pair_section(a: dict, a_label: str, b: dict, b_label: str, cmp: dict) -> list[str]:
+    pr, pa = cmp["peak_ratio_above_tunnel"], cmp["peak_ratio_all_receivers"]
+    vd, va = cmp["vlz_delta_db_above_tunnel"], cmp["vlz_delta_db_all_receivers"]
+    lines = [f"## {b_label} against {a_label}", "",
+             f"- Peak vertical acceleration, ({b_label}) / ({a_label}) over the 18 (speed, "
+             f"class) pairs: above the tunnel {pr['min']:.2f} to {pr['max']:.2f} (median "
+             f"{pr['median']:.2f}); at every receiver {pa['min']:.2f} to {pa['max']:.2f} "
+             f"(median {pa['median']:.2f}).",
+             f"- VLz (max of the 1 s running rms, dB re 1e-6 m/s²), difference: above the "
+             f"tunnel {vd['min']:+.1f} to {vd['max']:+.1f} dB (median {vd['median']:+.1f}); "
+             f"at every receiver {va['min']:+.1f} to {va['max']:+.1f} dB "
+             f"(median {va['median']:+.1f}).", "",
+             "| case | peak a_z above the tunnel [m/s²], first / second | amplification zones, "
+             "first | second |", "|---|---|---|---|"]
+    for v, c in CASES:
+        k, zk = f"{v:g}_{c}", f"{v:g} km/h class {c}"
+        lines.append(f"| {v:g} km/h, class {c} | {a['peak_a_z'][k][0]:.3g} / "
+                     f"{b['peak_a_z'][k][0]:.3g} | {_fmt_zones(a['zones_over_H'][zk])} | "
+                     f"{_fmt_zones(b['zones_over_H'][zk])} |")
+    fb = cmp["band_delta_db"]["0"]["f_nominal_hz"]
+    lines += ["", "1/3-octave band levels of the vertical acceleration (energy mean over the 36 "
+              f"scenarios), second - first [dB]; valid bands: first to {a['fmax_valid_hz']:.0f} "
+              f"Hz, second to {b['fmax_valid_hz']:.0f} Hz (docs/response.md, \"The valid "
+              "band\"; for the hex8 study the 1 m mesh's 14 Hz):", "",
+              "| y [m] | " + " | ".join(f"{f:g}" for f in fb) + " |", "|---" * (len(fb) + 1) + "|"]
+    for yr, d in cmp["band_delta_db"].items():
+        lines.append(f"| {yr} | " + " | ".join(f"{x:+.1f}" for x in d["delta_db"]) + " |")
+    return lines + [""]
+
+
+def markdown(ref: dict, ref_label: str, variants: list[tuple[dict, dict, str]],
+             tails: list[dict]) -> str:
     lines = ["# The Section 4 study at H = 13 m on spectral elements", "",
              "`python benchmarks/paper_study_compare.py` from the studies' CSVs "
              "(`python benchmarks/paper_study.py`, whose module docstring has the variant "
@@ -142,45 +182,43 @@ def markdown(ref: dict, variants: list[tuple[dict, dict, str]]) -> str:
     lines += ["| study | soil discretisation | valid band [Hz] | Green's FE run [s] | "
               "record [s] | speed up => peak up | class 1 -> 6 => peak down |",
               "|---|---|---|---|---|---|---|"]
-    for s, _, label in [(ref, None, "hex8 (the configs' 1 m mesh, Rayleigh)")] + variants:
+    for s, _, label in [(ref, None, ref_label)] + variants:
         t = s["timings"]
-        lines.append(f"| `{s['dir']}` | {label} | {s['fmax_valid_hz']:g} | "
+        lines.append(f"| `{s['dir']}` | {label} | {s['fmax_valid_hz']:.0f} | "
                      f"{t.get('greens_fe_s') or 0:.0f} | {t.get('greens_record_s', 0):.3f} | "
                      f"{s['speed_up']} | {s['class_down']} |")
     lines += ["", "The valid band of the hex8 study is what its CSVs say (the rule then in "
               "force); the rule of docs/response.md (\"The valid band\") gives 14 Hz for that "
               "1 m hex8 mesh.", ""]
-    for var, cmp, label in variants:
-        lines += [f"## {label} against hex8", ""]
-        pr, pa = cmp["peak_ratio_above_tunnel"], cmp["peak_ratio_all_receivers"]
-        vd, va = cmp["vlz_delta_db_above_tunnel"], cmp["vlz_delta_db_all_receivers"]
-        lines += [
-            f"- Peak vertical acceleration above the tunnel, variant / hex8 over the 18 "
-            f"(speed, class) pairs: {pr['min']:.2f} to "
-            f"{pr['max']:.2f} (median {pr['median']:.2f}); at every receiver "
-            f"{pa['min']:.2f} to {pa['max']:.2f} (median {pa['median']:.2f}).",
-            f"- VLz (max of the 1 s running rms, dB re 1e-6 m/s²), variant - hex8: above the "
-            f"tunnel {vd['min']:+.1f} to {vd['max']:+.1f} dB (median {vd['median']:+.1f}); "
-            f"at every receiver {va['min']:+.1f} to {va['max']:+.1f} dB "
-            f"(median {va['median']:+.1f}).", ""]
-        lines += ["| case | peak a_z above the tunnel hex8 / variant [m/s²] | "
-                  "amplification zones hex8 | variant |", "|---|---|---|---|"]
-        for v, c in CASES:
-            k = f"{v:g}_{c}"
-            zk = f"{v:g} km/h class {c}"
-            lines.append(f"| {v:g} km/h, class {c} | {ref['peak_a_z'][k][0]:.3g} / "
-                         f"{var['peak_a_z'][k][0]:.3g} | {_fmt_zones(ref['zones_over_H'][zk])} "
-                         f"| {_fmt_zones(var['zones_over_H'][zk])} |")
-        lines += ["", "1/3-octave band levels of the vertical acceleration (energy mean over "
-                  "the 36 scenarios), variant - hex8 [dB]; hex8's 1 m mesh is valid to 14 Hz, "
-                  f"the variant to {var['fmax_valid_hz']:g} Hz (docs/response.md, \"The valid "
-                  "band\"): above 14 Hz the difference is mostly hex8's dispersion error.", ""]
-        fb = cmp["band_delta_db"]["0"]["f_nominal_hz"]
-        lines.append("| y [m] | " + " | ".join(f"{f:g}" for f in fb) + " |")
-        lines.append("|---" * (len(fb) + 1) + "|")
-        for yr, b in cmp["band_delta_db"].items():
-            lines.append(f"| {yr} | " + " | ".join(f"{d:+.1f}" for d in b["delta_db"]) + " |")
+    f = np.array(ref["bands"]["0"]["f_nominal_hz"])
+    xr = rayleigh_xi(f)
+    lines += ["**Damping.** The hex8 study has Rayleigh damping fitted to ξ = 0.02 at 5 and "
+              "40 Hz, the spectral-element studies constant Q (ξ = 0.02 within 5 % over 1-100 "
+              "Hz, docs/soil_attenuation.md). The Rayleigh ξ per band (closed form):", "",
+              "| band [Hz] | " + " | ".join(f"{x:g}" for x in f) + " |",
+              "|---" * (f.size + 1) + "|",
+              "| Rayleigh ξ | " + " | ".join(f"{x:.3f}" for x in xr) + " |", ""]
+    if tails:
+        lines += ["**What the 0.5 s record leaves out** (`python benchmarks/greens_tail.py`, "
+                  "vertical surface Green's functions at every offset and receiver; the model's "
+                  "own energy ratio counts the lining and the absorbing layers too):", "",
+                  "| Green's file | order | model energy left | displacement energy after "
+                  "0.3 s | acceleration energy after 0.3 s | acceleration, last 50 ms / peak "
+                  "(median) |", "|---|---|---|---|---|---|"]
+        for t in tails:
+            lines.append(
+                f"| `{Path(t['file']).name}` | {t['order']} | "
+                f"{t['model_energy_ratio_at_end']:.2g} | "
+                f"{t['G']['energy_fraction_after_s']['0.3']:.2g} | "
+                f"{t['G_acceleration']['energy_fraction_after_s']['0.3']:.2g} | "
+                f"{t['G_acceleration']['last_50ms_over_peak_median']:.2g} |")
         lines.append("")
+    for var, cmp, label in variants:
+        lines += _pair_section(ref, ref_label, var, label, cmp)
+    for k in range(1, len(variants)):
+        a, _, la = variants[0]
+        b, _, lb = variants[k]
+        lines += _pair_section(a, la, b, lb, compare(a, b))
     return "\n".join(lines) + "\n"
 
 
@@ -190,6 +228,9 @@ def main(argv=None) -> int:
     ap.add_argument("--variants", type=Path, nargs="+", required=True)
     ap.add_argument("--labels", nargs="*", default=None,
                     help="one label per variant (default: its directory name)")
+    ap.add_argument("--reference-label", default="hex8, 1 m, Rayleigh")
+    ap.add_argument("--tails", type=Path, nargs="*", default=[],
+                    help="benchmarks/greens_tail.py JSON files to quote")
     ap.add_argument("--md", type=Path, default=ROOT / "docs" / "paper_study_sem.md")
     ap.add_argument("--json", type=Path,
                     default=ROOT / "benchmarks" / "results" / "paper_study_compare.json")
@@ -203,7 +244,8 @@ def main(argv=None) -> int:
     from vtts_jax.io import atomic_path, write_json
 
     with atomic_path(args.md) as tmp:
-        Path(tmp).write_text(markdown(ref, variants))
+        Path(tmp).write_text(markdown(ref, args.reference_label, variants, [
+            t for p in args.tails for t in json.loads(p.read_text())]))
     write_json(args.json, {"reference": ref, "variants": [
         {"label": lab, **var, "against_reference": cmp} for var, cmp, lab in variants]})
     print(f"wrote {args.md} and {args.json}")

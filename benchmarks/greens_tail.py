@@ -1,0 +1,63 @@
+"""How much of a cached Green's-function record is left at its end: the fraction of each
+vertical surface trace's energy after a time, and the last 50 ms's largest value over the
+trace's peak, for the displacement, velocity and acceleration Green's functions.
+
+    python benchmarks/greens_tail.py ~/.cache/vtts/greens-<key>.npz [--json OUT.json]
+
+The model's energy ratio at the end (``energy_ratio_at_end`` in the file's info) counts the
+whole model, lining and absorbing layers included; this counts what the superposition uses.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+
+def tail_figures(path: Path, after_s=(0.1, 0.2, 0.3, 0.4)) -> dict:
+    with np.load(path, allow_pickle=True) as z:
+        t = z["t"]
+        info = json.loads(str(z["info"]))
+        out = {"file": str(path), "record_length_s": info["record_length_s"],
+               "model_energy_ratio_at_end": info["energy_ratio_at_end"],
+               "order": int(z["order"]) if "order" in z.files else 1}
+        last = t > t[-1] - 0.05
+        for name in ("G", "G_velocity", "G_acceleration"):
+            g = z[name][:, :, 2, :]  # vertical component at every offset and receiver
+            e = g**2
+            ratio = np.abs(g[..., last]).max(axis=-1) / np.abs(g).max(axis=-1)
+            out[name] = {
+                "energy_fraction_after_s": {f"{a:g}": float(e[..., t > a].sum() / e.sum())
+                                            for a in after_s},
+                "last_50ms_over_peak_median": float(np.median(ratio)),
+                "last_50ms_over_peak_max": float(ratio.max())}
+    return out
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("greens", type=Path, nargs="+")
+    ap.add_argument("--json", type=Path, default=None)
+    args = ap.parse_args(argv)
+    res = [tail_figures(p.expanduser()) for p in args.greens]
+    for r in res:
+        print(f"{r['file']}: order {r['order']}, record {r['record_length_s']:.3f} s, model "
+              f"energy left {r['model_energy_ratio_at_end']:.3g}")
+        for name in ("G", "G_velocity", "G_acceleration"):
+            d = r[name]
+            fr = ", ".join(f"t > {k} s: {v:.2g}" for k, v in d["energy_fraction_after_s"].items())
+            print(f"  {name}: energy {fr}; last 50 ms / peak median "
+                  f"{d['last_50ms_over_peak_median']:.3g}, max {d['last_50ms_over_peak_max']:.3g}")
+    if args.json:
+        from vtts_jax.io import write_json
+
+        write_json(args.json, res)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
