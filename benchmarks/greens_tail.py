@@ -30,11 +30,20 @@ def tail_figures(path: Path, after_s=(0.1, 0.2, 0.3, 0.4)) -> dict:
             g = z[name][:, :, 2, :]  # vertical component at every offset and receiver
             e = g**2
             ratio = np.abs(g[..., last]).max(axis=-1) / np.abs(g).max(axis=-1)
+            # where the late signal's energy is: power spectrum of the record after 0.3 s,
+            # summed over every trace
+            late = g[..., t > 0.3]
+            power = (np.abs(np.fft.rfft(late, axis=-1)) ** 2).reshape(-1, late.shape[-1] // 2 + 1
+                                                                       ).sum(axis=0)
+            freq = np.fft.rfftfreq(late.shape[-1], float(t[1] - t[0]))
+            share_100 = float(power[freq > 100.0].sum() / power.sum())
             out[name] = {
                 "energy_fraction_after_s": {f"{a:g}": float(e[..., t > a].sum() / e.sum())
                                             for a in after_s},
                 "last_50ms_over_peak_median": float(np.median(ratio)),
-                "last_50ms_over_peak_max": float(ratio.max())}
+                "last_50ms_over_peak_max": float(ratio.max()),
+                "after_0.3s_peak_frequency_hz": float(freq[np.argmax(power)]),
+                "after_0.3s_power_fraction_above_100hz": share_100}
     return out
 
 
@@ -51,7 +60,9 @@ def main(argv=None) -> int:
             d = r[name]
             fr = ", ".join(f"t > {k} s: {v:.2g}" for k, v in d["energy_fraction_after_s"].items())
             print(f"  {name}: energy {fr}; last 50 ms / peak median "
-                  f"{d['last_50ms_over_peak_median']:.3g}, max {d['last_50ms_over_peak_max']:.3g}")
+                  f"{d['last_50ms_over_peak_median']:.3g}, max {d['last_50ms_over_peak_max']:.3g}; "
+                  f"after 0.3 s: peak at {d['after_0.3s_peak_frequency_hz']:.0f} Hz, "
+                  f"{d['after_0.3s_power_fraction_above_100hz']:.2f} of the power above 100 Hz")
     if args.json:
         from vtts_jax.io import write_json
 

@@ -178,7 +178,15 @@ def markdown(ref: dict, ref_label: str, variants: list[tuple[dict, dict, str]],
              "(`python benchmarks/paper_study.py`, whose module docstring has the variant "
              "options). Seed means of the same 36 scenarios (60/80/100 km/h, AAR classes 1-6, "
              "2 seeds), the same surface receivers (every 2 m, 0-20 m from the tunnel axis) and "
-             "the half model with its PML in every study.", ""]
+             "the half model with its PML in every study.", "",
+             "**Status: the spectral-element studies are not results yet.** Both run constant Q "
+             "with the paper configs' PML, a pair that can grow after high-frequency excitation "
+             "(docs/soil_attenuation.md, \"With the PML\"; the set-up now warns of it). The "
+             "order-4 study's surface acceleration Green's functions keep 0.2 of their energy "
+             "after 0.3 s, nearly all of it above 100 Hz (the tails table below): its passage "
+             "metrics are that late content, not ground vibration. The order-3 study's decay "
+             "(5e-4 of the energy after 0.3 s) is from the same pair; it is quoted as measured, "
+             "to be rerun with the damping layer or a mended PML.", ""]
     lines += ["| study | soil discretisation | valid band [Hz] | Green's FE run [s] | "
               "record [s] | speed up => peak up | class 1 -> 6 => peak down |",
               "|---|---|---|---|---|---|---|"]
@@ -204,14 +212,17 @@ def markdown(ref: dict, ref_label: str, variants: list[tuple[dict, dict, str]],
                   "own energy ratio counts the lining and the absorbing layers too):", "",
                   "| Green's file | order | model energy left | displacement energy after "
                   "0.3 s | acceleration energy after 0.3 s | acceleration, last 50 ms / peak "
-                  "(median) |", "|---|---|---|---|---|---|"]
+                  "(median) | acceleration after 0.3 s: spectral peak, power above 100 Hz |",
+                  "|---|---|---|---|---|---|---|"]
         for t in tails:
             lines.append(
                 f"| `{Path(t['file']).name}` | {t['order']} | "
                 f"{t['model_energy_ratio_at_end']:.2g} | "
                 f"{t['G']['energy_fraction_after_s']['0.3']:.2g} | "
                 f"{t['G_acceleration']['energy_fraction_after_s']['0.3']:.2g} | "
-                f"{t['G_acceleration']['last_50ms_over_peak_median']:.2g} |")
+                f"{t['G_acceleration']['last_50ms_over_peak_median']:.2g} | "
+                f"{t['G_acceleration']['after_0.3s_peak_frequency_hz']:.0f} Hz, "
+                f"{t['G_acceleration']['after_0.3s_power_fraction_above_100hz']:.2f} |")
         lines.append("")
     for var, cmp, label in variants:
         lines += _pair_section(ref, ref_label, var, label, cmp)

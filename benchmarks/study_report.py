@@ -316,6 +316,13 @@ def _write_markdown(results, claims, timings, fig11, wall, out, variant):
         f"Metrics: docs/metrics.md; the mesh resolves up to {fmax:.0f} Hz (the valid band, "
         "docs/response.md).",
         "",
+    ]
+    if variant.damping == "constant_q":
+        lines += ["**Constant Q with the configs' PML**, a pair that can grow after high-frequency "
+                  "excitation (docs/soil_attenuation.md, \"With the PML\"): read "
+                  "docs/paper_study_sem.md (its status and the Green's tails) before using these "
+                  "figures.", ""]
+    lines += [
         "## The paper's claims and what the model gives",
         "",
         "| the paper says | this model gives |",

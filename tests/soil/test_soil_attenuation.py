@@ -146,8 +146,9 @@ def test_constant_q_on_hex8_is_a_config_error():
 
 def test_constant_q_tunnel_with_the_pml_under_lts_is_stable_and_decays():
     """The benchmark's ring (a cut of it: 21 x 21 x 30 m quarter model) at order 2 with the PML
-    and constant Q: the set-up keeps local time stepping, the stability check of the one-step
-    map (memory fields included) passes, and the record decays after the pulse."""
+    and constant Q: the set-up warns of the pair, keeps local time stepping, the stability
+    check of the one-step map (memory fields included) passes, and the record decays after
+    the 20 Hz pulse (a 150 Hz pulse grows: benchmarks/constant_q_growth.py)."""
     import tomllib
     from pathlib import Path
 
@@ -161,7 +162,10 @@ def test_constant_q_tunnel_with_the_pml_under_lts_is_stable_and_decays():
     cfg["solver"].update(damping="constant_q")
     cfg["time"]["duration"] = 0.3
     cfg.pop("output", None)
-    solver, run, _ = from_config(cfg)
+    # the pair is warned of: it grows after a high-frequency pulse
+    # (benchmarks/constant_q_growth.py); this 20 Hz pulse over 0.3 s decays
+    with pytest.warns(UserWarning, match="'constant_q' with 'absorbing.kind' = 'pml'"):
+        solver, run, _ = from_config(cfg)
     assert solver.arrays.attenuation is not None
     info = solver.time_stepping_info()
     assert info["scheme"] == "lts" and info["stability"]["stable"], info

@@ -251,6 +251,16 @@ def sem_setup(
             warnings.warn(unused, UserWarning, stacklevel=3)
         pml = SemPML(sem, pspec, sem_pml_geometry(sem, pspec, faces), geom)
         check_pml_stretch(pml, np.sqrt((lam + 2.0 * mu) / rho))
+        if constant_q is not None:
+            # measured (benchmarks/constant_q_growth.py): after a 150 Hz pulse the energy of a
+            # ring cut grows at +31 /s (LTS) and +80 /s (single rate) with the PML, and decays
+            # at -42 / -48 /s with the damping layer
+            warnings.warn(
+                "config key 'solver.damping' = 'constant_q' with 'absorbing.kind' = 'pml': "
+                "this pair can grow after high-frequency excitation (measured on a cut of the "
+                "benchmark ring: energy up at 31-80 /s from 0.2 s); 'absorbing.kind' = "
+                "'damping' decays (docs/soil_attenuation.md, \"With the PML\")",
+                UserWarning, stacklevel=3)
         if pspec.stiffness_xi > 0:
             cap = pml_beta_cap(pml, omega_q, beta_q)
 
