@@ -33,6 +33,16 @@ DEPTHS = (13, 9, 17, 21)  # Section 4's main case first
 SAMPLE_INTERVAL = 1e-3  # [s] the track model's output interval = the Green's sample interval
 
 
+#: Variant field -> (paper_study.py option, config table, config key)
+VARIANT_KEYS = {
+    "order": ("order", "mesh", "order"),
+    "element_size": ("element-size", "mesh", "element_size"),
+    "rule_fmax": ("rule-fmax", "mesh", "fmax_hz"),
+    "damping": ("damping", "solver", "damping"),
+    "max_record": ("max-record", "response", "max_record"),
+}
+
+
 @dataclass(frozen=True)
 class Variant:
     """The soil discretisation of the study: the paper configs' own (all fields None) or the
@@ -45,10 +55,14 @@ class Variant:
     damping: str | None = None
     max_record: float | None = None
 
+    def _set(self):
+        """(field, value) of the fields given."""
+        return [(f, getattr(self, f)) for f in VARIANT_KEYS if getattr(self, f) is not None]
+
     @property
     def tag(self) -> str:
         """'' for the configs' own discretisation, else e.g. '_n3_h3_constant_q'."""
-        if self == Variant():
+        if not self._set():
             return ""
         size = "cfg" if self.element_size is None else f"{self.element_size:g}"
         return f"_n{self.order or 1}_h{size}_{self.damping or 'rayleigh'}".replace(".", "p")
@@ -57,39 +71,28 @@ class Variant:
         """' on order-N elements (h m, damping)' for a variant, '' for the configs' own."""
         if not self.tag:
             return ""
-        return (f" on order-{self.order or 1} elements ({self.element_size or 0:g} m, "
+        size = "the config's size" if self.element_size is None else f"{self.element_size:g} m"
+        return (f" on order-{self.order or 1} elements ({size}, "
                 f"{(self.damping or 'rayleigh').replace('_', '-')} damping)")
 
     def changes(self) -> str:
         """The config keys the variant sets, as text ('' for none)."""
-        keys = [f"{k} = {v}" for k, v in (
-            ("[mesh] order", self.order), ("[mesh] element_size", self.element_size),
-            ("[mesh] fmax_hz", self.rule_fmax), ("[solver] damping", self.damping and
-                                                 f'"{self.damping}"'),
-            ("[response] max_record", self.max_record)) if v is not None]
+        keys = [f"[{VARIANT_KEYS[f][1]}] {VARIANT_KEYS[f][2]} = "
+                + (f'"{v}"' if isinstance(v, str) else f"{v}") for f, v in self._set()]
         return f" with {', '.join(keys)}" if keys else ""
 
     def arguments(self, depths=()) -> str:
         """The paper_study.py arguments that run this variant at ``depths`` [m] ('' for the
         configs' own)."""
-        args = [f"--{k} {v}" for k, v in (
-            ("order", self.order), ("element-size", self.element_size),
-            ("rule-fmax", self.rule_fmax), ("damping", self.damping),
-            ("max-record", self.max_record)) if v is not None]
+        args = [f"--{VARIANT_KEYS[f][0]} {v}" for f, v in self._set()]
         if args and depths:
             args.insert(0, "--depths " + " ".join(map(str, depths)))
         return "".join(" " + a for a in args)
 
     def apply(self, cfg: dict) -> dict:
-        mesh = cfg["mesh"]
-        for key, value in (("order", self.order), ("element_size", self.element_size),
-                           ("fmax_hz", self.rule_fmax)):
-            if value is not None:
-                mesh[key] = value
-        if self.damping is not None:
-            cfg.setdefault("solver", {})["damping"] = self.damping
-        if self.max_record is not None:
-            cfg["response"]["max_record"] = self.max_record
+        for f, v in self._set():
+            _, table, key = VARIANT_KEYS[f]
+            cfg.setdefault(table, {})[key] = v
         return cfg
 
 
@@ -129,8 +132,7 @@ def main(argv=None) -> int:
     ap.add_argument("--damping", choices=("rayleigh", "constant_q"), default=None)
     ap.add_argument("--max-record", type=float, default=None, help="[response] max_record [s]")
     args = ap.parse_args(argv)
-    variant = Variant(args.order, args.element_size, args.rule_fmax, args.damping,
-                      args.max_record)
+    variant = Variant(**{f: getattr(args, f) for f in VARIANT_KEYS})
     for h in args.depths:
         _, sm, g, path, reused, mesh_s = greens_for(h, variant=variant)
         print(f"H = {h} m: {sm.mesh.n_elements} elements, G {g.displacement.shape}, "

@@ -62,16 +62,6 @@ def _band_levels(spec: dict, y: float) -> tuple[np.ndarray, np.ndarray]:
     return f, lev
 
 
-def _trend_counts(peak0: dict) -> tuple[str, str]:
-    speeds = sorted({v for v, _ in peak0})
-    classes = sorted({c for _, c in peak0})
-    up = sum(all(peak0[(b, c)] > peak0[(a, c)]
-                 for a, b in zip(speeds, speeds[1:], strict=False)) for c in classes)
-    down = sum(all(peak0[(v, b)] < peak0[(v, a)]
-                   for a, b in zip(classes, classes[1:], strict=False)) for v in speeds)
-    return f"{up} of {len(classes)}", f"{down} of {len(speeds)}"
-
-
 def study(path: Path) -> dict:
     """Everything compared, for one study directory."""
     from vtts_jax.response.zones import amplification_zones
@@ -91,13 +81,15 @@ def study(path: Path) -> dict:
         f, lev = _band_levels(spec, yr)
         bands[f"{yr:g}"] = {"f_nominal_hz": f.tolist(), "accel_leq_db": lev.tolist()}
     timings = json.loads((path / "timings.json").read_text()).get(str(DEPTH), {})
-    speed_up, class_down = _trend_counts({k: p[0] for k, p in peak.items()})
+    from study_report import trend_counts  # benchmarks/study_report.py
+
+    up, n_classes, down, n_speeds = trend_counts({k: p[0] for k, p in peak.items()})
     return {"dir": str(path.relative_to(ROOT)), "y_m": y.tolist(),
             "fmax_valid_hz": float(np.unique(sweep["fmax_valid_hz"])[0]),
             "peak_a_z": {f"{v:g}_{c}": p.tolist() for (v, c), p in peak.items()},
             "vlz_max_db": {f"{v:g}_{c}": p.tolist() for (v, c), p in vlz.items()},
-            "zones_over_H": zones, "bands": bands, "speed_up": speed_up,
-            "class_down": class_down, "timings": timings}
+            "zones_over_H": zones, "bands": bands, "speed_up": f"{up} of {n_classes}",
+            "class_down": f"{down} of {n_speeds}", "timings": timings}
 
 
 def compare(ref: dict, var: dict) -> dict:
@@ -117,14 +109,10 @@ def compare(ref: dict, var: dict) -> dict:
         lr = np.array(b["accel_leq_db"])[np.isin(f, common)]
         lv = np.array(var["bands"][yr]["accel_leq_db"])[np.isin(fv, common)]
         bands[yr] = {"f_nominal_hz": common.tolist(), "delta_db": (lv - lr).tolist()}
-    return {"peak_ratio_above_tunnel": {"min": r0.min(), "median": float(np.median(r0)),
-                                        "max": r0.max()},
-            "peak_ratio_all_receivers": {"min": r_all.min(), "median": float(np.median(r_all)),
-                                         "max": r_all.max()},
-            "vlz_delta_db_above_tunnel": {"min": dv0.min(), "median": float(np.median(dv0)),
-                                          "max": dv0.max()},
-            "vlz_delta_db_all_receivers": {"min": dv.min(), "median": float(np.median(dv)),
-                                           "max": dv.max()},
+    stats = lambda x: {"min": float(x.min()), "median": float(np.median(x)),  # noqa: E731
+                       "max": float(x.max())}
+    return {"peak_ratio_above_tunnel": stats(r0), "peak_ratio_all_receivers": stats(r_all),
+            "vlz_delta_db_above_tunnel": stats(dv0), "vlz_delta_db_all_receivers": stats(dv),
             "band_delta_db": bands}
 
 

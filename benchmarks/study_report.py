@@ -80,6 +80,17 @@ def _spread(res, key, i):
     return out
 
 
+def trend_counts(peak: dict) -> tuple[int, int, int, int]:
+    """The paper's two trends in ``{(speed, class): value}``: (classes whose value rises with
+    every speed step, classes, speeds whose value falls with every class step, speeds)."""
+    speeds = sorted({v for v, _ in peak})
+    classes = sorted({c for _, c in peak})
+    rising = lambda vals: all(b > a for a, b in zip(vals, vals[1:], strict=False))  # noqa: E731
+    up = sum(rising([peak[(v, c)] for v in speeds]) for c in classes)
+    down = sum(rising([peak[(v, c)] for c in reversed(classes)]) for v in speeds)
+    return up, len(classes), down, len(speeds)
+
+
 def _forces_cache(speed, res=None, layout=None):
     """The trimmed track forces of every batch and their passage layout, kept on disk so that
     separate runs of the study (one depth now, the others later) share one track-model run.
@@ -238,25 +249,15 @@ def run_study(depths, variant) -> int:
 
     # the paper's claims against the model
     claims = []
-    n_up = n_all = 0
-    for res in results.values():
-        m = _means(res, "peak_a_z_m_s2", 0)
-        for c in CLASSES:
-            vals = [m[(v, c)] for v in SPEEDS]
-            n_all += 1
-            n_up += all(b > a for a, b in zip(vals, vals[1:], strict=False))
+    counts = np.array([trend_counts(_means(res, "peak_a_z_m_s2", 0))
+                       for res in results.values()]).sum(axis=0)
+    n_up, n_classes, n_cl, n_speeds = (int(x) for x in counts)
     claims.append(("speed up => amplitude up (peak a_z above the tunnel, each depth and class)",
-                   f"{n_up} of {n_all} (depth, class) pairs increase monotonically with speed"))
-    n_cl = n_all = 0
-    for res in results.values():
-        m = _means(res, "peak_a_z_m_s2", 0)
-        for v in SPEEDS:
-            vals = [m[(v, c)] for c in CLASSES]
-            n_all += 1
-            n_cl += all(b < a for a, b in zip(vals, vals[1:], strict=False))
+                   f"{n_up} of {n_classes} (depth, class) pairs increase monotonically with "
+                   "speed"))
     claims.append(("better track (AAR class 1 -> 6) => smaller amplitude",
-                   f"{n_cl} of {n_all} (depth, speed) pairs decrease monotonically from class 1 "
-                   "to 6"))
+                   f"{n_cl} of {n_speeds} (depth, speed) pairs decrease monotonically from class "
+                   "1 to 6"))
     if len(results) > 1:
         n_d = n_all = 0
         hs = sorted(results)
@@ -401,7 +402,9 @@ def _write_markdown(results, claims, timings, fig11, wall, out, variant):
               f"superposition, metrics, figures; after the Green's runs): {total:.0f} s; the "
               f"Green's runs: {greens:.0f} s. The track forces are computed once and reused for "
               "every depth (same train, layout and reach). Each figure is from the run that "
-              "produced the cached result, on a 2-core machine that ran two or three such "
-              f"processes at once: upper figures. `{out.name}/timings.json` has every figure.",
+              "produced the cached result" + (
+                  ", on a 2-core machine that ran two or three such processes at once: upper "
+                  "figures" if not variant.tag else ", alone on the 2-core machine") +
+              f". `{out.name}/timings.json` has every figure.",
               ""]
     out.with_suffix(".md").write_text("\n".join(lines))
