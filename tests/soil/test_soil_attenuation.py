@@ -144,28 +144,39 @@ def test_constant_q_on_hex8_is_a_config_error():
         setup(mesh, mat, SolverTable().replace(damping="constant_q"))
 
 
-def test_constant_q_tunnel_with_the_pml_under_lts_is_stable_and_decays():
-    """The benchmark's ring (a cut of it: 21 x 21 x 30 m quarter model) at order 2 with the PML
-    and constant Q: the set-up warns of the pair, keeps local time stepping, the stability
-    check of the one-step map (memory fields included) passes, and the record decays after
-    the 20 Hz pulse (a 150 Hz pulse grows: benchmarks/constant_q_growth.py)."""
+def _ring_cut(order: int, lx: float, ly: float, depth: float, duration: float,
+              f0: float | None = None) -> dict:
+    """The benchmark's ring config cut to an ``lx x ly x depth`` [m] quarter model at ``order``
+    on 3 m elements with the PML and constant Q, recording ``duration`` [s] (``f0`` [Hz]: the
+    Ricker's centre frequency, peaking at 0.01 s; None: the config's 20 Hz)."""
     import tomllib
     from pathlib import Path
 
-    from vtts_jax.soil.factory import from_config
-
     root = Path(__file__).resolve().parents[2]
     cfg = tomllib.loads((root / "configs/paper/mfs_benchmark.toml").read_text())
-    cfg["domain"].update(length_x=21.0, width_y=42.0, depth=30.0)
-    cfg["layers"][0]["bottom"] = 30.0
-    cfg["mesh"].update(element_size=3.0, order=2, fmax_hz=12.0)
+    cfg["domain"].update(length_x=lx, width_y=ly, depth=depth)
+    cfg["layers"][0]["bottom"] = depth
+    cfg["mesh"].update(element_size=3.0, order=order, fmax_hz=12.0)
     cfg["solver"].update(damping="constant_q")
-    cfg["time"]["duration"] = 0.3
+    cfg["time"]["duration"] = duration
+    if f0 is not None:
+        cfg["loads"]["point"][0].update(f0=f0, t0=0.01)
     cfg.pop("output", None)
-    # the pair is warned of: it grows after a high-frequency pulse
-    # (benchmarks/constant_q_growth.py); this 20 Hz pulse over 0.3 s decays
-    with pytest.warns(UserWarning, match="'constant_q' with 'absorbing.kind' = 'pml'"):
-        solver, run, _ = from_config(cfg)
+    return cfg
+
+
+def test_constant_q_tunnel_with_the_pml_under_lts_is_stable_and_decays():
+    """The benchmark's ring (a cut of it: 21 x 42 x 30 m quarter model) at order 2 with the PML
+    and constant Q: the set-up does not warn of the pair, keeps local time stepping, the
+    stability check of the one-step map (memory fields included) passes, and the record decays
+    after the 20 Hz pulse."""
+    import warnings
+
+    from vtts_jax.soil.factory import from_config
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        solver, run, _ = from_config(_ring_cut(2, 21.0, 42.0, 30.0, 0.3))
     assert solver.arrays.attenuation is not None
     info = solver.time_stepping_info()
     assert info["scheme"] == "lts" and info["stability"]["stable"], info
@@ -175,3 +186,31 @@ def test_constant_q_tunnel_with_the_pml_under_lts_is_stable_and_decays():
     assert np.all(np.isfinite(v)) and v.max() > 0
     # the 20 Hz Ricker (peak at 0.075 s) has passed the points by 0.2 s
     assert v[:, int(0.85 * n):].max() < 0.2 * v.max()
+
+
+def test_constant_q_with_the_pml_decays_after_a_high_frequency_pulse():
+    """A 150 Hz pulse in a 12 x 21 x 21 m cut of the ring at order 3: the whole model's energy
+    falls in every chunk after 0.1 s and by 1e-2 over the last 0.15 s. With the PML's
+    correction stresses on the unrelaxed moduli (the elastic displacement, not the relaxed one)
+    this model's energy rose 1,000-fold from 0.15 to 0.25 s (benchmarks/constant_q_growth.py
+    measures the larger cut)."""
+    import warnings
+
+    from vtts_jax.soil.factory import from_config
+
+    duration = 0.25
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the cut breaks the size rule of the 12 Hz check
+        solver, _, _ = from_config(_ring_cut(3, 12.0, 21.0, 21.0, duration, f0=150.0))
+    hist = []
+
+    def record(state, done):
+        hist.append((done * solver.dt, solver.energy(state)))
+        return False
+
+    solver.run(solver.n_steps_for(duration), progress=False, stop_when=record)
+    t, e = np.array(hist).T
+    late = e[t >= 0.1]
+    assert np.all(np.isfinite(e)) and e.max() > 0
+    assert np.all(np.diff(late) < 0), late / e.max()
+    assert late[-1] < 1e-2 * late[0], late / e.max()

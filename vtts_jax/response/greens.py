@@ -68,7 +68,7 @@ from vtts_jax.io import write_npz
 from vtts_jax.soil.sources import STANDARD_HALF_GAUGE
 
 #: Bumped whenever what a Green's file holds or how it is computed changes (old caches miss).
-SCHEMA_VERSION = 4
+SCHEMA_VERSION = 5
 
 ARRAYS = ("displacement", "velocity", "acceleration")
 

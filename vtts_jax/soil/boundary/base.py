@@ -32,7 +32,8 @@ class AbstractBoundary:
     ``r <- subtract_forces(arrays, memory, r, u, v, mass)``, then the update
     ``v_{n+1/2} (1 + g + kk) = v_{n-1/2} (1 - g + kk) + dt a`` with
     ``(g_b, kk) = diagonal(arrays, dt)`` and ``g = g_b + g_damping``, and finally
-    ``memory' = update_memory(arrays, memory, u_n, u_{n+1}, dt)``.
+    ``memory' = update_memory(arrays, memory, u_n, u_{n+1}, dt, anelastic)``, ``anelastic``
+    the constant-Q memory fields ``(z_n, z_{n+1})`` (None without constant Q).
     """
 
     explicit_terms: ClassVar[bool] = False
@@ -52,8 +53,9 @@ class AbstractBoundary:
         return 0.0, 0.0
 
     def update_memory(self, arrays: Any, memory: Any, u: jax.Array, u_new: jax.Array,
-                      dt: float) -> Any:
-        """The memory at t_{n+1} from u_n and u_{n+1}."""
+                      dt: float, anelastic: tuple | None = None) -> Any:
+        """The memory at t_{n+1} from u_n and u_{n+1} (and the constant-Q memory fields
+        ``anelastic = (z_n, z_{n+1})``, where the boundary's terms relax with the soil)."""
         return memory
 
 

@@ -298,8 +298,8 @@ class PML(AbstractBoundary):
         return (0.5 * dt * arrays.e1)[None], (0.25 * dt * dt * arrays.k1)[None]
 
     def update_memory(self, arrays: PMLArrays, memory: PMLMemory, u: jax.Array, u_new: jax.Array,
-                      dt: float) -> PMLMemory:
-        """:meth:`update`."""
+                      dt: float, anelastic: tuple | None = None) -> PMLMemory:
+        """:meth:`update` (hex8 has no constant Q: ``anelastic`` is always None)."""
         return self.update(arrays, memory, u, u_new, dt)
 
     def beta_per_quad(self, arrays: PMLArrays, n_quads: int) -> np.ndarray:

@@ -216,32 +216,38 @@ def sem_pml_geometry(sem: ExtrudedSem, spec: PMLSpec, faces: tuple[str, ...]) ->
 
 class SemPMLGroupArrays(eqx.Module):
     """Material-dependent arrays of one group: ``d0`` (nq_g,) [1/s], ``lam``, ``mu`` (nq_g,)
-    [Pa], ``beta0`` (nq_g,) [s] the stabilising beta at the outer face (None: none)."""
+    [Pa], ``beta0`` (nq_g,) [s] the stabilising beta at the outer face (None: none), ``y``
+    (L, nq_g) the constant-Q anelastic coefficients of the elements (None: elastic moduli)."""
 
     d0: jax.Array
     lam: jax.Array
     mu: jax.Array
     beta0: jax.Array | None = None
+    y: jax.Array | None = None
 
 
 class SemPMLMemory(eqx.Module):
     """Memory at t_n: nodal ``U`` (U1 (3, n2N, nxn); U2, U3 on the memory rows) and per group,
-    per active direction j, ``psi_j`` (3, nq_g, N+1, N+1, ns_g, N+1) at the GLL points."""
+    per active direction j, ``psi_j`` (3, nq_g, N+1, N+1, ns_g, N+1) at the GLL points; with
+    constant Q, ``Z`` the same filters of the soil's memory fields z_l (``Z1 = G z_l``
+    (3 L, n2N, nxn), ``Z2 = G Z1`` on U2's rows where U2 is kept), None without."""
 
     U: tuple[jax.Array, ...]
     psi: tuple[tuple[jax.Array, ...], ...]
+    Z: tuple[jax.Array, ...] | None = None
 
 
 def sem_pml_arrays(sem: ExtrudedSem, spec: PMLSpec, pgeom: SemPMLGeometry,
                    geom: ExtrudedSemGeometry, lam_q, mu_q, cp_q, rho_q, dtype,
                    beta_cap_q: np.ndarray | None = None,
-                   unstretched_q: np.ndarray | None = None) -> PMLArrays:
+                   unstretched_q: np.ndarray | None = None, y_q=None) -> PMLArrays:
     """The :class:`~vtts_jax.soil.boundary.pml.PMLArrays` (groups of
     :class:`SemPMLGroupArrays`, the nodal coefficients as hex8's) from per-element
     ``lam_q, mu_q`` [Pa], ``cp_q`` [m/s], ``rho_q`` [kg/m^3] (nq,) (JAX; differentiable).
     ``beta_cap_q`` (nq,) [s]: a bound of the stabilising beta per section element (None:
     none); ``unstretched_q`` (nq,) bool: elements with d_0 = 0 (the stiff concrete of the LTS
-    fine level, as for hex8)."""
+    fine level, as for hex8); ``y_q`` (L, nq): the constant-Q anelastic coefficients of each
+    element, whose correction stresses then relax as the interior's (None: elastic)."""
     d0_q = element_d0(spec, cp_q, pgeom.host_quads, unstretched_q, dtype)
     groups = []
     for g in pgeom.groups:
@@ -256,8 +262,9 @@ def sem_pml_arrays(sem: ExtrudedSem, spec: PMLSpec, pgeom: SemPMLGeometry,
                 cap = (np.asarray(beta_cap_q, np.float64)[g.quads]
                        / np.maximum(g.beta_top, 1e-300))
                 beta0 = jnp.minimum(beta0, jnp.asarray(cap, dtype))
+        y = None if y_q is None else jnp.asarray(y_q)[:, g.quads].astype(dtype)
         groups.append(SemPMLGroupArrays(d0_q[g.quads], lam_q[g.quads].astype(dtype),
-                                        mu_q[g.quads].astype(dtype), beta0))
+                                        mu_q[g.quads].astype(dtype), beta0, y))
     # mass-side coefficients: the averages of d_0^k over the elements at each node, weighted
     # by the element's share of the node's GLL mass
     n = sem.order
@@ -293,14 +300,20 @@ class SemPML(AbstractBoundary):
     """The PML terms of the explicit step on an order-N mesh (static layout; arrays passed in):
     the :class:`~vtts_jax.soil.boundary.pml.PML` interface (``subtract_forces``, ``diagonal``,
     ``update_memory``, ``zero_memory``, ``beta_per_quad``) with the point-wise stretching of the
-    module docstring."""
+    module docstring. With ``mechanisms`` L > 0 (constant Q) the correction stresses act on
+    the relaxed displacement of each element, ``u_e - sum_l Y_l,e z_l,e``, as the interior's
+    (module docstring, "Constant Q"), and the memory carries the filters ``Z`` of the z_l."""
 
     explicit_terms = True
 
     def __init__(self, sem: ExtrudedSem, spec: PMLSpec, geom: SemPMLGeometry,
-                 sem_geom: ExtrudedSemGeometry | None = None):
+                 sem_geom: ExtrudedSemGeometry | None = None, mechanisms: int = 0):
         self.mesh, self.spec, self.geom = sem, spec, geom
         self.order = max(geom.order, 1)
+        self.mechanisms = int(mechanisms)
+        # the stiffness side reads U1 in every group and U2 in groups of two or three
+        # stretched directions; U3 is the mass side's only, which does not relax
+        self.relaxed_order = min(self.order, 2) if self.mechanisms else 0
         sg = geometry(sem) if sem_geom is None else sem_geom
         self._dm = np.asarray(sg.dmat)
         self._dmt = np.ascontiguousarray(self._dm.T)
@@ -324,6 +337,18 @@ class SemPML(AbstractBoundary):
             part = _join_slabs(fe[..., off: off + s1 - s0, :], n)  # (3, nq, p, p, nx_run)
             out = out.at[:, sec, s0 * n: s1 * n + 1].add(part.reshape(3, sec.size, -1))
         return out
+
+    def _relaxed(self, k: int, ga: SemPMLGroupArrays, f: jax.Array, zf: jax.Array | None,
+                 rows: bool = False) -> jax.Array:
+        """Element arrays of the field ``f`` (3, ...) less ``sum_l Y_l,e zf_l``, ``zf``
+        (3 L, ...) the same field of the memory fields z_l (None, or no ``ga.y``: ``f``'s)."""
+        fe = self._gather(k, f, rows)
+        if zf is None or ga.y is None:
+            return fe
+        ze = self._gather(k, zf, rows)
+        ze = ze.reshape((self.mechanisms, 3) + ze.shape[1:])
+        y = ga.y.astype(fe.dtype)[:, None, :, None, None, None, None]
+        return fe - jnp.sum(y * ze, axis=0)
 
     def _grad(self, k: int, ue: jax.Array, dirs=DIRS) -> dict[str, jax.Array]:
         """Physical derivatives {"x": du/dx, ...} (each (3, ...), the components along axis 0)
@@ -372,7 +397,13 @@ class SemPML(AbstractBoundary):
         psi = tuple(
             tuple(jnp.zeros((3, g.quads.size, p, p, g.slabs.size, p), dtype) for _ in g.active)
             for g in self.geom.groups)
-        return SemPMLMemory(nodal, psi)
+        Z = None
+        if self.relaxed_order:
+            lz = 3 * self.mechanisms
+            Z = (jnp.zeros((lz,) + self.mesh.field_shape[1:], dtype),) + tuple(
+                jnp.zeros((lz, r.size, nxn), dtype)
+                for r in self.geom.memory_rows[: self.relaxed_order - 1])
+        return SemPMLMemory(nodal, psi, Z)
 
     def beta_per_quad(self, arrays: PMLArrays, n_quads: int) -> np.ndarray:
         """(nq,) largest stabilising beta [s] of each section element over its PML points
@@ -388,7 +419,7 @@ class SemPML(AbstractBoundary):
               ) -> jax.Array:
         """The element part of the PML force (3, n2N, nxn) [N] at t_n (``v``: the lagged
         velocity of the stabilising beta term)."""
-        U = mem.U
+        U, Z = mem.U, mem.Z
         dtype = U[0].dtype
         out = jnp.zeros(self.mesh.field_shape, dtype)
         for k, (g, ga, psi) in enumerate(zip(self.geom.groups, arrays.groups, mem.psi,
@@ -396,7 +427,7 @@ class SemPML(AbstractBoundary):
             d = self._stretch(k, ga, dtype)
             lam = ga.lam.astype(dtype)[:, None, None, None, None]
             mu = ga.mu.astype(dtype)[:, None, None, None, None]
-            h1 = self._grad(k, self._gather(k, U[0]))
+            h1 = self._grad(k, self._relaxed(k, ga, U[0], None if Z is None else Z[0]))
             # A_jl: A_jj = sum of the other active d's, A_jl = d of the third direction
             A = {}
             for j in DIRS:
@@ -420,7 +451,8 @@ class SemPML(AbstractBoundary):
                     sig[i, j] = t
             # Y_j,k = B_j dU2_k/dx_j - d_j psi_j,k
             two = [j for j in DIRS if sum(m in g.active for m in DIRS if m != j) == 2]
-            h2 = self._grad(k, self._gather(k, U[1], rows=True), two) if two else {}
+            h2 = (self._grad(k, self._relaxed(k, ga, U[1], None if Z is None else Z[1],
+                                              rows=True), two) if two else {})
             for j in DIRS:
                 y = None
                 if j in two:
@@ -467,9 +499,11 @@ class SemPML(AbstractBoundary):
         return (0.5 * dt * arrays.e1)[None], (0.25 * dt * dt * arrays.k1)[None]
 
     def update_memory(self, arrays: PMLArrays, mem: SemPMLMemory, u0: jax.Array,
-                      u1: jax.Array, dt: float) -> SemPMLMemory:
+                      u1: jax.Array, dt: float, anelastic: tuple | None = None
+                      ) -> SemPMLMemory:
         """Memory at t_{n+1} (the trapezoidal rule of :meth:`~vtts_jax.soil.boundary.pml.PML.
-        update`, point by point for psi)."""
+        update`, point by point for psi); ``anelastic = (z_n, z_{n+1})``, the constant-Q
+        memory fields (L, 3, n2N, nxn), drive ``Z`` and relax psi's sources."""
         dtype = u0.dtype
         h = jnp.asarray(dt, dtype)
         a = jnp.asarray(self.spec.alpha, dtype)
@@ -477,14 +511,25 @@ class SemPML(AbstractBoundary):
                                     self.spec.alpha, dt)
         ubar = 0.5 * (u0 + u1)
         Ubar = [0.5 * (mem.U[k] + U_new[k]) for k in range(len(U_new))]
+        Z_new, zbar, Zbar = None, None, (None, None)
+        if self.relaxed_order:
+            if anelastic is None:
+                raise ValueError("SemPML with constant Q: update_memory() needs the memory "
+                                 "fields anelastic = (z_n, z_{n+1})")
+            z0, z1 = (z.reshape((-1,) + z.shape[2:]) for z in anelastic)
+            Z_new = update_nodal_memory(mem.Z, z0, z1, self.geom.memory_rows,
+                                        self.relaxed_order, self.spec.alpha, dt)
+            zbar = 0.5 * (z0 + z1)
+            Zbar = tuple(0.5 * (mem.Z[k] + Z_new[k]) for k in range(len(Z_new))) + (None,)
         psi_new = []
         for k, (g, ga, psi) in enumerate(zip(self.geom.groups, arrays.groups, mem.psi,
                                               strict=True)):
             d = self._stretch(k, ga, dtype)
             act = g.active
-            hu = self._grad(k, self._gather(k, ubar), act)
-            h1 = self._grad(k, self._gather(k, Ubar[0]), act) if len(act) > 1 else {}
-            h2 = (self._grad(k, self._gather(k, Ubar[1], rows=True), act)
+            hu = self._grad(k, self._relaxed(k, ga, ubar, zbar), act)
+            h1 = (self._grad(k, self._relaxed(k, ga, Ubar[0], Zbar[0]), act)
+                  if len(act) > 1 else {})
+            h2 = (self._grad(k, self._relaxed(k, ga, Ubar[1], Zbar[1], rows=True), act)
                   if len(act) > 2 else {})
             new = []
             for j, p in zip(act, psi, strict=True):
@@ -497,7 +542,7 @@ class SemPML(AbstractBoundary):
                 c = (a + d[j]) * h
                 new.append(((1.0 - c / 2) * p + h * z) / (1.0 + c / 2))
             psi_new.append(tuple(new))
-        return SemPMLMemory(U_new, tuple(psi_new))
+        return SemPMLMemory(U_new, tuple(psi_new), Z_new)
 
 
 def low_frequency_stretch(spec: PMLSpec, geom: SemPMLGeometry, cp_q: np.ndarray

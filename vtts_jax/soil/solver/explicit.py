@@ -261,9 +261,11 @@ def make_forced_step(
             g = gb + gd
             v_new = ((1.0 - g + kk) * v + h * acc) / (1.0 + g + kk)
         u_new = u + h * v_new
-        mem_new = boundary.update_memory(sys.boundary, state.memory, u, u_new, dt)
         anel_new = (None if att is None
                     else update_memory(att, dt, state.anelastic, u, u_new))
+        mem_new = boundary.update_memory(
+            sys.boundary, state.memory, u, u_new, dt,
+            anelastic=None if att is None else (state.anelastic, anel_new))
         if receivers is None:
             rec = ()
         else:

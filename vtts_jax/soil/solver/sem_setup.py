@@ -194,7 +194,8 @@ def sem_system_arrays(sem: ExtrudedSem, materials: MaterialTable, dtype, rayleig
         lam_q, mu_q = sys.ke
         boundary = sem_pml_arrays(sem, pml.spec, pml.geom, geom, lam_q, mu_q, cp_q, rho_q,
                                   dtype, beta_cap_q=pml_beta_cap,
-                                  unstretched_q=pml_unstretched_q)
+                                  unstretched_q=pml_unstretched_q,
+                                  y_q=None if sys.attenuation is None else sys.attenuation.y_q)
     return SystemArrays(ke=sys.ke, beta_q=sys.beta_q, beta=sys.beta, inv_mass=sys.inv_mass,
                         damping=sys.damping + extra.astype(dtype), mass=sys.mass,
                         mask=sys.mask, boundary=boundary, attenuation=sys.attenuation)
@@ -249,18 +250,9 @@ def sem_setup(
         unused = absorbing.unused_pml_keys(sem.order)
         if unused:
             warnings.warn(unused, UserWarning, stacklevel=3)
-        pml = SemPML(sem, pspec, sem_pml_geometry(sem, pspec, faces), geom)
+        pml = SemPML(sem, pspec, sem_pml_geometry(sem, pspec, faces), geom,
+                     mechanisms=0 if constant_q is None else constant_q.mechanisms)
         check_pml_stretch(pml, np.sqrt((lam + 2.0 * mu) / rho))
-        if constant_q is not None:
-            # measured (benchmarks/constant_q_growth.py): after a 150 Hz pulse the energy of a
-            # ring cut grows at +31 /s (LTS) and +80 /s (single rate) with the PML, and decays
-            # at -42 / -48 /s with the damping layer
-            warnings.warn(
-                "config key 'solver.damping' = 'constant_q' with 'absorbing.kind' = 'pml': "
-                "this pair can grow after high-frequency excitation (measured on a cut of the "
-                "benchmark ring: energy up at 31-80 /s from 0.2 s); 'absorbing.kind' = "
-                "'damping' decays (docs/soil_attenuation.md, \"With the PML\")",
-                UserWarning, stacklevel=3)
         if pspec.stiffness_xi > 0:
             cap = pml_beta_cap(pml, omega_q, beta_q)
 
