@@ -5,8 +5,11 @@ rate, for each ``--absorbing`` kind ("off": no absorbing layer, a closed box) an
 The energy (kinetic + strain, the scheme's) after every chunk, over its maximum.
 
     python benchmarks/constant_q_growth.py [--absorbing pml damping off] [--damping constant_q]
+        [--update]
 
-Writes benchmarks/results/constant_q_growth.json.
+Writes benchmarks/results/constant_q_growth.json; with ``--update`` the rows run replace those
+of the same (absorbing, damping, time stepping) in it and the others are kept, each row with the
+command and date that produced it.
 """
 
 from __future__ import annotations
@@ -68,21 +71,33 @@ def main(argv=None) -> int:
     ap.add_argument("--damping", nargs="+", default=["constant_q"])
     ap.add_argument("--time-stepping", nargs="+", default=["lts", "single"])
     ap.add_argument("--json", type=Path, default=ROOT / "benchmarks/results/constant_q_growth.json")
+    ap.add_argument("--update", action="store_true",
+                    help="replace the rows run in the existing JSON, keep the others")
     args = ap.parse_args(argv)
+    command = "python benchmarks/constant_q_growth.py " + " ".join(sys.argv[1:])
     rows = []
     for a in args.absorbing:
         for d in args.damping:
             for ts in args.time_stepping:
                 r = energy_history(a, d, ts)
+                r.update(command=command, date=time.strftime("%Y-%m-%d"))
                 rows.append(r)
                 print(f"{a:8s} {d:10s} {ts:6s} dt {r['dt_s']:.3g} s: energy/max at "
                       + ", ".join(f"{k} s {v:.2e}" for k, v in r["energy_over_max_at"].items())
                       + f"; slope after 0.2 s {r['log_energy_slope_after_0.2s_per_s']:+.1f} /s",
                       flush=True)
+    import json
+
     from vtts_jax.io import write_json
 
-    write_json(args.json, {"command": "python benchmarks/constant_q_growth.py "
-                           + " ".join(sys.argv[1:]), "rows": rows})
+    if args.update and args.json.is_file():
+        old = json.loads(args.json.read_text())
+        key = lambda r: (r["absorbing"], r["damping"], r["time_stepping"])  # noqa: E731
+        ran = {key(r) for r in rows}
+        for r in old["rows"]:
+            r.setdefault("command", old.get("command"))
+        rows = [r for r in old["rows"] if key(r) not in ran] + rows
+    write_json(args.json, {"rows": rows})
     return 0
 
 

@@ -319,10 +319,9 @@ def _write_markdown(results, claims, timings, fig11, wall, out, variant):
         "",
     ]
     if variant.damping == "constant_q":
-        lines += ["**Constant Q with the configs' PML**, a pair that can grow after high-frequency "
-                  "excitation (docs/soil_attenuation.md, \"With the PML\"): read "
-                  "docs/paper_study_sem.md (its status and the Green's tails) before using these "
-                  "figures.", ""]
+        lines += ["**Constant Q with the configs' PML** (the layer relaxes with the body: "
+                  "docs/soil_attenuation.md, \"With the PML\"). The comparison with the hex8 "
+                  "study and the Green's tails are in docs/paper_study_sem.md.", ""]
     lines += [
         "## The paper's claims and what the model gives",
         "",

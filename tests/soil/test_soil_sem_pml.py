@@ -40,11 +40,12 @@ def _quarter(n: int, size: float = 4.0, h: float = 2.0) -> ExtrudedSem:
     return ExtrudedSem.from_extruded(m, n)
 
 
-def _reference_extra_force(sem, spec, u_hat, omega, beta_xi):
+def _reference_extra_force(sem, spec, u_hat, omega, beta_xi, relative_modulus=1.0):
     """``(K_F - K) u + p^2 M (S - 1) u + p B u`` [N] (complex, (3, n2N, nxn)) of the continuous
     CFS PML at every GLL point (B the stabilising beta's stiffness), from coordinates: the
     test's own profiles, the full ``C_ijkl F_jl`` and the force as the gradient of the
-    bilinear form."""
+    bilinear form. ``relative_modulus`` m(w): the moduli of the stretched body are m(w) times
+    the unrelaxed ones (constant Q; the stabilising beta keeps the unrelaxed)."""
     g = geometry(sem)
     n, L = sem.order, spec.thickness
     p = 1j * omega
@@ -73,7 +74,8 @@ def _reference_extra_force(sem, spec, u_hat, omega, beta_xi):
                 for ll in range(3):
                     C[i, j, k, ll] = (lam * (i == j) * (k == ll)
                                       + mu * ((i == k) * (j == ll) + (i == ll) * (j == k)))
-    W = (F - 1.0) + p * beta[None, None]  # the filter less the interior's, plus p beta
+    # the filter less the interior's, on the body's moduli, plus p beta
+    W = relative_modulus * (F - 1.0) + p * beta[None, None]
     D = g.dmat
     G = g.ginv[..., None, None]  # (k, j, q, a, b, 1, 1)
     wdet = g.wdet[:, :, :, None, :]
@@ -155,6 +157,64 @@ def test_time_domain_terms_reach_the_frequency_domain_pml_operator(order):
         want = np.real(ref * np.exp(1j * omega * t))
         err = np.abs(np.asarray(got) - want).max() / np.abs(want).max()
         assert err < 2e-5, err
+
+
+def test_with_constant_q_the_terms_reach_the_pml_operator_of_the_attenuating_body():
+    """As above at N = 2 with constant Q (xi = 0.04, 1-100 Hz, 3 mechanisms): the memory fields
+    z_l of the body (their harmonic steady state) drive the PML's Z and psi, and the extra force
+    reaches the operator whose stretched moduli are m(w) M_U: within 2e-5 of its largest value
+    (measured 2.7e-7). With the correction on the elastic displacement (the unrelaxed moduli)
+    it is off by 0.14."""
+    from vtts_jax.soil.fem.attenuation import ConstantQ, anelastic_coefficients
+    from vtts_jax.soil.fem.attenuation import relative_modulus as rel_mod
+
+    order = 2
+    with jax.enable_x64(True):
+        sem = _quarter(order)
+        spec = AbsorbingSpec(kind="pml", thickness=2.0, pml_reflection=0.246,
+                             pml_sem_stiffness_xi=0.35).pml_spec(order)
+        pg = sem_pml_geometry(sem, spec, FACES)
+        cq = ConstantQ(1.0, 100.0, 3, 10.0)
+        y = np.asarray(anelastic_coefficients(jnp.asarray([0.04]), cq))[0]  # (L,)
+        lam, mu = RHO * (CP**2 - 2 * CS**2), RHO * CS**2
+        nq = sem.n_section_elements
+        args = (sem, spec, pg, geometry(sem), jnp.full(nq, lam), jnp.full(nq, mu),
+                jnp.full(nq, CP), jnp.full(nq, RHO), jnp.float64)
+        y_q = jnp.asarray(np.repeat(y[:, None], nq, axis=1))
+        rng = np.random.default_rng(3)
+        u_hat = rng.standard_normal(sem.field_shape) + 1j * rng.standard_normal(sem.field_shape)
+        omega, dt, steps = 2 * np.pi * 15.0, 2e-5, 12500
+        mass = lumped_mass(sem, RHO)
+        uh = jnp.asarray(u_hat)
+        wl = jnp.asarray(cq.omega_l)
+        zh = (wl / (wl + 1j * omega))[:, None, None, None] * uh[None]  # (L, 3, n2N, nxn)
+
+        def at(f, t):
+            return jnp.real(f * jnp.exp(1j * omega * t))
+
+        m_w = complex(rel_mod(jnp.asarray(y), cq, omega))
+        ref = _reference_extra_force(sem, spec, u_hat, omega, spec.stiffness_xi, m_w)
+        t = steps * dt
+        want = np.real(ref * np.exp(1j * omega * t))
+        errs = {}
+        for name, mech, yq in (("relaxed", cq.mechanisms, y_q), ("elastic", 0, None)):
+            pml = SemPML(sem, spec, pg, mechanisms=mech)
+            arrays = sem_pml_arrays(*args, y_q=yq)
+
+            def body(mem, k, pml=pml, arrays=arrays):
+                t0, t1 = k * dt, (k + 1) * dt
+                return pml.update_memory(arrays, mem, at(uh, t0), at(uh, t1), dt,
+                                         anelastic=(at(zh, t0), at(zh, t1))), None
+
+            mem = jax.jit(lambda m, body=body: jax.lax.scan(body, m, jnp.arange(steps))[0])(
+                pml.zero_memory(jnp.float64))
+            u, v = at(uh, t), at(1j * omega * uh, t)
+            got = (pml.force(arrays, mem, v)
+                   + nodal_memory_force(arrays, mem.U, pg.memory_rows, mass)
+                   + (mass * arrays.k1)[None] * u + (mass * arrays.e1)[None] * v)
+            errs[name] = float(np.abs(np.asarray(got) - want).max() / np.abs(want).max())
+        assert errs["relaxed"] < 2e-5, errs
+        assert errs["elastic"] > 0.05, errs
 
 
 MAT = MaterialTable.from_velocities(("soil",), [CP], [CS], [RHO], [0.0])

@@ -31,6 +31,16 @@ over the elements holding the node weighted by their share of its mass (d_0 is p
 Everything vanishes where every d is zero. Derivation and measurements: docs/soil_pml.md,
 "Order N".
 
+**Constant Q.** The stretched body is the attenuating one, ``M(w) F_jl`` with
+``M(w) = M_U (1 - sum_l Y_l w_l / (w_l + p))``: the interior's M(w) acts as M_U on the relaxed
+displacement ``u_e - sum_l Y_l,e z_l,e`` of each element, so the correction stresses above
+take M_U (``lam``, ``mu``, the unrelaxed moduli) and the relaxed fields: ``U1 - sum_l Y_l
+Z1_l`` for U1, likewise U2, with ``Z1_l = G z_l``, ``Z2_l = G Z1_l`` (G and the relaxation
+commute), and psi driven by the relaxed gradients. The mass side has no moduli and keeps u's
+U1..U3; the stabilising beta acts on v. Correction stresses on the elastic displacement
+(``M(w) + M_U (F - 1)``, not a stretched passive body) grew after high-frequency excitation
+(docs/soil_attenuation.md, "With the PML").
+
 Elements with a non-zero d at some GLL point are grouped by which directions stretch (x-end
 slabs: x; side layer: y; bottom: z; edges and corners: two or three), each group gathered from
 the canonical field (3, n2N, nxn) into element arrays (3, nq_g, N+1, N+1, ns_g, N+1) by index
