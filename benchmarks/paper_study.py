@@ -133,8 +133,10 @@ def main(argv=None) -> int:
     ap.add_argument("--max-record", type=float, default=None, help="[response] max_record [s]")
     args = ap.parse_args(argv)
     variant = Variant(**{f: getattr(args, f) for f in VARIANT_KEYS})
+    keys = {}
     for h in args.depths:
         _, sm, g, path, reused, mesh_s = greens_for(h, variant=variant)
+        keys[h] = g.key
         print(f"H = {h} m: {sm.mesh.n_elements} elements, G {g.displacement.shape}, "
               f"record {g.info['record_length_s']:.3f} s, wall {g.info.get('wall_s', 0):.0f} s"
               f"{' (cached)' if reused else ''} -> {path}", flush=True)
@@ -142,7 +144,7 @@ def main(argv=None) -> int:
         return 0
     from study_report import run_study  # noqa: E402  (benchmarks/study_report.py)
 
-    return run_study(args.depths, variant)
+    return run_study(args.depths, variant, greens_keys=keys)
 
 
 if __name__ == "__main__":

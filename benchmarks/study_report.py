@@ -151,7 +151,8 @@ def _save_result(depth: int, res, tag: str = "") -> None:
               "receiver_y": g.receiver_y, "receiver_z": g.receiver_z,
               "names": np.array(res.prep.soil.receiver_names), "n_line": res.prep.soil.n_line,
               "depth": res.prep.soil.tunnel_depth, "n_elements": res.prep.soil.mesh.n_elements,
-              "map_x": res.prep.layout.map_x, "greens_reused": res.prep.greens_reused}
+              "map_x": res.prep.layout.map_x, "greens_reused": res.prep.greens_reused,
+              "greens_key": str(g.key)}
     for group, d in (("m", res.metrics), ("s", res.spectra), ("w", res.wheel),
                      ("p", res.map or {})):
         for k, v in d.items():
@@ -159,8 +160,10 @@ def _save_result(depth: int, res, tag: str = "") -> None:
     write_npz(_result_path(depth, tag), **arrays)
 
 
-def _load_result(depth: int, tag: str = ""):
-    """A saved depth as a light stand-in for a SweepResult (what the report reads), or None."""
+def _load_result(depth: int, tag: str = "", greens_key: str | None = None):
+    """A saved depth as a light stand-in for a SweepResult (what the report reads), or None
+    (none saved, or, with ``greens_key``, saved from other Green's functions than those of that
+    key: a fix of the solver bumps the Green's schema and so the key)."""
     from types import SimpleNamespace
 
     path = _result_path(depth, tag)
@@ -168,6 +171,11 @@ def _load_result(depth: int, tag: str = ""):
         return None
     with np.load(path) as z:
         d = {k: z[k] for k in z.files}
+    saved = str(d["greens_key"]) if "greens_key" in d else None
+    if greens_key is not None and saved != greens_key:
+        print(f"H = {depth} m: the metrics in {path} are from other Green's functions "
+              f"(key {str(saved)[:12]}, now {greens_key[:12]}): recomputed", flush=True)
+        return None
     grp = lambda g: {k.split(":", 1)[1]: v for k, v in d.items() if k.startswith(g + ":")}  # noqa: E731
     gi = json.loads(str(d["greens_info"]))
     greens = SimpleNamespace(receiver_y=d["receiver_y"], receiver_z=d["receiver_z"], info=gi)
@@ -182,8 +190,9 @@ def _load_result(depth: int, tag: str = ""):
                            times=json.loads(str(d["times"])))
 
 
-def run_study(depths, variant) -> int:
-    """Every depth's sweep (cached metrics reused), the figures, CSVs, timings.json and the
+def run_study(depths, variant, greens_keys: dict | None = None) -> int:
+    """Every depth's sweep (cached metrics reused where they are from the Green's functions of
+    ``greens_keys[depth]``, or always without it), the figures, CSVs, timings.json and the
     markdown report of ``variant`` (paper_study.Variant): docs/paper_study<tag>[.md]."""
     from vtts_jax.report import figures
     from vtts_jax.response.sweep import write_sweep
@@ -195,7 +204,7 @@ def run_study(depths, variant) -> int:
     results = {}
     t_all = time.perf_counter()
     for h in depths:
-        res = _load_result(h, tag)
+        res = _load_result(h, tag, None if greens_keys is None else greens_keys.get(h))
         if res is not None:
             print(f"H = {h} m: metrics reused from {_result_path(h, tag)}", flush=True)
             results[h] = res
