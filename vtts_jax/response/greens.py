@@ -308,6 +308,7 @@ def compute_greens(
         "half_model": bool(mesh.symmetric_y0),
         "materials": materials,
         "absorbing_kind": setup.absorbing.kind if setup.absorbing.enabled else "none",
+        "damping": "constant_q" if solver.arrays.attenuation is not None else "rayleigh",
         "dtype": setup.dtype,
     }
     if energies.size:
@@ -316,7 +317,8 @@ def compute_greens(
     log(
         f"Green's functions: {res.steps_done} steps of {solver.dt:.4g} s "
         f"({info['record_length_s']:.3f} s recorded, energy left {e_ratio:.2e} of its peak, "
-        f"stopped by {info['stopped_by']})"
+        f"stopped by {info['stopped_by']}; "
+        f"{dict(constant_q='constant-Q', rayleigh='Rayleigh')[info['damping']]} damping)"
         + (f", {n_class} runs (one per node-plane class of the order-{n_class} elements)"
            if n_class > 1 else "") + f" in {wall:.1f} s"
     )

@@ -102,7 +102,9 @@ def build_soil(rc: RunConfig, sample_interval: float,
     # Green's run's own (GreensSetup)
     solver = {k: v for k, v in solver_options(run).items()
               if k not in ("dt", "absorbing", "chunk_steps")}
-    solver.update({"time_stepping": sv.time_stepping, "symmetry_x0": False})
+    # the whole [solver] table too: its damping (Rayleigh or constant Q, and the constant-Q
+    # keys) has no SoilSolver keyword of its own
+    solver.update({"solver": sv, "time_stepping": sv.time_stepping, "symmetry_x0": False})
     # fixed_bottom: PassageSolverTable's default (true) unless the config sets it
     if sv.symmetry_x0:
         raise ConfigError(
