@@ -131,6 +131,8 @@ def main(argv=None) -> int:
                     help="[mesh] fmax_hz [Hz]: sets only the element-size rule")
     ap.add_argument("--damping", choices=("rayleigh", "constant_q"), default=None)
     ap.add_argument("--max-record", type=float, default=None, help="[response] max_record [s]")
+    ap.add_argument("--load-note", default=None,
+                    help="what else ran on the machine beside the runs (for the report)")
     args = ap.parse_args(argv)
     variant = Variant(**{f: getattr(args, f) for f in VARIANT_KEYS})
     keys = {}
@@ -144,7 +146,7 @@ def main(argv=None) -> int:
         return 0
     from study_report import run_study  # noqa: E402  (benchmarks/study_report.py)
 
-    return run_study(args.depths, variant, greens_keys=keys)
+    return run_study(args.depths, variant, greens_keys=keys, load_note=args.load_note)
 
 
 if __name__ == "__main__":

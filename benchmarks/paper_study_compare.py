@@ -167,14 +167,15 @@ def markdown(ref: dict, ref_label: str, variants: list[tuple[dict, dict, str]],
              "options). Seed means of the same 36 scenarios (60/80/100 km/h, AAR classes 1-6, "
              "2 seeds), the same surface receivers (every 2 m, 0-20 m from the tunnel axis) and "
              "the half model with its PML in every study.", "",
-             "**Status: the spectral-element studies are not results yet.** Both run constant Q "
-             "with the paper configs' PML, a pair that can grow after high-frequency excitation "
-             "(docs/soil_attenuation.md, \"With the PML\"; the set-up now warns of it). The "
-             "order-4 study's surface acceleration Green's functions keep 0.2 of their energy "
-             "after 0.3 s, nearly all of it above 100 Hz (the tails table below): its passage "
-             "metrics are that late content, not ground vibration. The order-3 study's decay "
-             "(5e-4 of the energy after 0.3 s) is from the same pair; it is quoted as measured, "
-             "to be rerun with the damping layer or a mended PML.", ""]
+             "**What was run.** Each study's damping is in its label: Rayleigh damping is "
+             "the hex8 study's (ξ = 0.02 at 5 and 40 Hz), so a Rayleigh study against it "
+             "differs in the mesh only, and the two order-3 studies differ in the damping only. "
+             "The studies labelled constant Q before session 22 ran Rayleigh damping (the "
+             "response stage's Green's runs did not get the config's `[solver] damping`; "
+             "CHANGELOG); they are labelled here as what they ran (their Green's functions are "
+             "bit for bit those of a Rayleigh rerun). A study whose acceleration Green's "
+             "functions keep more than 1e-2 of their energy after 0.3 s (the tails table) "
+             "carries late content that is not ground vibration: read its metrics as that.", ""]
     lines += ["| study | soil discretisation | valid band [Hz] | Green's FE run [s] | "
               "record [s] | speed up => peak up | class 1 -> 6 => peak down |",
               "|---|---|---|---|---|---|---|"]
@@ -188,9 +189,9 @@ def markdown(ref: dict, ref_label: str, variants: list[tuple[dict, dict, str]],
               "1 m hex8 mesh.", ""]
     f = np.array(ref["bands"]["0"]["f_nominal_hz"])
     xr = rayleigh_xi(f)
-    lines += ["**Damping.** The hex8 study has Rayleigh damping fitted to ξ = 0.02 at 5 and "
-              "40 Hz, the spectral-element studies constant Q (ξ = 0.02 within 5 % over 1-100 "
-              "Hz, docs/soil_attenuation.md). The Rayleigh ξ per band (closed form):", "",
+    lines += ["**Damping.** Rayleigh damping is fitted to the soil's ξ = 0.02 at 5 and 40 Hz; "
+              "constant Q holds ξ = 0.02 within 5 % over 1-100 Hz (docs/soil_attenuation.md). "
+              "The Rayleigh ξ per band (closed form):", "",
               "| band [Hz] | " + " | ".join(f"{x:g}" for x in f) + " |",
               "|---" * (f.size + 1) + "|",
               "| Rayleigh ξ | " + " | ".join(f"{x:.3f}" for x in xr) + " |", ""]

@@ -190,10 +190,12 @@ def _load_result(depth: int, tag: str = "", greens_key: str | None = None):
                            times=json.loads(str(d["times"])))
 
 
-def run_study(depths, variant, greens_keys: dict | None = None) -> int:
+def run_study(depths, variant, greens_keys: dict | None = None,
+              load_note: str | None = None) -> int:
     """Every depth's sweep (cached metrics reused where they are from the Green's functions of
     ``greens_keys[depth]``, or always without it), the figures, CSVs, timings.json and the
-    markdown report of ``variant`` (paper_study.Variant): docs/paper_study<tag>[.md]."""
+    markdown report of ``variant`` (paper_study.Variant): docs/paper_study<tag>[.md].
+    ``load_note``: what else ran on the machine beside the runs, for the timings' line."""
     from vtts_jax.report import figures
     from vtts_jax.response.sweep import write_sweep
     from vtts_jax.response.zones import amplification_zones
@@ -302,11 +304,11 @@ def run_study(depths, variant, greens_keys: dict | None = None) -> int:
                    "n_elements": r.prep.soil.mesh.n_elements, **r.times}
                for h, r in results.items()}
     (out / "timings.json").write_text(json.dumps(timings, indent=2, default=float) + "\n")
-    _write_markdown(results, claims, timings, fig11, wall, out, variant)
+    _write_markdown(results, claims, timings, fig11, wall, out, variant, load_note)
     return 0
 
 
-def _write_markdown(results, claims, timings, fig11, wall, out, variant):
+def _write_markdown(results, claims, timings, fig11, wall, out, variant, load_note=None):
     ref = next(iter(results.values()))
     g = ref.prep.greens
     fmax = float(np.min(ref.metrics["fmax_valid_hz"]))
@@ -412,7 +414,8 @@ def _write_markdown(results, claims, timings, fig11, wall, out, variant):
               "every depth (same train, layout and reach). Each figure is from the run that "
               "produced the cached result" + (
                   ", on a 2-core machine that ran two or three such processes at once: upper "
-                  "figures" if not variant.tag else ", alone on the 2-core machine") +
+                  "figures" if not variant.tag else ", on the shared 2-core machine ("
+                  + (load_note or "what ran beside it is not recorded") + ")") +
               f". `{out.name}/timings.json` has every figure.",
               ""]
     out.with_suffix(".md").write_text("\n".join(lines))
