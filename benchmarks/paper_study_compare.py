@@ -6,7 +6,10 @@ sweep.csv`` and ``sweep_spectra.csv``) for the reference study and each variant,
 ``docs/paper_study_sem.md`` and ``benchmarks/results/paper_study_compare.json``.
 
     python benchmarks/paper_study_compare.py --reference docs/paper_study \\
-        --variants docs/paper_study_n3_h3_constant_q docs/paper_study_n4_h2p3_constant_q
+        --variants docs/paper_study_n3_h3_rayleigh docs/paper_study_n3_h3_constant_q \
+        docs/paper_study_n4_h2p3_rayleigh --labels "order 3, 3 m, Rayleigh" \
+        "order 3, 3 m, constant Q" "order 4, 2.3 m, Rayleigh" \
+        --tails benchmarks/results/greens_tail_h13_sem.json
 
 Every comparison is of seed means (the same track forces' seeds in both studies) at the same
 receivers (every 2 m across the track at the surface, above the tunnel to 20 m).
