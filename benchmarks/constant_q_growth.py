@@ -94,8 +94,6 @@ def main(argv=None) -> int:
         old = json.loads(args.json.read_text())
         key = lambda r: (r["absorbing"], r["damping"], r["time_stepping"])  # noqa: E731
         ran = {key(r) for r in rows}
-        for r in old["rows"]:
-            r.setdefault("command", old.get("command"))
         rows = [r for r in old["rows"] if key(r) not in ran] + rows
     write_json(args.json, {"rows": rows})
     return 0

@@ -173,10 +173,8 @@ def markdown(ref: dict, ref_label: str, variants: list[tuple[dict, dict, str]],
              "**What was run.** Each study's damping is in its label: Rayleigh damping is "
              "the hex8 study's (ξ = 0.02 at 5 and 40 Hz), so a Rayleigh study against it "
              "differs in the mesh only, and the two order-3 studies differ in the damping only. "
-             "The studies labelled constant Q before session 22 ran Rayleigh damping (the "
-             "response stage's Green's runs did not get the config's `[solver] damping`; "
-             "CHANGELOG); they are labelled here as what they ran (their Green's functions are "
-             "bit for bit those of a Rayleigh rerun). A study whose acceleration Green's "
+             "Each label is the damping the study's Green's runs had (their info and log line "
+             "record it). A study whose acceleration Green's "
              "functions keep more than 1e-2 of their energy after 0.3 s (the tails table) "
              "carries late content that is not ground vibration: read its metrics as that.", ""]
     lines += ["| study | soil discretisation | valid band [Hz] | Green's FE run [s] | "

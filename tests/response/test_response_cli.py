@@ -157,8 +157,8 @@ def test_run_on_order_n_elements_with_constant_q(tmp_path):
     r = _vtts("run", str(cfg), "--out", str(tmp_path / "run"))
     assert r.returncode == 0, r.stderr[-3000:]
     assert "2 runs (one per node-plane class" in r.stderr
-    # the Green's runs are the config's constant Q (they ran Rayleigh damping while the
-    # [solver] table's damping did not reach them)
+    # the Green's runs have the config's constant Q: [solver] damping has no SoilSolver
+    # keyword of its own, so it reaches them only in the table
     assert "constant-Q damping)" in r.stderr
     s = json.loads((tmp_path / "run" / "summary.json").read_text())
     vb = s["valid_band"]
