@@ -251,3 +251,41 @@ def test_local_time_stepping_at_order_2_follows_single_rate():
     rel = np.linalg.norm(ua - ub_at_a) / np.linalg.norm(ub_at_a)
     assert np.linalg.norm(ub_at_a) > 0.0
     assert rel < 5e-3, rel
+
+
+def test_fine_concrete_gets_its_beta_back_at_order_n():
+    """Under LTS the order-N fine level's concrete, which the single-rate policy leaves without
+    beta K, gets its material's beta back within its substeps' bound, as on hex8
+    (setup.lts_fine_beta_keep): the split and p are unchanged, the arrays carry the beta and
+    every fine element keeps its stable substep; single rate and ``lts_fine_beta=False`` keep
+    the policy's beta."""
+    import math
+
+    from vtts_jax.soil.factory import from_config
+    from vtts_jax.soil.solver.lts import chebyshev_parameters, quad_stable_steps
+
+    cfg = _tunnel_cfg(2)
+    single, _, _ = from_config(cfg, time_stepping="single")
+    cfg["time"]["dt"] = 4.0 * single.dt
+    s, _, _ = from_config(cfg, time_stepping="lts", stability_check="off")
+    plain, _, _ = from_config(cfg, time_stepping="lts", stability_check="off",
+                              lts_fine_beta=False)
+    lv = s.lts_levels
+    assert lv is not None and s.lts_fine_beta_q is not None and plain.lts_fine_beta_q is None
+    assert (s.dt, lv.p) == (plain.dt, plain.lts_levels.p)
+    np.testing.assert_array_equal(lv.fine_quads, plain.lts_levels.fine_quads)
+    got = np.flatnonzero(s.lts_fine_beta_q > 0)
+    assert got.size > 0 and np.all(np.isin(got, lv.fine_quads))
+    assert np.all(plain.beta_keep[got] == 0.0)
+    fine = np.asarray(lv.fine_quads)
+    total = np.asarray(s.lts_beta_q)
+    kappa = chebyshev_parameters(lv.p, 0.9)[2]
+    bound = quad_stable_steps(s.bounds.omega_q[fine], total[fine], lv.p * math.sqrt(kappa))
+    assert np.all(bound >= lv.dt * (1.0 - 1e-9))
+    np.testing.assert_allclose(np.asarray(s.arrays.beta_q),
+                               s.beta_keep * s.bounds.beta_material_q, rtol=1e-5, atol=1e-12)
+    np.testing.assert_allclose(total[got] - np.asarray(plain.lts_beta_q)[got],
+                               s.lts_fine_beta_q[got] * s.bounds.beta_material_q[got],
+                               rtol=1e-9)
+    np.testing.assert_array_equal(single.beta_keep, plain.beta_keep)
+    assert s.time_stepping_info()["fine_beta"]["elements"] == got.size * s.mesh.n_x_elements

@@ -68,7 +68,7 @@ from vtts_jax.io import write_npz
 from vtts_jax.soil.sources import STANDARD_HALF_GAUGE
 
 #: Bumped whenever what a Green's file holds or how it is computed changes (old caches miss).
-SCHEMA_VERSION = 5
+SCHEMA_VERSION = 6
 
 ARRAYS = ("displacement", "velocity", "acceleration")
 
@@ -311,6 +311,9 @@ def compute_greens(
         "damping": "constant_q" if solver.arrays.attenuation is not None else "rayleigh",
         "dtype": setup.dtype,
     }
+    if solver.arrays.attenuation is None:
+        # per material, the fraction of its elements whose Rayleigh beta K the policy kept
+        info["beta_applied_fraction_of_elements"] = dict(solver.stiffness_damping_fraction)
     if energies.size:
         info["energy_history"] = {"t": energies[:, 0], "ratio": energies[:, 1]
                                   / energies[:, 1].max()}

@@ -108,7 +108,7 @@ def setup(
         if internal_force is not None or pml_faces is not None:
             raise ValueError("internal_force and pml_faces are hex8 (mesh.order = 1) options")
         return sem_setup(mesh, materials, solver, time, absorbing, dt_divides=dt_divides,
-                         check_steps=check_steps)
+                         check_steps=check_steps, lts_fine_beta=lts_fine_beta)
     solver = SolverTable() if solver is None else solver
     time = TimeTable() if time is None else time
     absorbing = AbsorbingSpec() if absorbing is None else absorbing

@@ -6,10 +6,14 @@ The same choices as the hex8 set-up, made on the order-N element (docs/soil_sem.
 
 * the constraint mask: u_y = 0 on y = 0 of a half model, u_x = 0 on x = x_min of a quarter
   model (``solver.symmetry_x0``), all components on the bottom with ``solver.fixed_bottom``;
-* the stiffness-damping policy (``solver.stiffness_damping``: "auto" keeps beta K where the
-  element's highest frequency gets ``beta omega / 2 <= solver.stiffness_xi_max`` from it, as
-  the hex8 set-up), with the element frequencies of the Irons bound
-  (:func:`~vtts_jax.soil.fem.sem_system.sem_element_omega_max`);
+* the stiffness-damping policy (``solver.stiffness_damping``): "auto" takes beta K from the
+  structural concrete only (:func:`~vtts_jax.soil.solver.setup.structural_quads`), where the
+  element's highest frequency (the Irons bound,
+  :func:`~vtts_jax.soil.fem.sem_system.sem_element_omega_max`) gets
+  ``beta omega / 2 > solver.stiffness_xi_max`` from it. Unlike hex8's rule, every soil
+  element keeps it: the order-N bound is ~N^2 hex8's, so the soil's elements pass
+  ``stiffness_xi_max`` too (xi up to 1.05 on the paper's model at order 4, 2.3 m), and without
+  beta K the soil would be damped by alpha M alone (xi = 0.0022 at 40 Hz for 0.02);
 * the stable step from the same bound, per element and in closed form for per-element beta
   (:func:`~vtts_jax.soil.fem.sem_system.sem_element_stable_step`), and ``time.dt`` from it
   (:func:`~vtts_jax.soil.solver.setup.choose_time_step`, single rate);
@@ -23,11 +27,14 @@ The same choices as the hex8 set-up, made on the order-N element (docs/soil_sem.
   counted in the stable step, the fine level's concrete unstretched under LTS;
 * local time stepping where it pays (``solver.time_stepping``: the hex8 level choice on the
   element bounds, :class:`~vtts_jax.soil.solver.sem_lts.SemLTSFilter`), with the stability
-  check of the one-step map and, under "auto", the fallback to single rate.
+  check of the one-step map and, under "auto", the fallback to single rate;
+* under LTS the fine level's concrete gets its material's beta back as far as its substeps
+  allow (:func:`~vtts_jax.soil.solver.setup.lts_fine_beta_keep`, as hex8; ``lts_fine_beta =
+  False`` keeps the policy's beta), so that it does not ring undamped above the band.
 
 The hex8 ``solver.formulation`` does not apply (the GLL element has one formulation), nor the
-LTS study options of the hex8 set-up (``lts_substep_cfl``, ``lts_fine_beta``, ...; the
-substeps use ``time.cfl``).
+other LTS study options of the hex8 set-up (``lts_substep_cfl``, ``lts_stretched_concrete``;
+the substeps use ``time.cfl``).
 """
 
 from __future__ import annotations
@@ -63,9 +70,11 @@ from vtts_jax.soil.solver.setup import (
     PML_STIFF_STEP_FRACTION,
     check_stiffness_damping,
     choose_time_step,
+    lts_fine_beta_keep,
     lts_unstretched_quads,
     stiff_pml_quads,
     stiffness_damping_policy,
+    structural_quads,
 )
 from vtts_jax.soil.solver.setup_info import SetupInfo, check_choices, check_stability
 from vtts_jax.soil.solver.solve import Problem
@@ -210,6 +219,7 @@ def sem_setup(
     *,
     dt_divides: float | None = None,
     check_steps: int = CHECK_STEPS,
+    lts_fine_beta: bool = True,
 ) -> tuple[Problem, SemSetupInfo]:
     """The :class:`~vtts_jax.soil.solver.solve.Problem` of an order-N model and its set-up's
     choices (the module docstring; the arguments as
@@ -235,7 +245,9 @@ def sem_setup(
     beta_material_q = np.asarray(beta_m, np.float64)[np.asarray(sem.section_material)]
     omega_q = ss.sem_element_omega_max(sem, lam, mu, rho, geom=geom)
     policy = stiffness_damping_policy(sem, materials.names, beta_material_q, omega_q, mode,
-                                      float(solver.stiffness_xi_max))
+                                      float(solver.stiffness_xi_max),
+                                      droppable_q=structural_quads(np.sqrt((lam + 2.0 * mu)
+                                                                           / rho)))
     beta_q = policy.beta_q
     uniform = solver.beta_mode == "uniform" or (
         solver.beta_mode == "auto" and np.ptp(beta_q) <= 1e-12 * max(np.abs(beta_q).max(),
@@ -256,13 +268,13 @@ def sem_setup(
         if pspec.stiffness_xi > 0:
             cap = pml_beta_cap(pml, omega_q, beta_q)
 
-    def arrays_for(unstretched):
+    def arrays_for(unstretched, keep):
         return jax.jit(lambda m: sem_system_arrays(
-            sem, m, dtype, rayleigh_hz, policy.keep, solver, absorbing, absorbing_geom, geom,
+            sem, m, dtype, rayleigh_hz, keep, solver, absorbing, absorbing_geom, geom,
             per_element=not uniform, pml=pml, pml_beta_cap=cap,
             pml_unstretched_q=unstretched))(materials)
 
-    arrays = arrays_for(None)
+    arrays = arrays_for(None, policy.keep)
     # the PML's stabilising beta acts on the lagged velocity like the Rayleigh term: it enters
     # the same per-element bound (its largest value over the element's points: conservative)
     beta_dt = beta_q if pml is None else beta_q + pml.beta_per_quad(
@@ -272,15 +284,24 @@ def sem_setup(
     bounds = StepBounds(omega_q, policy, beta_material_q, bool(uniform), cap, beta_dt,
                         dt_stable, dt_undamped, arrays)
 
+    fine_beta = bool(lts_fine_beta) and isinstance(mode, str) and mode == "auto" and not uniform
+
     def scheme_for(time_stepping: str, dt) -> tuple[Scheme, SystemArrays]:
         step = choose_time_step(sem, omega_q, beta_dt, dt_stable, dt_undamped, dt, time.cfl,
                                 time_stepping, dt_divides)
+        keep, beta_step, fine_q = policy.keep, beta_dt, None
+        more = (lts_fine_beta_keep(omega_q, beta_material_q, keep, beta_dt, step.levels,
+                                   time.cfl) if fine_beta else None)
+        if more is not None:
+            beta_step = beta_dt + beta_material_q * (more - keep)
+            fine_q, keep = more - keep, more
         lts = (None if step.levels is None else
-               SemLTSFilter(sem, step.levels, beta_dt, dtype, cfl=time.cfl))
+               SemLTSFilter(sem, step.levels, beta_step, dtype, cfl=time.cfl))
         unstretched = lts_unstretched_quads(sem, pml, omega_q, step.levels)
-        return (Scheme(step.dt, step.levels, step.predicted_gain, lts, policy.keep, beta_dt,
-                       None, unstretched),
-                arrays if unstretched is None else arrays_for(unstretched))
+        same = unstretched is None and fine_q is None
+        return (Scheme(step.dt, step.levels, step.predicted_gain, lts, keep, beta_step, fine_q,
+                       unstretched),
+                arrays if same else arrays_for(unstretched, keep))
 
     internal_force = ss.sem_internal_force(sem, dtype, geom=geom)
     scheme, arrays = scheme_for(solver.time_stepping, time.dt)

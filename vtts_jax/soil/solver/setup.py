@@ -41,6 +41,11 @@ from vtts_jax.soil.solver.lts import (
 #: (docs/soil_pml.md, "Stiff inclusions").
 PML_STIFF_STEP_FRACTION = 0.85
 
+#: a section quad is structural concrete (:func:`structural_quads`) where its P-wave speed is
+#: above this times the median quad's: the paper's and the benchmark's concrete is 5-10x its
+#: soil, their soil layers within 3x of each other
+STRUCTURAL_CP_RATIO = 3.0
+
 
 @dataclass(frozen=True)
 class StiffnessDamping:
@@ -77,13 +82,25 @@ def check_stiffness_damping(mode, n_quads: int):
     return keep
 
 
+def structural_quads(cp_q: np.ndarray) -> np.ndarray:
+    """(nq,) bool: the section quads of a stiff inclusion (the tunnel's concrete), those whose
+    P-wave speed ``cp_q`` [m/s] is more than STRUCTURAL_CP_RATIO times the median over the
+    section's quads (the soil's). A homogeneous or layered soil has none."""
+    cp_q = np.asarray(cp_q, np.float64)
+    return cp_q > STRUCTURAL_CP_RATIO * np.median(cp_q)
+
+
 def stiffness_damping_policy(mesh: ExtrudedMesh, names, beta_all_q: np.ndarray,
-                             omega_q: np.ndarray, mode, xi_max: float) -> StiffnessDamping:
+                             omega_q: np.ndarray, mode, xi_max: float,
+                             droppable_q: np.ndarray | None = None) -> StiffnessDamping:
     """The elements that carry beta K: "all", "none" or "auto" (those whose highest element
     frequency ``omega_q`` [rad/s] gets a damping ratio ``beta omega / 2 <= xi_max`` from it;
     beta K shortens the stable step by ``sqrt(1 + xi^2) - xi``, so the thin stiff lining would
     cut it ~5x), or an (nq,) array of the fractions of their beta the quads carry.
-    ``beta_all_q`` (nq,) [s]: each quad's material beta."""
+    ``beta_all_q`` (nq,) [s]: each quad's material beta; ``droppable_q`` (nq,) bool: the quads
+    "auto" may take beta K from (None: all; the order-N set-up passes the structural ones,
+    :func:`structural_quads`, because its element bound puts every soil element above
+    ``xi_max`` and the soil would be damped by alpha M alone)."""
     keep = np.ones(mesh.n_section_quads)
     xi_q = beta_all_q * omega_q / 2.0
     if not isinstance(mode, str):
@@ -91,7 +108,10 @@ def stiffness_damping_policy(mesh: ExtrudedMesh, names, beta_all_q: np.ndarray,
     elif mode == "none":
         keep[:] = 0.0
     elif mode == "auto":
-        keep[xi_q > xi_max] = 0.0
+        drop = xi_q > xi_max
+        if droppable_q is not None:
+            drop &= np.asarray(droppable_q, bool)
+        keep[drop] = 0.0
     xi, frac = {}, {}
     for m in np.unique(mesh.section_material):
         sel = mesh.section_material == m
