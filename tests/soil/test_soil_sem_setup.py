@@ -289,3 +289,25 @@ def test_fine_concrete_gets_its_beta_back_at_order_n():
                                rtol=1e-9)
     np.testing.assert_array_equal(single.beta_keep, plain.beta_keep)
     assert s.time_stepping_info()["fine_beta"]["elements"] == got.size * s.mesh.n_x_elements
+
+
+def test_order_n_soil_keeps_its_rayleigh_beta_where_hex8s_rule_would_drop_it():
+    """At order N the element bound puts the soil above ``stiffness_xi_max`` (0.27-0.33 at
+    order 2, 2 m, here): hex8's rule would leave part of it damped by alpha M alone; "auto"
+    takes beta K from the structural concrete only (setup.structural_quads)."""
+    from vtts_jax.soil.factory import from_config
+    from vtts_jax.soil.solver.setup import stiffness_damping_policy, structural_quads
+
+    s, _, _ = from_config(_tunnel_cfg(2), time_stepping="single")
+    frac, xi = s.stiffness_damping_fraction, s.stiffness_xi_at_omega_max
+    soil = [n for n in frac if n.startswith("soil")]
+    assert soil and all(frac[n] == 1.0 for n in soil)
+    assert all(xi[n] > s.stiffness_xi_max for n in soil)
+    assert frac["lining"] == 0.0 and frac["base"] == 0.0
+    b = s.bounds
+    hex8_rule = stiffness_damping_policy(s.mesh, s.info.materials.names, b.beta_material_q,
+                                         b.omega_q, "auto", s.stiffness_xi_max)
+    assert min(hex8_rule.fraction[n] for n in soil) < 1.0
+    cp = np.asarray(s.info.materials.wave_speeds()[0])[np.asarray(s.mesh.section_material)]
+    names = np.asarray(s.info.materials.names)[np.asarray(s.mesh.section_material)]
+    np.testing.assert_array_equal(structural_quads(cp), np.isin(names, ["lining", "base"]))
