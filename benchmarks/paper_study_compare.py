@@ -162,8 +162,22 @@ def _pair_section(a: dict, a_label: str, b: dict, b_label: str, cmp: dict) -> li
     return lines + [""]
 
 
+def _soil_beta(timings: dict, label: str) -> str:
+    """The least fraction over the soil layers of elements whose Rayleigh beta K the set-up
+    kept, as the study's Green's info recorded it ("n/a" under constant Q, which the label
+    says where the info does not)."""
+    if timings.get("greens_damping", "constant_q" if "constant Q" in label else None) == \
+            "constant_q":
+        return "n/a (constant Q)"
+    frac = timings.get("greens_beta_applied_fraction_of_elements")
+    if not frac:
+        return "not recorded"
+    soil = [v for k, v in frac.items() if k.startswith("soil")] or list(frac.values())
+    return f"{min(soil):.2f}"
+
+
 def markdown(ref: dict, ref_label: str, variants: list[tuple[dict, dict, str]],
-             tails: list[dict]) -> str:
+             tails: list[dict], notes: list[str] = ()) -> str:
     lines = ["# The Section 4 study at H = 13 m on spectral elements", "",
              "`python benchmarks/paper_study_compare.py` from the studies' CSVs "
              "(`python benchmarks/paper_study.py`, whose module docstring has the variant "
@@ -177,14 +191,17 @@ def markdown(ref: dict, ref_label: str, variants: list[tuple[dict, dict, str]],
              "record it). A study whose acceleration Green's "
              "functions keep more than 1e-2 of their energy after 0.3 s (the tails table) "
              "carries late content that is not ground vibration: read its metrics as that.", ""]
+    notes = [x for n in notes for x in (n, "")]
+    lines += notes
     lines += ["| study | soil discretisation | valid band [Hz] | Green's FE run [s] | "
-              "record [s] | speed up => peak up | class 1 -> 6 => peak down |",
-              "|---|---|---|---|---|---|---|"]
+              "record [s] | soil elements with Rayleigh β K, least over layers | "
+              "speed up => peak up | class 1 -> 6 => peak down |",
+              "|---|---|---|---|---|---|---|---|"]
     for s, _, label in [(ref, None, ref_label)] + variants:
         t = s["timings"]
         lines.append(f"| `{s['dir']}` | {label} | {s['fmax_valid_hz']:.0f} | "
                      f"{t.get('greens_fe_s') or 0:.0f} | {t.get('greens_record_s', 0):.3f} | "
-                     f"{s['speed_up']} | {s['class_down']} |")
+                     f"{_soil_beta(t, label)} | {s['speed_up']} | {s['class_down']} |")
     lines += ["", "The valid band of the hex8 study is what its CSVs say (the rule then in "
               "force); the rule of docs/response.md (\"The valid band\") gives 14 Hz for that "
               "1 m hex8 mesh.", ""]
@@ -232,6 +249,9 @@ def main(argv=None) -> int:
     ap.add_argument("--reference-label", default="hex8, 1 m, Rayleigh")
     ap.add_argument("--tails", type=Path, nargs="*", default=[],
                     help="benchmarks/greens_tail.py JSON files to quote")
+    ap.add_argument("--note", action="append", default=[],
+                    help="a paragraph on what was run, printed before the studies' table "
+                         "(repeatable)")
     ap.add_argument("--md", type=Path, default=ROOT / "docs" / "paper_study_sem.md")
     ap.add_argument("--json", type=Path,
                     default=ROOT / "benchmarks" / "results" / "paper_study_compare.json")
@@ -246,7 +266,7 @@ def main(argv=None) -> int:
 
     with atomic_path(args.md) as tmp:
         Path(tmp).write_text(markdown(ref, args.reference_label, variants, [
-            t for p in args.tails for t in json.loads(p.read_text())]))
+            t for p in args.tails for t in json.loads(p.read_text())], args.note))
     write_json(args.json, {"reference": ref, "variants": [
         {"label": lab, **var, "against_reference": cmp} for var, cmp, lab in variants]})
     print(f"wrote {args.md} and {args.json}")

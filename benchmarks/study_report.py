@@ -301,6 +301,9 @@ def run_study(depths, variant, greens_keys: dict | None = None,
     timings = {h: {"greens_fe_s": r.prep.greens.info.get("wall_s"),
                    "greens_record_s": r.prep.greens.info.get("record_length_s"),
                    "greens_energy_ratio": r.prep.greens.info.get("energy_ratio_at_end"),
+                   "greens_damping": r.prep.greens.info.get("damping"),
+                   "greens_beta_applied_fraction_of_elements":
+                       r.prep.greens.info.get("beta_applied_fraction_of_elements"),
                    "n_elements": r.prep.soil.mesh.n_elements, **r.times}
                for h, r in results.items()}
     (out / "timings.json").write_text(json.dumps(timings, indent=2, default=float) + "\n")

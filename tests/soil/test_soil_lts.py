@@ -176,7 +176,10 @@ def test_solver_energy_is_the_schemes_own_energy(short_tunnel):
 @pytest.fixture(scope="module")
 def reduced_paper_runs(reduced_tunnel):
     """The reduced paper case (14 m long half model, PML, 20 Hz Ricker on the track), float64:
-    single rate, LTS at its own step and LTS at half of it."""
+    single rate, LTS at its own step and LTS at half of it. The LTS runs keep the single-rate
+    model (the concrete stretched in the PML, no beta given back to the fine level's concrete),
+    so that what differs is the time stepping alone: the LTS defaults change the model there
+    (test_fine_concrete_gets_its_beta_back_within_the_substeps_bound, docs/soil_lts.md)."""
     mesh, mat = reduced_tunnel(14.0)
     track = mesh.section_nodes[mesh.node_sets["track"]]
     load = PointLoad(mesh, (7.0, 0.0, float(track[:, 1].max())), "z", Ricker(-1e4, 20.0))
@@ -187,6 +190,8 @@ def reduced_paper_runs(reduced_tunnel):
                         ("lts", {"time_stepping": "lts"}), ("half", None)):
             if kw is None:
                 kw = {"dt": 0.5 * out["lts"][1].dt, "time_stepping": "lts"}
+            if kw["time_stepping"] == "lts":
+                kw = {**kw, "lts_stretched_concrete": True, "lts_fine_beta": False}
             s = SoilSolver(mesh, mat, loads=load, receivers=rec,
                            absorbing=AbsorbingSpec(kind="pml"), dtype=jnp.float64, **kw)
             out[key] = (s.run(s.n_steps_for(0.3), progress=False), s)
@@ -203,8 +208,9 @@ def _rel_l2(ref, res):
 def test_receivers_follow_the_single_rate_solver_and_converge_with_the_coarse_step(
     reduced_paper_runs,
 ):
-    """Measured: LTS (p = 4, 4.3x the single-rate step) 0.13 % relative L2 of the receiver
-    velocities; at half the coarse step 0.08 %; both O(dt^2) time errors of the coarse step."""
+    """The time stepping alone (the fixture keeps the single-rate model): LTS (p = 4, 4.3x the
+    single-rate step) 0.54 % relative L2 of the receiver velocities, at half the coarse step
+    0.18 % (measured): the coarse step's time error, falling about as dt^1.6."""
     r = reduced_paper_runs
     assert r["lts"][1].lts_levels.p > 1 and r["half"][1].lts_levels is not None
     assert r["lts"][1].dt > 4 * r["single"][1].dt
