@@ -292,7 +292,7 @@ def test_fine_concrete_gets_its_beta_back_at_order_n():
 
 
 def test_order_n_soil_keeps_its_rayleigh_beta_where_hex8s_rule_would_drop_it():
-    """At order N the element bound puts the soil above ``stiffness_xi_max`` (0.27-0.33 at
+    """At order N the element bound puts the soil above ``stiffness_xi_max`` (0.30-0.33 at
     order 2, 2 m, here): hex8's rule would leave part of it damped by alpha M alone; "auto"
     takes beta K from the structural concrete only (setup.structural_quads)."""
     from vtts_jax.soil.factory import from_config

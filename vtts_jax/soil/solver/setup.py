@@ -43,7 +43,7 @@ PML_STIFF_STEP_FRACTION = 0.85
 
 #: a section quad is structural concrete (:func:`structural_quads`) where its P-wave speed is
 #: above this times the median quad's: the paper's and the benchmark's concrete is 5-10x its
-#: soil, their soil layers within 3x of each other
+#: soil, their soil layers within 2x of each other
 STRUCTURAL_CP_RATIO = 3.0
 
 
