@@ -191,8 +191,7 @@ def markdown(ref: dict, ref_label: str, variants: list[tuple[dict, dict, str]],
              "record it). A study whose acceleration Green's "
              "functions keep more than 1e-2 of their energy after 0.3 s (the tails table) "
              "carries late content that is not ground vibration: read its metrics as that.", ""]
-    notes = [x for n in notes for x in (n, "")]
-    lines += notes
+    lines += [x for n in notes for x in (n, "")]
     lines += ["| study | soil discretisation | valid band [Hz] | Green's FE run [s] | "
               "record [s] | soil elements with Rayleigh β K, least over layers | "
               "speed up => peak up | class 1 -> 6 => peak down |",

@@ -34,10 +34,10 @@ from vtts_jax.soil.solver.lts import LTSFilter, LTSLevels
 from vtts_jax.soil.solver.setup import (
     StiffnessDamping,
     choose_time_step,
-    lts_fine_beta_keep,
     lts_unstretched_quads,
     pml_beta_cap,
     stiffness_damping_policy,
+    with_fine_beta,
 )
 from vtts_jax.soil.solver.stability import StabilityEstimate
 
@@ -161,11 +161,8 @@ def choose_scheme(
     levels = step.levels if step.levels is not None and step.levels.p > 1 else None
     fine_beta_q = None
     if fine_beta:
-        more = lts_fine_beta_keep(omega_q, beta_material_q, keep, beta_q, levels, substep_cfl)
-        if more is not None:
-            beta_q = beta_q + beta_material_q * (more - keep)
-            fine_beta_q = more - keep
-            keep = more
+        keep, beta_q, fine_beta_q = with_fine_beta(omega_q, beta_material_q, keep, beta_q,
+                                                   levels, substep_cfl)
     lts = None if levels is None else LTSFilter(mesh, levels, beta_q, dtype, substep_cfl)
     unstretched = None if stretch_concrete else lts_unstretched_quads(mesh, pml, omega_q, levels)
     return Scheme(step.dt, levels, step.predicted_gain, lts, keep, beta_q, fine_beta_q,

@@ -70,11 +70,11 @@ from vtts_jax.soil.solver.setup import (
     PML_STIFF_STEP_FRACTION,
     check_stiffness_damping,
     choose_time_step,
-    lts_fine_beta_keep,
     lts_unstretched_quads,
     stiff_pml_quads,
     stiffness_damping_policy,
     structural_quads,
+    with_fine_beta,
 )
 from vtts_jax.soil.solver.setup_info import SetupInfo, check_choices, check_stability
 from vtts_jax.soil.solver.solve import Problem
@@ -244,10 +244,10 @@ def sem_setup(
         beta_m = np.zeros_like(beta_m)  # constant Q replaces Rayleigh's alpha M and beta K
     beta_material_q = np.asarray(beta_m, np.float64)[np.asarray(sem.section_material)]
     omega_q = ss.sem_element_omega_max(sem, lam, mu, rho, geom=geom)
+    cp_q = np.sqrt((lam + 2.0 * mu) / rho)
     policy = stiffness_damping_policy(sem, materials.names, beta_material_q, omega_q, mode,
                                       float(solver.stiffness_xi_max),
-                                      droppable_q=structural_quads(np.sqrt((lam + 2.0 * mu)
-                                                                           / rho)))
+                                      droppable_q=structural_quads(cp_q))
     beta_q = policy.beta_q
     uniform = solver.beta_mode == "uniform" or (
         solver.beta_mode == "auto" and np.ptp(beta_q) <= 1e-12 * max(np.abs(beta_q).max(),
@@ -264,7 +264,7 @@ def sem_setup(
             warnings.warn(unused, UserWarning, stacklevel=3)
         pml = SemPML(sem, pspec, sem_pml_geometry(sem, pspec, faces), geom,
                      mechanisms=0 if constant_q is None else constant_q.mechanisms)
-        check_pml_stretch(pml, np.sqrt((lam + 2.0 * mu) / rho))
+        check_pml_stretch(pml, cp_q)
         if pspec.stiffness_xi > 0:
             cap = pml_beta_cap(pml, omega_q, beta_q)
 
@@ -289,12 +289,9 @@ def sem_setup(
     def scheme_for(time_stepping: str, dt) -> tuple[Scheme, SystemArrays]:
         step = choose_time_step(sem, omega_q, beta_dt, dt_stable, dt_undamped, dt, time.cfl,
                                 time_stepping, dt_divides)
-        keep, beta_step, fine_q = policy.keep, beta_dt, None
-        more = (lts_fine_beta_keep(omega_q, beta_material_q, keep, beta_dt, step.levels,
-                                   time.cfl) if fine_beta else None)
-        if more is not None:
-            beta_step = beta_dt + beta_material_q * (more - keep)
-            fine_q, keep = more - keep, more
+        keep, beta_step, fine_q = (with_fine_beta(omega_q, beta_material_q, policy.keep,
+                                                  beta_dt, step.levels, time.cfl)
+                                   if fine_beta else (policy.keep, beta_dt, None))
         lts = (None if step.levels is None else
                SemLTSFilter(sem, step.levels, beta_step, dtype, cfl=time.cfl))
         unstretched = lts_unstretched_quads(sem, pml, omega_q, step.levels)

@@ -200,6 +200,19 @@ def lts_fine_beta_keep(omega_q: np.ndarray, beta_material_q: np.ndarray, keep: n
     return out
 
 
+def with_fine_beta(omega_q: np.ndarray, beta_material_q: np.ndarray, keep: np.ndarray,
+                   beta_q: np.ndarray, levels: LTSLevels | None, substep_cfl: float
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """(keep, beta_q, fine_beta_q) once the fine level's concrete has its beta back
+    (:func:`lts_fine_beta_keep`): the fractions of their material's beta the quads carry, the
+    beta [s] the stable steps account for, and the fraction each quad got back (None, with
+    ``keep`` and ``beta_q`` unchanged, where nothing changes)."""
+    more = lts_fine_beta_keep(omega_q, beta_material_q, keep, beta_q, levels, substep_cfl)
+    if more is None:
+        return keep, beta_q, None
+    return more, beta_q + beta_material_q * (more - keep), more - keep
+
+
 def pml_beta_cap(mesh: ExtrudedMesh, pml, ke: np.ndarray, mass: np.ndarray, beta_q: np.ndarray,
                  rho_q: np.ndarray, omega_q: np.ndarray) -> np.ndarray:
     """(nq,) upper bound [s] of the PML's stabilising beta per section quad.
