@@ -308,6 +308,11 @@ def test_order_n_soil_keeps_its_rayleigh_beta_where_hex8s_rule_would_drop_it():
     hex8_rule = stiffness_damping_policy(s.mesh, s.info.materials.names, b.beta_material_q,
                                          b.omega_q, "auto", s.stiffness_xi_max)
     assert min(hex8_rule.fraction[n] for n in soil) < 1.0
+    # under constant Q every beta is 0: no element carries beta K, whatever the rule keeps
+    no_beta = stiffness_damping_policy(s.mesh, s.info.materials.names,
+                                       np.zeros_like(b.beta_material_q), b.omega_q, "auto",
+                                       s.stiffness_xi_max)
+    assert set(no_beta.fraction.values()) == {0.0} and no_beta.keep.min() == 1.0
     cp = np.asarray(s.info.materials.wave_speeds()[0])[np.asarray(s.mesh.section_material)]
     names = np.asarray(s.info.materials.names)[np.asarray(s.mesh.section_material)]
     np.testing.assert_array_equal(structural_quads(cp), np.isin(names, ["lining", "base"]))

@@ -56,7 +56,8 @@ class StiffnessDamping:
         beta_q: (nq,) the beta [s] applied per section quad (``keep`` times the material's).
         xi_at_omega_max: per used material, the largest damping ratio beta K gives an
             element's highest frequency (before the policy).
-        fraction: per used material, the fraction of its elements that carry beta K.
+        fraction: per used material, the fraction of its elements that carry beta K (0 for
+            a material whose beta is 0, as every material's under constant Q).
     """
 
     keep: np.ndarray
@@ -116,7 +117,7 @@ def stiffness_damping_policy(mesh: ExtrudedMesh, names, beta_all_q: np.ndarray,
     for m in np.unique(mesh.section_material):
         sel = mesh.section_material == m
         xi[names[m]] = float(xi_q[sel].max())
-        frac[names[m]] = float(keep[sel].mean())
+        frac[names[m]] = float((keep[sel] * (beta_all_q[sel] > 0.0)).mean())
     return StiffnessDamping(keep, beta_all_q * keep, xi, frac)
 
 
