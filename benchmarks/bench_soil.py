@@ -76,8 +76,8 @@ def main(argv: list[str] | None = None) -> dict:
 
     import jax
     import jax.numpy as jnp
+    from paper_hex8 import load_config
 
-    from vtts_jax.config import load_toml
     from vtts_jax.io import write_json
     from vtts_jax.soil.fem.operator import make_internal_force
     from vtts_jax.soil.mesh.build import build_mesh
@@ -94,7 +94,7 @@ def main(argv: list[str] | None = None) -> dict:
     t0 = time.perf_counter()
     preset_config, preset_h, config_run = MESH_PRESETS[args.mesh]
     args.config = args.config or preset_config
-    cfg = load_toml(args.config)
+    cfg = load_config(args.config)  # the depth configs on the paper's hex8 mesh
     h = args.element_size if args.element_size is not None else preset_h
     if h is not None:
         cfg.setdefault("mesh", {})["element_size"] = h

@@ -40,11 +40,12 @@ def build_mesh(kind: str, small: bool):
     if kind == "paper":
         import warnings
 
-        from vtts_jax.config import load_toml
+        from paper_hex8 import load_config
+
         from vtts_jax.soil.mesh.build import build_mesh as build
         from vtts_jax.soil.mesh.config import parse_geometry
 
-        cfg = load_toml(ROOT / "configs" / "paper" / "h13.toml")
+        cfg = load_config("configs/paper/h13.toml")  # the paper's hex8 mesh
         if small:
             cfg["domain"].update(length_x=12.0, width_y=30.0, depth=25.0)
             cfg["absorbing"] = {"thickness": 2.0}
@@ -242,11 +243,12 @@ def _densities(args):
     if args.mesh == "paper":
         import warnings
 
-        from vtts_jax.config import load_toml
+        from paper_hex8 import load_config
+
         from vtts_jax.soil.mesh.build import build_mesh as build
         from vtts_jax.soil.mesh.config import parse_geometry
 
-        cfg = load_toml(ROOT / "configs" / "paper" / "h13.toml")
+        cfg = load_config("configs/paper/h13.toml")  # the paper's hex8 mesh
         if args.small:
             raise SystemExit("--stable-dt uses the full paper mesh")
         with warnings.catch_warnings():

@@ -10,12 +10,13 @@ Metrics are compared twice: each passage from its scheme's own energy-ended reco
 gets), and both from the records' common length (the schemes' own difference, without that of
 their criteria). ``--record S`` caps both records at S seconds with the criterion at its
 smallest (1e-8).
-``--depth H`` takes the paper study's model of that depth (benchmarks/paper_study.py: the half
-model of configs/paper/h{H}.toml, 1 ms samples). Each scheme computes its Green's functions
-from an empty cache (``time_stepping = "auto"`` and ``"single"``, the rest of the config as
-given), then one passage (the config's [scenario]) is superposed from each with the same track
-forces and its metrics compared at every receiver of the surface line. Nothing else should run
-on the machine meanwhile. Writes benchmarks/results/greens_lts_gain_<name>.json.
+``--depth H`` takes the hex8 paper study's model of that depth (benchmarks/paper_study.py
+--hex8: the half model of configs/paper/h{H}.toml on the paper's 1 m hex8 mesh, 1 ms samples).
+Each scheme computes its Green's functions from an empty cache (``time_stepping = "auto"`` and
+``"single"``, the rest of the config as given), then one passage (the config's [scenario]) is
+superposed from each with the same track forces and its metrics compared at every receiver of
+the surface line. Nothing else should run on the machine meanwhile. Writes
+benchmarks/results/greens_lts_gain_<name>.json.
 """
 
 from __future__ import annotations
@@ -41,9 +42,9 @@ METRICS = ("peak_a_z_m_s2", "peak_v_z_m_s", "vlz_max_db_re_1e-6_m_s2", "vdb_max_
 
 def _config(args) -> tuple[dict, Path, str]:
     if args.depth is not None:
-        from paper_study import paper_config
+        from paper_study import Variant, paper_config
 
-        cfg = paper_config(args.depth)
+        cfg = paper_config(args.depth, Variant(hex8=True))  # the paper's hex8 mesh
         return cfg, ROOT / "configs" / "paper", f"h{args.depth}"
     path = Path(args.config)
     with open(path, "rb") as fh:

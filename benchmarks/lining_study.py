@@ -107,7 +107,8 @@ def _quad_info(mesh, q, d, p, edges, ang) -> dict:
 
 
 def stable_dt_study(counts: list[int]) -> dict:
-    from vtts_jax.config import load_toml
+    from paper_hex8 import load_config
+
     from vtts_jax.soil.fem.materials import rayleigh_coefficients
     from vtts_jax.soil.fem.operator import element_omega_max
     from vtts_jax.soil.mesh.build import build_mesh
@@ -115,7 +116,7 @@ def stable_dt_study(counts: list[int]) -> dict:
     from vtts_jax.soil.mesh.quad import corner_angles, edge_lengths
     from vtts_jax.soil.solver.simulate import SoilSolver
 
-    cfg = load_toml(ROOT / "configs" / "paper" / "h13.toml")
+    cfg = load_config("configs/paper/h13.toml")  # the paper's hex8 mesh
     out = {}
     for n in counts:
         geo = {k: v for k, v in cfg.items() if k in GEOMETRY_TABLES + ("absorbing",)}

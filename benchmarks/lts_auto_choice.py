@@ -34,14 +34,14 @@ SOIL_TABLES = ("domain", "mesh", "tunnel", "layers", "materials", "absorbing", "
 def choice(path: Path) -> dict:
     """The setup's time stepping for the soil model of the config at ``path``."""
     import jax.numpy as jnp
+    from paper_hex8 import load_config
 
-    from vtts_jax.config import load_toml
     from vtts_jax.soil.mesh.build import build_mesh
     from vtts_jax.soil.mesh.config import parse_geometry
     from vtts_jax.soil.run_config import parse_run, solver_options
     from vtts_jax.soil.solver.simulate import SoilSolver
 
-    cfg = load_toml(path)
+    cfg = load_config(path)  # the depth configs on the paper's hex8 mesh
     soil = {k: v for k, v in cfg.items() if k in SOIL_TABLES}
     spec = parse_geometry(soil, base_dir=path.parent)
     run = parse_run({k: v for k, v in soil.items() if k in ("absorbing", "time", "solver")})

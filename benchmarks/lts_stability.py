@@ -16,9 +16,10 @@ import json
 import os
 import sys
 import time
-import tomllib
 import warnings
 from pathlib import Path
+
+from paper_hex8 import load_config
 
 ROOT = Path(__file__).resolve().parents[1]
 CASES = {
@@ -37,7 +38,7 @@ def case(name: str, stretched: bool) -> dict:
     from vtts_jax.soil.solver.simulate import SoilSolver
 
     path, tunnel = CASES[name]
-    cfg = tomllib.loads((ROOT / path).read_text())
+    cfg = load_config(path)  # the depth configs on the paper's hex8 mesh
     cfg["tunnel"].update(tunnel)
     for k in ("loads", "receivers", "train_loads"):
         cfg.pop(k, None)

@@ -22,11 +22,11 @@ import os
 import sys
 import threading
 import time
-import tomllib
 import warnings
 from pathlib import Path
 
 import numpy as np
+from paper_hex8 import load_config
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
@@ -117,7 +117,7 @@ def _one(cfg: dict, mode: str, duration: float, base_rss: int) -> tuple[dict, np
 
 def case(name: str, duration: float) -> dict:
     path, tunnel = CASES[name]
-    cfg = tomllib.loads((ROOT / path).read_text())
+    cfg = load_config(path)  # the depth configs on the paper's hex8 mesh
     cfg["tunnel"].update(tunnel)
     cfg.setdefault("output", {})["figure"] = False
     base = _rss_bytes()

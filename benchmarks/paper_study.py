@@ -5,18 +5,21 @@ the CSV behind each under docs/paper_study/.
 
     python benchmarks/paper_study.py                 # everything (Green's runs are cached)
     python benchmarks/paper_study.py --stage greens  # only the four Green's-function runs
-    python benchmarks/paper_study.py --depths 13 --order 3 --element-size 3 --rule-fmax 24 \
-        --damping constant_q --max-record 0.5    # H = 13 m on spectral elements
+    python benchmarks/paper_study.py --depths 13 --order 4 --damping constant_q
+                                                     # H = 13 m on order 4 with constant Q
+    python benchmarks/paper_study.py --hex8          # on the paper's own 1 m hex8 mesh
 
-The paper configs (configs/paper/h*.toml) are used as they are, except: their impulse-run tables
-([time], [[loads.*]], [receivers]) are dropped (the train is the load) and the model is meshed as
-a half model (y >= 0): the tunnel and the two rails' equal forces are symmetric about y = 0, so
-the half model is exact for this loading and half the cost.
+The paper configs (configs/paper/h*.toml: order 3 at 3 m, Rayleigh damping) are used as they
+are, except: their impulse-run tables ([time], [[loads.*]], [receivers]) are dropped (the train
+is the load) and the model is meshed as a half model (y >= 0): the tunnel and the two rails'
+equal forces are symmetric about y = 0, so the half model is exact for this loading and half the
+cost.
 
-A spectral-element variant (``--order`` > 1, :class:`Variant`) changes only ``[mesh] order``,
-``element_size`` and ``fmax_hz`` (which sets only the dispersion size rule), ``[solver]
-damping`` and ``[response] max_record``; its outputs go to ``docs/paper_study<tag>/`` and
-``docs/paper_study<tag>.md`` beside the hex8 study's, and its cached metrics to their own file.
+A variant (:class:`Variant`) changes only ``[mesh] order``, ``element_size`` and ``fmax_hz``
+(which sets only the dispersion size rule), ``[solver] damping`` and ``[response] max_record``,
+or (``--hex8``) puts the paper's own mesh back; its outputs go to ``docs/paper_study<tag>/`` and
+``docs/paper_study<tag>.md`` beside the configs' own study, and its cached metrics to their own
+file.
 """
 
 from __future__ import annotations
@@ -31,6 +34,11 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 DEPTHS = (13, 9, 17, 21)  # Section 4's main case first
 SAMPLE_INTERVAL = 1e-3  # [s] the track model's output interval = the Green's sample interval
+#: [s] the Green's records on spectral elements: at H = 13 m, order 3 or 4, the surface
+#: accelerations keep less than 1e-3 of their energy after 0.3 s (docs/paper_study_sem.md, the
+#: tails table). The default energy criterion (1e-6 of the energy, capped at 4 s) was not run on
+#: them. The hex8 study's records stopped by that criterion (then at 1e-4: 0.50-0.85 s).
+STUDY_MAX_RECORD = 0.5
 
 
 #: Variant field -> (paper_study.py option, config table, config key)
@@ -43,9 +51,20 @@ VARIANT_KEYS = {
 }
 
 
+def _config_mesh() -> dict:
+    """The depth configs' own ``[mesh]`` table (configs/paper/h13.toml's; they share it)."""
+    with open(ROOT / "configs" / "paper" / "h13.toml", "rb") as fh:
+        return tomllib.load(fh)["mesh"]
+
+
+CONFIG_MESH = _config_mesh()
+DAMPING_NAMES = {None: "Rayleigh", "rayleigh": "Rayleigh", "constant_q": "constant-Q"}
+
+
 @dataclass(frozen=True)
 class Variant:
-    """The soil discretisation of the study: the paper configs' own (all fields None) or the
+    """The soil discretisation of the study: the paper configs' own (all fields None and
+    ``hex8`` False), the paper's own hex8 mesh (``hex8``: benchmarks/paper_hex8.py), or the
     given element order and size [m], size-rule frequency [Hz], damping model and longest
     Green's record [s]."""
 
@@ -54,6 +73,12 @@ class Variant:
     rule_fmax: float | None = None
     damping: str | None = None
     max_record: float | None = None
+    hex8: bool = False
+
+    def __post_init__(self):
+        if self.hex8 and self._set():
+            raise SystemExit("--hex8 is the paper's own mesh: give it without "
+                             + ", ".join(f"--{VARIANT_KEYS[f][0]}" for f, _ in self._set()))
 
     def _set(self):
         """(field, value) of the fields given."""
@@ -61,22 +86,29 @@ class Variant:
 
     @property
     def tag(self) -> str:
-        """'' for the configs' own discretisation, else e.g. '_n3_h3_constant_q'."""
+        """'' for the configs' own discretisation, '_hex8' for the paper's mesh, else e.g.
+        '_n4_h3_constant_q'."""
+        if self.hex8:
+            return "_hex8"
         if not self._set():
             return ""
-        size = "cfg" if self.element_size is None else f"{self.element_size:g}"
-        return f"_n{self.order or 1}_h{size}_{self.damping or 'rayleigh'}".replace(".", "p")
+        order = self.order or CONFIG_MESH.get("order", 1)
+        size = self.element_size or CONFIG_MESH["element_size"]
+        return f"_n{order}_h{size:g}_{self.damping or 'rayleigh'}".replace(".", "p")
 
     def title(self) -> str:
-        """' on order-N elements (h m, damping)' for a variant, '' for the configs' own."""
-        if not self.tag:
-            return ""
-        size = "the config's size" if self.element_size is None else f"{self.element_size:g} m"
-        return (f" on order-{self.order or 1} elements ({size}, "
-                f"{(self.damping or 'rayleigh').replace('_', '-')} damping)")
+        """' on order-N elements (h m, damping)', or ' on the paper's hex8 mesh (...)'."""
+        if self.hex8:
+            return " on the paper's hex8 mesh (1 m; 0.8 m at H = 9 m; Rayleigh damping)"
+        order = self.order or CONFIG_MESH.get("order", 1)
+        size = self.element_size or CONFIG_MESH["element_size"]
+        return f" on order-{order} elements ({size:g} m, {DAMPING_NAMES[self.damping]} damping)"
 
     def changes(self) -> str:
         """The config keys the variant sets, as text ('' for none)."""
+        if self.hex8:
+            return (" on the paper's mesh ([mesh] order = 1, element_size = 1.0 (0.8 at H = 9 "
+                    "m), fmax_hz = 40; the Green's records stopped by the energy criterion)")
         keys = [f"[{VARIANT_KEYS[f][1]}] {VARIANT_KEYS[f][2]} = "
                 + (f'"{v}"' if isinstance(v, str) else f"{v}") for f, v in self._set()]
         return f" with {', '.join(keys)}" if keys else ""
@@ -84,12 +116,17 @@ class Variant:
     def arguments(self, depths=()) -> str:
         """The paper_study.py arguments that run this variant at ``depths`` [m] ('' for the
         configs' own)."""
-        args = [f"--{VARIANT_KEYS[f][0]} {v}" for f, v in self._set()]
+        args = ["--hex8"] if self.hex8 else [f"--{VARIANT_KEYS[f][0]} {v}"
+                                             for f, v in self._set()]
         if args and depths:
             args.insert(0, "--depths " + " ".join(map(str, depths)))
         return "".join(" " + a for a in args)
 
     def apply(self, cfg: dict) -> dict:
+        if self.hex8:
+            from paper_hex8 import as_paper_hex8  # benchmarks/paper_hex8.py
+
+            as_paper_hex8(cfg)
         for f, v in self._set():
             _, table, key = VARIANT_KEYS[f]
             cfg.setdefault(table, {})[key] = v
@@ -104,6 +141,8 @@ def paper_config(depth: int, variant: Variant = Variant()) -> dict:
         cfg.pop(k, None)
     cfg["domain"]["half_model"] = True
     cfg["response"] = {"map": True, "map_x_half_length": 20.0, "map_x_step": 2.0}
+    if not variant.hex8:
+        cfg["response"]["max_record"] = STUDY_MAX_RECORD
     return variant.apply(cfg)
 
 
@@ -131,10 +170,13 @@ def main(argv=None) -> int:
                     help="[mesh] fmax_hz [Hz]: sets only the element-size rule")
     ap.add_argument("--damping", choices=("rayleigh", "constant_q"), default=None)
     ap.add_argument("--max-record", type=float, default=None, help="[response] max_record [s]")
+    ap.add_argument("--hex8", action="store_true",
+                    help="the paper's own hex8 mesh (benchmarks/paper_hex8.py) instead of the "
+                         "configs' order-3 elements")
     ap.add_argument("--load-note", default=None,
                     help="what else ran on the machine beside the runs (for the report)")
     args = ap.parse_args(argv)
-    variant = Variant(**{f: getattr(args, f) for f in VARIANT_KEYS})
+    variant = Variant(**{f: getattr(args, f) for f in VARIANT_KEYS}, hex8=args.hex8)
     keys = {}
     for h in args.depths:
         _, sm, g, path, reused, mesh_s = greens_for(h, variant=variant)

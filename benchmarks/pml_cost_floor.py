@@ -47,8 +47,8 @@ def main(argv: list[str] | None = None) -> dict:
 
     import jax
     import jax.numpy as jnp
+    from paper_hex8 import load_config
 
-    from vtts_jax.config import load_toml
     from vtts_jax.io import write_json
     from vtts_jax.soil.boundary.pml import PML
     from vtts_jax.soil.mesh.build import build_mesh
@@ -57,7 +57,7 @@ def main(argv: list[str] | None = None) -> dict:
     from vtts_jax.soil.solver.explicit import make_chunk, make_step
     from vtts_jax.soil.solver.simulate import SoilSolver
 
-    cfg = load_toml(args.config)
+    cfg = load_config(args.config)  # the depth configs on the paper's hex8 mesh
     mesh, materials, _ = build_mesh(parse_geometry(cfg, base_dir=Path(args.config).parent))
     absorbing = dict(cfg.get("absorbing", {}))
 

@@ -31,15 +31,15 @@ def main(argv: list[str] | None = None) -> dict:
 
     import jax.numpy as jnp
     import numpy as np
+    from paper_hex8 import load_config
 
-    from vtts_jax.config import load_toml
     from vtts_jax.io import write_json
     from vtts_jax.soil.mesh.build import build_mesh
     from vtts_jax.soil.mesh.config import parse_geometry
     from vtts_jax.soil.run_config import parse_run
     from vtts_jax.soil.solver.simulate import SoilSolver
 
-    cfg = load_toml(args.config)
+    cfg = load_config(args.config)  # the depth configs on the paper's hex8 mesh
     cfg["absorbing"] = {**cfg.get("absorbing", {}), "kind": "pml"}
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # element-size rule warnings are the mesher's business

@@ -51,8 +51,10 @@ def _config(kind: str, half: bool, absorbing: str, length: float = 14.0) -> dict
             cfg["materials"]["mfs_base"] = dict(cfg["materials"]["mfs_lining"])
             cfg["tunnel"]["base_material"] = "mfs_base"
         invert = -11.7
-    else:  # the paper's layered model at H = 13 m
+    else:  # the paper's layered model at H = 13 m on the paper's 1 m hex8 mesh (the shipped
+        # order-3 depth configs: benchmarks/sem_paper_geometries.py and the paper study)
         cfg = tomllib.loads((ROOT / "configs/paper/h13.toml").read_text())
+        cfg["mesh"].update(order=1, element_size=1.0, fmax_hz=40.0)
         cfg["domain"].update(width_y=28.0, depth=26.0)
         cfg["layers"] = [{"top": a, "bottom": b, "material": m} for a, b, m in PAPER_LAYERS]
         cfg["tunnel"]["base_material"] = ""

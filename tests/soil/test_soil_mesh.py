@@ -440,16 +440,28 @@ def _paper_config(name):
     return load_toml(Path(__file__).resolve().parents[2] / "configs" / "paper" / name)
 
 
+#: The depth configs' soil discretisation: order-3 spectral elements at 3 m, the size rule
+#: checked at 24 Hz (their [mesh] comments; docs/paper_study_sem.md)
+PAPER_MESH = {"order": 3, "element_size": 3.0, "fmax_hz": 24.0}
+
+
 def test_paper_configs():
+    # the depth configs are the built-in geometry (the paper's) on their order-3 mesh, and every
+    # element of every depth passes the size rule: no warning from the spec or the built mesh
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        h13 = parse_geometry(_paper_config("h13.toml"))
+        assert resolved_geometry(h13) == resolved_geometry(parse_geometry({"mesh": PAPER_MESH}))
+        for name, depth in (("h9.toml", 9.0), ("h13.toml", 13.0), ("h17.toml", 17.0),
+                            ("h21.toml", 21.0)):
+            spec = parse_geometry(_paper_config(name))
+            assert spec.tunnel["centre_depth"] == depth
+            assert {k: spec.mesh[k] for k in PAPER_MESH} == PAPER_MESH
+            assert spec.materials == h13.materials
+            _, _, report = build_mesh(spec)
+            assert report.warnings == [] and all(m["rule_ok"] for m in report.materials.values())
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        h13 = parse_geometry(_paper_config("h13.toml"))
-        assert resolved_geometry(h13) == resolved_geometry(parse_geometry({}))
-        for name, depth, h in (("h9.toml", 9.0, 0.8), ("h17.toml", 17.0, 1.0),
-                               ("h21.toml", 21.0, 1.0)):
-            spec = parse_geometry(_paper_config(name))
-            assert spec.tunnel["centre_depth"] == depth and spec.mesh["element_size"] == h
-            assert spec.materials == h13.materials
         mfs = parse_geometry(_paper_config("mfs_benchmark.toml"))
     # the depth configs are runnable impulse-response runs: the solver accepts their run tables,
     # the load sits on a track node, the receivers on the surface out to about 1.5 H

@@ -247,13 +247,17 @@ def test_built_in_section_round_trips_through_a_section_file(tmp_path, suffix):
 
 @pytest.mark.slow
 def test_paper_model_vtu(tmp_path):
-    # the full 100 x 100 x 70 m model of configs/paper/h13.toml through the file writer
+    # the paper's full 100 x 100 x 70 m model on its own 1 m hex8 mesh (Section 2.3;
+    # configs/paper/h13.toml with the mesh benchmarks/paper_hex8.py puts back) through the writer
     from pathlib import Path
 
-    cfg = Path(__file__).resolve().parents[2] / "configs" / "paper" / "h13.toml"
+    from vtts_jax.config import load_toml
+
+    cfg = load_toml(Path(__file__).resolve().parents[2] / "configs" / "paper" / "h13.toml")
+    cfg["mesh"].update(order=1, element_size=1.0, fmax_hz=40.0)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        mesh, table, report = mesh_from_config(str(cfg))
+        mesh, table, report = build_mesh(parse_geometry(cfg))
     path = write_mesh(mesh, tmp_path / "h13.vtu")
     m = meshio.read(path)
     # one lining element through the 0.3 m (the default), 32 cells around
@@ -264,6 +268,29 @@ def test_paper_model_vtu(tmp_path):
     counts = {n: int((ids == i).sum()) for i, n in enumerate(table.names)}
     assert counts == {n: v["n_elements"] for n, v in report.materials.items()}
     assert counts["lining"] == 3_200 and counts["base"] == 1_000
+
+
+@pytest.mark.slow
+def test_shipped_paper_config_through_vtts_mesh(tmp_path):
+    # configs/paper/h13.toml as shipped (order 3 at 3 m): `vtts mesh` writes one Lagrange
+    # hexahedron of 4 x 4 x 4 GLL nodes per element, with every element's material
+    from pathlib import Path
+
+    from vtts_jax.soil.cli import run_mesh
+
+    cfg = Path(__file__).resolve().parents[2] / "configs" / "paper" / "h13.toml"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        mesh, table, report = mesh_from_config(str(cfg))
+    vtu = run_mesh(cfg, tmp_path / "h13.vtu")
+    m = meshio.read(vtu)
+    lagrange = m.get_cells_type("VTK_LAGRANGE_HEXAHEDRON")
+    assert lagrange.shape == (mesh.n_elements, 64) == (31_416, 64)
+    assert m.points.shape == (report.n_nodes, 3)
+    assert np.unique(lagrange).size == report.n_nodes  # every GLL node in a cell, none twice
+    ids = m.get_cell_data("material_id", "VTK_LAGRANGE_HEXAHEDRON")
+    counts = {n: int((ids == i).sum()) for i, n in enumerate(table.names)}
+    assert counts == {n: v["n_elements"] for n, v in report.materials.items()}
 
 
 def test_user_section_file_at_order_n_through_vtts_mesh_and_vtts_soil(tmp_path):
