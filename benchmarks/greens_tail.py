@@ -24,7 +24,10 @@ def tail_figures(path: Path, after_s=(0.1, 0.2, 0.3, 0.4)) -> dict:
         info = json.loads(str(z["info"]))
         out = {"file": str(path), "record_length_s": info["record_length_s"],
                "model_energy_ratio_at_end": info["energy_ratio_at_end"],
-               "order": int(z["order"]) if "order" in z.files else 1}
+               "order": int(z["order"]) if "order" in z.files else 1,
+               # [m] the unit load's track level (the paper configs: 1.9 m below the centre)
+               "load_point_z_m": (float(np.asarray(z["load_point"]).reshape(-1, 3)[0, 2])
+                                  if "load_point" in z.files and z["load_point"].size else None)}
         last = t > t[-1] - 0.05
         for name in ("G", "G_velocity", "G_acceleration"):
             g = z[name][:, :, 2, :]  # vertical component at every offset and receiver

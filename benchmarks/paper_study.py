@@ -87,14 +87,17 @@ class Variant:
     @property
     def tag(self) -> str:
         """'' for the configs' own discretisation, '_hex8' for the paper's mesh, else e.g.
-        '_n4_h3_constant_q'."""
+        '_n4_h3_constant_q' ('_r1' appended for 1 s Green's records instead of
+        STUDY_MAX_RECORD's)."""
         if self.hex8:
             return "_hex8"
         if not self._set():
             return ""
         order = self.order or CONFIG_MESH.get("order", 1)
         size = self.element_size or CONFIG_MESH["element_size"]
-        return f"_n{order}_h{size:g}_{self.damping or 'rayleigh'}".replace(".", "p")
+        record = ("" if self.max_record in (None, STUDY_MAX_RECORD)
+                  else f"_r{self.max_record:g}")
+        return f"_n{order}_h{size:g}_{self.damping or 'rayleigh'}{record}".replace(".", "p")
 
     def title(self) -> str:
         """' on order-N elements (h m, damping)', or ' on the paper's hex8 mesh (...)'."""

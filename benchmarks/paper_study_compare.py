@@ -1,14 +1,16 @@
 """The Section 4 study at H = 13 m on spectral elements against the hex8 study: what changed in
-the peak accelerations, VLz, the 1/3-octave band levels and the amplification zones.
+the peak accelerations, VLz, the 1/3-octave band levels and the amplification zones; with
+``--every-depth DIR``, that study against the reference at every depth both have too.
 
 Reads the per-scenario CSVs that ``benchmarks/paper_study.py`` writes (``docs/<study>/h13/
 sweep.csv`` and ``sweep_spectra.csv``) for the reference study and each variant, and writes
 ``docs/paper_study_sem.md`` and ``benchmarks/results/paper_study_compare.json``.
 
-    python benchmarks/paper_study_compare.py --reference docs/paper_study \\
-        --variants docs/paper_study_n3_h3_rayleigh docs/paper_study_n3_h3_constant_q \
-        docs/paper_study_n4_h2p3_rayleigh --labels "order 3, 3 m, Rayleigh" \
-        "order 3, 3 m, constant Q" "order 4, 2.3 m, Rayleigh" \
+    python benchmarks/paper_study_compare.py --reference docs/paper_study_hex8 \
+        --every-depth docs/paper_study --every-depth-label "order 3, 3 m, Rayleigh" \
+        --variants docs/paper_study docs/paper_study_n3_h3_constant_q \
+        docs/paper_study_n4_h3_constant_q --labels "order 3, 3 m, Rayleigh" \
+        "order 3, 3 m, constant Q" "order 4, 3 m, constant Q" \
         --tails benchmarks/results/greens_tail_h13_sem.json
 
 Every comparison is of seed means (the same track forces' seeds in both studies) at the same
@@ -65,29 +67,29 @@ def _band_levels(spec: dict, y: float) -> tuple[np.ndarray, np.ndarray]:
     return f, lev
 
 
-def study(path: Path) -> dict:
-    """Everything compared, for one study directory."""
+def study(path: Path, depth: int = DEPTH) -> dict:
+    """Everything compared, for one study directory at tunnel depth ``depth`` [m]."""
     from vtts_jax.response.zones import amplification_zones
 
-    sweep = _read(path / f"h{DEPTH}" / "sweep.csv")
-    spec = _read(path / f"h{DEPTH}" / "sweep_spectra.csv")
+    sweep = _read(path / f"h{depth}" / "sweep.csv")
+    spec = _read(path / f"h{depth}" / "sweep_spectra.csv")
     line = sweep["z_m"] == 0.0
     sweep = {k: v[line] for k, v in sweep.items()}
     y = np.unique(sweep["y_m"])
     peak = _seed_means(sweep, "peak_a_z_m_s2")
     vlz = _seed_means(sweep, "vlz_max_db_re_1e-6_m_s2")
-    zones = {f"{v:g} km/h class {c}": [(a / DEPTH, b / DEPTH) for a, b, _ in
+    zones = {f"{v:g} km/h class {c}": [(a / depth, b / depth) for a, b, _ in
                                         amplification_zones(y, peak[(v, c)])]
              for v, c in CASES}
     bands = {}
     for yr in (0.0, 10.0, 20.0):
         f, lev = _band_levels(spec, yr)
         bands[f"{yr:g}"] = {"f_nominal_hz": f.tolist(), "accel_leq_db": lev.tolist()}
-    timings = json.loads((path / "timings.json").read_text()).get(str(DEPTH), {})
+    timings = json.loads((path / "timings.json").read_text()).get(str(depth), {})
     from study_report import trend_counts  # benchmarks/study_report.py
 
     up, n_classes, down, n_speeds = trend_counts({k: p[0] for k, p in peak.items()})
-    return {"dir": str(path.relative_to(ROOT)), "y_m": y.tolist(),
+    return {"dir": str(path.relative_to(ROOT)), "depth_m": depth, "y_m": y.tolist(),
             "fmax_valid_hz": float(np.unique(sweep["fmax_valid_hz"])[0]),
             "peak_a_z": {f"{v:g}_{c}": p.tolist() for (v, c), p in peak.items()},
             "vlz_max_db": {f"{v:g}_{c}": p.tolist() for (v, c), p in vlz.items()},
@@ -162,6 +164,62 @@ def _pair_section(a: dict, a_label: str, b: dict, b_label: str, cmp: dict) -> li
     return lines + [""]
 
 
+def every_depth(ref_dir: Path, var_dir: Path) -> list[tuple[int, dict, dict, dict]]:
+    """(depth, reference, variant, comparison) at every depth both studies have [m]."""
+    depths = sorted(int(d.name[1:]) for d in var_dir.glob("h*")
+                    if d.is_dir() and (ref_dir / d.name / "sweep.csv").exists())
+    rows = []
+    for h in depths:
+        ref, var = study(ref_dir, h), study(var_dir, h)
+        rows.append((h, ref, var, compare(ref, var)))
+    return rows
+
+
+def _every_depth_section(rows, ref_label: str, var_label: str) -> list[str]:
+    """Per depth: cost, valid band, peaks, VLz, zones and the y = 0 bands, variant against
+    reference."""
+    lines = [f"## Every depth: {var_label} against {ref_label}", "",
+             "Seed means as above, each depth's own receivers (every 2 m to the unabsorbed "
+             "edge). Ratios and differences are second / first and second - first.", "",
+             "| H [m] | valid band [Hz], first / second | Green's FE run [s], first / second | "
+             "record [s], first / second | peak a_z above the tunnel, ratio | at every "
+             "receiver, ratio | VLz above the tunnel [dB] | VLz at every receiver [dB] | "
+             "speed up => peak up, first / second | class 1 -> 6 => peak down |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    rng = lambda s, f: (f"{s['min']:{f}} to {s['max']:{f}} "  # noqa: E731
+                        f"(median {s['median']:{f}})")
+    for h, ref, var, cmp in rows:
+        tr, tv = ref["timings"], var["timings"]
+        lines.append(
+            f"| {h} | {ref['fmax_valid_hz']:.0f} / {var['fmax_valid_hz']:.0f} | "
+            f"{tr.get('greens_fe_s') or 0:.0f} / {tv.get('greens_fe_s') or 0:.0f} | "
+            f"{tr.get('greens_record_s', 0):.3f} / {tv.get('greens_record_s', 0):.3f} | "
+            f"{rng(cmp['peak_ratio_above_tunnel'], '.2f')} | "
+            f"{rng(cmp['peak_ratio_all_receivers'], '.2f')} | "
+            f"{rng(cmp['vlz_delta_db_above_tunnel'], '+.1f')} | "
+            f"{rng(cmp['vlz_delta_db_all_receivers'], '+.1f')} | "
+            f"{ref['speed_up']} / {var['speed_up']} | {ref['class_down']} / "
+            f"{var['class_down']} |")
+    fb = rows[0][3]["band_delta_db"]["0"]["f_nominal_hz"]
+    lines += ["", "1/3-octave band levels above the tunnel (y = 0; energy mean over the 36 "
+              "scenarios), second - first [dB]:", "",
+              "| H [m] | " + " | ".join(f"{f:g}" for f in fb) + " |",
+              "|---" * (len(fb) + 1) + "|"]
+    for h, _, _, cmp in rows:
+        d = cmp["band_delta_db"]["0"]
+        lines.append(f"| {h} | " + " | ".join(f"{x:+.1f}" for x in d["delta_db"]) + " |")
+    lines += ["", "Amplification zones (80 km/h, class 1 and class 6; y / H), first | second:",
+              "", "| H [m] | class 1, first | class 1, second | class 6, first | class 6, "
+              "second |", "|---|---|---|---|---|"]
+    for h, ref, var, _ in rows:
+        z1, z6 = "80 km/h class 1", "80 km/h class 6"
+        lines.append(f"| {h} | {_fmt_zones(ref['zones_over_H'][z1])} | "
+                     f"{_fmt_zones(var['zones_over_H'][z1])} | "
+                     f"{_fmt_zones(ref['zones_over_H'][z6])} | "
+                     f"{_fmt_zones(var['zones_over_H'][z6])} |")
+    return lines + [""]
+
+
 def _soil_beta(timings: dict, label: str) -> str:
     """The least fraction over the soil layers of elements whose Rayleigh beta K the set-up
     kept, as the study's Green's info recorded it ("n/a" under constant Q, which the label
@@ -177,8 +235,12 @@ def _soil_beta(timings: dict, label: str) -> str:
 
 
 def markdown(ref: dict, ref_label: str, variants: list[tuple[dict, dict, str]],
-             tails: list[dict], notes: list[str] = ()) -> str:
-    lines = ["# The Section 4 study at H = 13 m on spectral elements", "",
+             tails: list[dict], notes: list[str] = (), depth_rows=None) -> str:
+    """``depth_rows``: (rows of :func:`every_depth`, reference label, variant label) or
+    None."""
+    title = ("# The Section 4 study on spectral elements" if depth_rows else
+             "# The Section 4 study at H = 13 m on spectral elements")
+    lines = [title, "",
              "`python benchmarks/paper_study_compare.py` from the studies' CSVs "
              "(`python benchmarks/paper_study.py`, whose module docstring has the variant "
              "options). Seed means of the same 36 scenarios (60/80/100 km/h, AAR classes 1-6, "
@@ -216,13 +278,20 @@ def markdown(ref: dict, ref_label: str, variants: list[tuple[dict, dict, str]],
         lines += ["**What the 0.5 s record leaves out** (`python benchmarks/greens_tail.py`, "
                   "vertical surface Green's functions at every offset and receiver; the model's "
                   "own energy ratio counts the lining and the absorbing layers too):", "",
-                  "| Green's file | order | model energy left | displacement energy after "
-                  "0.3 s | acceleration energy after 0.3 s | acceleration, last 50 ms / peak "
-                  "(median) | acceleration after 0.3 s: spectral peak, power above 100 Hz |",
-                  "|---|---|---|---|---|---|---|"]
+                  "| Green's file | order | track level z [m] | model energy left | "
+                  "displacement energy after 0.3 s | acceleration energy after 0.3 s | "
+                  "acceleration, last 50 ms / peak (median) | acceleration after 0.3 s: "
+                  "spectral peak, power above 100 Hz |",
+                  "|---|---|---|---|---|---|---|---|"]
+        seen = set()
         for t in tails:
+            if Path(t["file"]).name in seen:
+                continue
+            seen.add(Path(t["file"]).name)
+            z = t.get("load_point_z_m")
             lines.append(
                 f"| `{Path(t['file']).name}` | {t['order']} | "
+                f"{'not recorded' if z is None else f'{z:.1f}'} | "
                 f"{t['model_energy_ratio_at_end']:.2g} | "
                 f"{t['G']['energy_fraction_after_s']['0.3']:.2g} | "
                 f"{t['G_acceleration']['energy_fraction_after_s']['0.3']:.2g} | "
@@ -230,6 +299,9 @@ def markdown(ref: dict, ref_label: str, variants: list[tuple[dict, dict, str]],
                 f"{t['G_acceleration']['after_0.3s_peak_frequency_hz']:.0f} Hz, "
                 f"{t['G_acceleration']['after_0.3s_power_fraction_above_100hz']:.2f} |")
         lines.append("")
+    if depth_rows:
+        lines += _every_depth_section(*depth_rows)
+        lines += [f"## H = {DEPTH} m", ""]
     for var, cmp, label in variants:
         lines += _pair_section(ref, ref_label, var, label, cmp)
     for k in range(1, len(variants)):
@@ -241,7 +313,7 @@ def markdown(ref: dict, ref_label: str, variants: list[tuple[dict, dict, str]],
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--reference", type=Path, default=ROOT / "docs" / "paper_study")
+    ap.add_argument("--reference", type=Path, default=ROOT / "docs" / "paper_study_hex8")
     ap.add_argument("--variants", type=Path, nargs="+", required=True)
     ap.add_argument("--labels", nargs="*", default=None,
                     help="one label per variant (default: its directory name)")
@@ -251,6 +323,10 @@ def main(argv=None) -> int:
     ap.add_argument("--note", action="append", default=[],
                     help="a paragraph on what was run, printed before the studies' table "
                          "(repeatable)")
+    ap.add_argument("--every-depth", type=Path, default=None,
+                    help="a study compared with --reference at every depth both have")
+    ap.add_argument("--every-depth-label", default=None,
+                    help="its label (default: its directory name)")
     ap.add_argument("--md", type=Path, default=ROOT / "docs" / "paper_study_sem.md")
     ap.add_argument("--json", type=Path,
                     default=ROOT / "benchmarks" / "results" / "paper_study_compare.json")
@@ -261,13 +337,23 @@ def main(argv=None) -> int:
     for p, label in zip(args.variants, labels, strict=True):
         var = study(p.resolve())
         variants.append((var, compare(ref, var), label))
+    depth_rows = None
+    if args.every_depth is not None:
+        rows = every_depth(args.reference.resolve(), args.every_depth.resolve())
+        depth_rows = (rows, args.reference_label,
+                      args.every_depth_label or args.every_depth.name)
     from vtts_jax.io import atomic_path, write_json
 
     with atomic_path(args.md) as tmp:
         Path(tmp).write_text(markdown(ref, args.reference_label, variants, [
-            t for p in args.tails for t in json.loads(p.read_text())], args.note))
-    write_json(args.json, {"reference": ref, "variants": [
-        {"label": lab, **var, "against_reference": cmp} for var, cmp, lab in variants]})
+            t for p in args.tails for t in json.loads(p.read_text())], args.note, depth_rows))
+    out = {"reference": ref, "variants": [
+        {"label": lab, **var, "against_reference": cmp} for var, cmp, lab in variants]}
+    if depth_rows:
+        out["every_depth"] = {"label": depth_rows[2], "depths": [
+            {"depth_m": h, "reference": r, "variant": v, "against_reference": c}
+            for h, r, v, c in depth_rows[0]]}
+    write_json(args.json, out)
     print(f"wrote {args.md} and {args.json}")
     return 0
 

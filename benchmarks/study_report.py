@@ -1,7 +1,7 @@
 """The paper study's sweep and report (called by benchmarks/paper_study.py): every depth's
 scenarios by superposition (the track forces computed once, reused for every depth), the
-figures and CSVs under docs/paper_study/, and docs/paper_study.md with the timings and the
-paper's claims side by side with what the model gives."""
+figures and CSVs under docs/paper_study<tag>/, and docs/paper_study<tag>.md with the timings and
+the paper's claims side by side with what the model gives."""
 
 from __future__ import annotations
 
@@ -146,8 +146,8 @@ def _save_result(depth: int, res, tag: str = "") -> None:
     arrays = {"speed_kmh": res.speed_kmh, "track_class": res.track_class, "seed": res.seed,
               "times": json.dumps(res.times, default=float),
               "greens_info": json.dumps({k: g.info.get(k) for k in (
-                  "wall_s", "record_length_s", "energy_ratio_at_end", "stopped_by")},
-                  default=float),
+                  "wall_s", "record_length_s", "energy_ratio_at_end", "stopped_by", "damping",
+                  "beta_applied_fraction_of_elements")}, default=float),
               "receiver_y": g.receiver_y, "receiver_z": g.receiver_z,
               "names": np.array(res.prep.soil.receiver_names), "n_line": res.prep.soil.n_line,
               "depth": res.prep.soil.tunnel_depth, "n_elements": res.prep.soil.mesh.n_elements,
@@ -351,6 +351,14 @@ def _write_markdown(results, claims, timings, fig11, wall, out, variant, load_no
         p = m[(80.0, 1)]
         i_max = int(np.argmax(p))
         i_min = int(np.argmin(p[: i_max + 1])) if i_max else 0
+        if i_max == 0:
+            far = np.flatnonzero(y > 1.4 * h)
+            i_far = int(far[np.argmax(p[far])]) if far.size else 0
+            lines.append(
+                f"- H = {h} m, 80 km/h, class 1 (seed mean): the largest peak acceleration is "
+                f"above the tunnel ({p[0]:.3g} m/s²); beyond 1.4 H the largest is at y = "
+                f"{y[i_far]:g} m ({y[i_far] / h:.2f} H, {p[i_far]:.3g} m/s²).")
+            continue
         lines.append(
             f"- H = {h} m, 80 km/h, class 1 (seed mean): the largest peak acceleration is at "
             f"y = {y[i_max]:g} m ({y[i_max] / h:.2f} H, {p[i_max]:.3g} m/s²), not above the "
@@ -367,9 +375,9 @@ def _write_markdown(results, claims, timings, fig11, wall, out, variant, load_no
             "cross-section mesh's O-grid transition, a reflection from the y-side absorbing "
             "layer at the low frequencies where the PML absorbs least, or the top layer, whose "
             "1 m elements break the Cs / (6 fmax) rule at 40 Hz: 0.82 m allowed) rather than to "
-            "the tunnel; which one was not measured this session." if not variant.tag else
-            "The far maximum is there on these elements too, so it is not the hex8 mesh's "
-            "dispersion; docs/paper_study_sem.md compares the two studies.") +
+            "the tunnel; which one was not measured." if variant.hex8 else
+            "The far maximum is there on spectral elements too, so it is not the hex8 mesh's "
+            "dispersion; docs/paper_study_sem.md compares the studies.") +
         " The paper's own receivers, soil "
         "damping and infinite elements are not fully specified either (its Figure 3 is not in "
         "the text), so the absolute levels are not comparable one to one.",
@@ -415,10 +423,8 @@ def _write_markdown(results, claims, timings, fig11, wall, out, variant, load_no
               f"superposition, metrics, figures; after the Green's runs): {total:.0f} s; the "
               f"Green's runs: {greens:.0f} s. The track forces are computed once and reused for "
               "every depth (same train, layout and reach). Each figure is from the run that "
-              "produced the cached result" + (
-                  ", on a 2-core machine that ran two or three such processes at once: upper "
-                  "figures" if not variant.tag else ", on the shared 2-core machine ("
-                  + (load_note or "what ran beside it is not recorded") + ")") +
+              "produced the cached result, on the shared 2-core machine ("
+              + (load_note or "what ran beside it is not recorded") + ")" +
               f". `{out.name}/timings.json` has every figure.",
               ""]
     out.with_suffix(".md").write_text("\n".join(lines))

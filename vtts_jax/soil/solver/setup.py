@@ -220,8 +220,8 @@ def pml_beta_cap(mesh: ExtrudedMesh, pml, ke: np.ndarray, mass: np.ndarray, beta
 
     The structural concrete (lining, base) crosses the x-end layers, and its elements are
     the stiffest of the mesh: there the full beta would shorten the stable step (by 26 % on
-    configs/paper/h13.toml). The PML's growing mode is a grid-scale mode of the soil
-    (docs/soil_pml.md, "Why the discrete PML needs stabilising"; "Stiff inclusions"), so
+    configs/paper/h13.toml's 1 m hex8 mesh). The PML's growing mode is a grid-scale mode of the
+    soil (docs/soil_pml.md, "Why the discrete PML needs stabilising"; "Stiff inclusions"), so
     in elements whose highest frequency is more than twice the median of the PML's
     elements the beta is limited to what keeps their own stable step
     (``dt <= 2 / (omega sqrt(1 + 2 beta / dt))``) at PML_STIFF_STEP_FRACTION of the step
