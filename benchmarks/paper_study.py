@@ -34,10 +34,12 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 DEPTHS = (13, 9, 17, 21)  # Section 4's main case first
 SAMPLE_INTERVAL = 1e-3  # [s] the track model's output interval = the Green's sample interval
-#: [s] the Green's records on spectral elements: at H = 13 m, order 3 or 4, the surface
-#: accelerations keep less than 1e-3 of their energy after 0.3 s (docs/paper_study_sem.md, the
-#: tails table). The default energy criterion (1e-6 of the energy, capped at 4 s) was not run on
-#: them. The hex8 study's records stopped by that criterion (then at 1e-4: 0.50-0.85 s).
+#: [s] the Green's records on spectral elements: the surface accelerations keep less than 1e-3
+#: of their energy after 0.3 s (docs/paper_study_sem.md, the tails table). Against 1 s records at
+#: H = 13 m the passage metrics agree within 1 % / 0.05 dB above the tunnel and the 1/3-octave
+#: bands from 3.15 Hz up within 0.6 dB, but the bands below 2.5 Hz are the truncation's ("The
+#: record length"). The default energy criterion (1e-6 of the energy, capped at 4 s) was not run
+#: on them. The hex8 study's records stopped by that criterion (then at 1e-4: 0.50-0.85 s).
 STUDY_MAX_RECORD = 0.5
 
 
