@@ -17,6 +17,9 @@ sets it up (its own split and coarse step, the stability check at set-up), then
   cut moves the receivers by 4-6 % against a 40 m reference (the stretched single rate 1-2 %;
   docs/soil_lts.md, "What the unstretched concrete costs"); the shipped PML models are
   35-100 m long.
+
+The shipped paper depth configs (order 3 at 3 m, full models) are set up as `vtts soil` sets
+them up: LTS, the stability check passed, no fallback (about 1-1.5 min each).
 """
 
 import tomllib
@@ -123,3 +126,23 @@ def test_lts_is_stable_and_agrees_with_single_rate(kind, half, absorbing):
                        axis=1)
         errs.append(float(np.linalg.norm(lts.velocity[k] - ref) / np.linalg.norm(ref)))
     assert max(errs) < 0.015, (kind, half, absorbing, errs)  # every receiver, all reported
+
+
+@pytest.mark.parametrize("depth", [9, 13, 17, 21])
+def test_shipped_paper_depth_config_sets_up_stable_local_time_stepping(depth):
+    """configs/paper/h{depth}.toml as shipped (order 3 at 3 m, the full 100 x 100 x 70 m model
+    with its PML): `vtts soil`'s set-up chooses local time stepping, its stability check at
+    set-up passes (spectral radius 0.9969-0.9972 measured on the half models of the paper
+    study), and no fallback to single rate is taken."""
+    from vtts_jax.config import load_toml
+    from vtts_jax.soil.factory import from_config
+
+    path = ROOT / "configs" / "paper" / f"h{depth}.toml"
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # the shipped mesh passes its size rule
+        solver, _, report = from_config(load_toml(path), base_dir=path.parent)
+    ts = solver.info.time_stepping_info()
+    assert ts["scheme"] == "lts" and ts.get("order") == 3
+    assert ts["stability"]["stable"] and ts["stability"]["spectral_radius"] < 1.0
+    assert not ts.get("fallback")
+    assert report.warnings == []
