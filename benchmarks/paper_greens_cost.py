@@ -23,22 +23,13 @@ sys.path.insert(0, str(ROOT))
 
 
 def one(depth: int, hex8: bool, cache_dir: str) -> dict:
-    from paper_study import STUDY_MAX_RECORD, Variant, paper_config
-
-    from vtts_jax.response.config import parse_run_config
-    from vtts_jax.response.greens import cached_greens
-    from vtts_jax.response.model import build_soil
+    from paper_study import STUDY_MAX_RECORD, Variant, greens_of, paper_config
 
     cfg = paper_config(depth, Variant(hex8=hex8))
     cfg["response"].update(max_record=STUDY_MAX_RECORD, cache_dir=cache_dir)
-    rc = parse_run_config(cfg, ROOT / "configs" / "paper")
     t0 = time.perf_counter()
-    sm = build_soil(rc, 1e-3)
-    t_build = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    g, _, reused = cached_greens(sm.mesh, sm.materials_table, sm.materials, sm.setup,
-                                 cache_dir, progress=False)
-    wall = time.perf_counter() - t0
+    _, _, g, _, reused, t_build = greens_of(cfg, progress=False)
+    wall = time.perf_counter() - t0 - t_build
     assert not reused, "the cache must be empty"
     info = g.info
     ts = info.get("time_stepping", {})

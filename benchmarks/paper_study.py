@@ -152,11 +152,19 @@ def paper_config(depth: int, variant: Variant = Variant()) -> dict:
 
 
 def greens_for(depth: int, progress: bool = True, variant: Variant = Variant()):
+    """The Green's functions of the study's model at ``depth`` [m] (cached)."""
+    return greens_of(paper_config(depth, variant), progress)
+
+
+def greens_of(cfg: dict, progress: bool = True):
+    """(run config, soil model, Green's functions, cache path, reused, model build wall [s]) of
+    a :func:`paper_config` dict: its Green's functions from its ``[response] cache_dir`` if they
+    are there, else computed and cached."""
     from vtts_jax.response.config import parse_run_config
     from vtts_jax.response.greens import cached_greens
     from vtts_jax.response.model import build_soil
 
-    rc = parse_run_config(paper_config(depth, variant), ROOT / "configs" / "paper")
+    rc = parse_run_config(cfg, ROOT / "configs" / "paper")
     t0 = time.perf_counter()
     sm = build_soil(rc, SAMPLE_INTERVAL)
     mesh_s = time.perf_counter() - t0
