@@ -69,7 +69,20 @@ def test_run_writes_the_named_files(runs):
     # a band above the mesh's 30 Hz is flagged
     assert any(",false," in line for line in spec[1:]) and any(",true," in line
                                                              for line in spec[1:])
+    # the record check's columns: a band is resolved when cutting the Green's record short
+    # moves it by no more than the tolerance
+    head = spec[0].split(",")
+    i_ok, i_dl = head.index("resolved_by_record"), head.index("record_change_db")
+    rows = [line.split(",") for line in spec[1:]]
+    assert all((r[i_ok] == "true") == (float(r[i_dl]) <= 1.0) for r in rows)
+    assert all(float(r[i_dl]) >= 0.0 for r in rows)
     s = json.loads((out / "summary.json").read_text())
+    chk = s["record_check"]
+    assert chk["checked"] is True and chk["cuts"] == [0.75, 0.875] and chk["tol_db"] == 1.0
+    assert chk["greens_record_s"] == s["greens"]["record_length_s"]
+    assert set(chk["unresolved_bands_hz_above_tunnel"]) <= set(
+        chk["unresolved_bands_hz_any_receiver"])
+    assert "Record check" in (out / "report.md").read_text()
     assert s["greens"]["reused"] is False
     assert s["greens"]["energy_ratio_at_end"] <= 1e-4
     assert 0 < s["above_tunnel"]["peak_a_z_m_s2"] < 1.0
@@ -106,6 +119,8 @@ def test_sweep_reuses_the_greens_and_writes_a_tidy_table(runs):
     assert above[(60.0, 2)] > above[(60.0, 6)] and above[(100.0, 2)] > above[(100.0, 6)]
     for f in ("peak_a_vs_speed.png", "peak_v_vs_speed.png", "sweep_spectra.csv"):
         assert (out / f).is_file()
+    head = (out / "sweep_spectra.csv").read_text().splitlines()[0].split(",")
+    assert "resolved_by_record" in head and "record_change_db" in head
 
 
 def test_bad_input_is_refused_before_compiling(tmp_path):

@@ -100,8 +100,9 @@ def surface_map(x: np.ndarray, y: np.ndarray, values: np.ndarray, label: str, pa
 
 
 def band_spectra(f: np.ndarray, levels: Mapping[str, np.ndarray], valid: np.ndarray, ylabel: str,
-                 path, title: str = ""):
-    """1/3-octave levels against band centre frequency; bands outside the valid band hatched."""
+                 path, title: str = "", unresolved: np.ndarray | None = None):
+    """1/3-octave levels against band centre frequency; bands outside the valid band shaded,
+    bands that ``unresolved`` (n_b,) marks (the record check, docs/response.md) hatched."""
     plt = _plt()
     fig, ax = plt.subplots(figsize=(7, 4))
     f = np.asarray(f)
@@ -109,6 +110,10 @@ def band_spectra(f: np.ndarray, levels: Mapping[str, np.ndarray], valid: np.ndar
     if bad.any():
         ax.axvspan(f[bad].min() / 2 ** (1 / 6), f[bad].max() * 2 ** (1 / 6), color="0.85",
                    label="above the mesh's band")
+    short = np.zeros(f.size, bool) if unresolved is None else np.asarray(unresolved, bool) & ~bad
+    for k, fb in enumerate(f[short]):
+        ax.axvspan(fb / 2 ** (1 / 6), fb * 2 ** (1 / 6), facecolor="none", edgecolor="0.6",
+                   hatch="//", lw=0, label="not resolved by the Green's record" if k == 0 else None)
     for label, y in levels.items():
         ax.semilogx(f, y, marker="o", ms=3, lw=1, label=label)
     ax.set_xlabel("1/3-octave band centre [Hz]")

@@ -11,6 +11,24 @@ def _f(v: float, fmt: str = ".3g") -> str:
     return format(float(v), fmt)
 
 
+def _record_line(rc: dict[str, Any] | None) -> str:
+    """The report's line on the record check (docs/response.md, "Is the record long enough?")."""
+    if not rc or not rc.get("checked"):
+        why = (rc or {}).get("why_not", "not run")
+        return f"- Record check: not run ({why})."
+    cuts = ", ".join(f"{c:g}" for c in rc["cuts"])
+    above = rc["unresolved_bands_hz_above_tunnel"]
+    anywhere = rc["unresolved_bands_hz_any_receiver"]
+    bands = lambda fs: ", ".join(f"{f:g}" for f in fs) + " Hz"  # noqa: E731
+    verdict = ("every band of the valid band settled at every receiver" if not anywhere else
+               f"flagged above the tunnel: {bands(above) if above else 'none'}; at some "
+               f"receiver: {bands(anywhere)}")
+    return (f"- Record check (the passage superposed again with the Green's records cut at "
+            f"{cuts} of their {rc['greens_record_s']:.3g} s; a band moving by more than "
+            f"{rc['tol_db']:g} dB is flagged `resolved_by_record = false` in spectra.csv): "
+            f"{verdict}.")
+
+
 def run_report(summary: dict[str, Any], prep, cols: dict[str, np.ndarray],
                spec: dict[str, np.ndarray], names: list[str], n_line: int) -> str:
     sc = summary["scenario"]
@@ -50,6 +68,7 @@ def run_report(summary: dict[str, Any], prep, cols: dict[str, np.ndarray],
         f"- Valid band: the mesh resolves up to **{fmax:.3g} Hz** ({why}); 1/3-octave "
         "bands above it are computed but flagged (`valid_in_mesh_band = false` in "
         "spectra.csv).",
+        _record_line(summary.get("record_check")),
         "",
         "## Above the tunnel (y = 0)",
         "",

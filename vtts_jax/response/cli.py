@@ -80,6 +80,33 @@ def _resolved(prep) -> dict[str, Any]:
     return out
 
 
+def record_check_summary(prep, spec) -> dict[str, Any]:
+    """summary.json's ``record_check``: the settings, and the bands of the mesh's band that the
+    check flags above the tunnel (receiver 0) and at any receiver, in any scenario."""
+    from vtts_jax.response.record_check import unresolved_bands
+
+    m = prep.rc.metrics
+    on = prep.greens is not None and bool(m["record_check"])
+    out: dict[str, Any] = {"checked": on}
+    if not on:
+        out["why_not"] = ("direct FE run: no Green's record" if prep.greens is None
+                          else "[metrics] record_check = false")
+        return out
+    res = np.asarray(spec["resolved_by_record"], bool)
+    in_band = np.asarray(spec["valid"], bool)
+    anywhere = ~res.all(axis=(0, 1)) & in_band
+    change = np.asarray(spec["record_change_db"])[..., in_band]
+    out.update({
+        "cuts": list(m["record_check_cuts"]), "tol_db": m["record_check_tol_db"],
+        "greens_record_s": prep.greens.info.get("record_length_s"),
+        "unresolved_bands_hz_above_tunnel": unresolved_bands(spec, 0),
+        "unresolved_bands_hz_any_receiver": [float(f) for f in
+                                             np.asarray(spec["f_nominal_hz"])[anywhere]],
+        "largest_change_db": float(change.max()) if change.size else 0.0,
+    })
+    return out
+
+
 def _receiver_columns(prep, rec) -> dict[str, Any]:
     names = prep.soil.receiver_names
     h = prep.soil.tunnel_depth
@@ -110,6 +137,7 @@ def run_main(config_path, out_dir, progress: bool = True) -> dict[str, Any]:
         Stages,
         map_peaks,
         prepare,
+        record_checked,
         scenario_list,
         scenario_metrics,
         simulate,
@@ -124,6 +152,7 @@ def run_main(config_path, out_dir, progress: bool = True) -> dict[str, Any]:
     rec = simulate(prep, speeds, classes, seeds, stages)
     stages.start("metrics and report")
     cols, spec = scenario_metrics(rec, prep.soil.fmax_valid_hz, rc.metrics["vlz_curve"])
+    spec = record_checked(prep, rec, spec)
     mp = map_peaks(rec)
     names = prep.soil.receiver_names
     n_line = prep.soil.n_line
@@ -133,7 +162,7 @@ def run_main(config_path, out_dir, progress: bool = True) -> dict[str, Any]:
         base = _receiver_columns(prep, rec)
         write_csv(out / "metrics.csv", {**base, **{k: v[0] for k, v in cols.items()}})
         rows = {k: [] for k in ("receiver", "y_m", "z_m", "f_nominal_hz", "f_centre_hz",
-                                "valid_in_mesh_band")}
+                                "valid_in_mesh_band", "resolved_by_record", "record_change_db")}
         lev_keys = [k for k in spec if k.endswith("_m_s") or k.endswith("_m_s2")]
         for k in lev_keys:
             rows[k] = []
@@ -145,6 +174,8 @@ def run_main(config_path, out_dir, progress: bool = True) -> dict[str, Any]:
                 rows["f_nominal_hz"].append(spec["f_nominal_hz"][b])
                 rows["f_centre_hz"].append(fc)
                 rows["valid_in_mesh_band"].append(bool(spec["valid"][b]))
+                rows["resolved_by_record"].append(bool(spec["resolved_by_record"][0, i, b]))
+                rows["record_change_db"].append(float(spec["record_change_db"][0, i, b]))
                 for k in lev_keys:
                     rows[k].append(spec[k][0, i, b])
         write_csv(out / "spectra.csv", rows)
@@ -190,6 +221,7 @@ def run_main(config_path, out_dir, progress: bool = True) -> dict[str, Any]:
                                   for i in sel},
             spec["valid"], "max 1 s band level [dB re 1e-6 m/s$^2$]", out / "spectra.png",
             title="1/3-octave acceleration spectra (vertical)",
+            unresolved=~spec["resolved_by_record"][0, sel].all(axis=0),
         )
         if mp is not None:
             figures.surface_map(
@@ -213,6 +245,7 @@ def run_main(config_path, out_dir, progress: bool = True) -> dict[str, Any]:
             "passage": {"duration_s": prep.layout.duration, "n_t": int(rec.t.size)},
             "fmax_valid_hz": prep.soil.fmax_valid_hz,
             "valid_band": prep.soil.valid_band_info(),
+            "record_check": record_check_summary(prep, spec),
             "tunnel_depth_m": prep.soil.tunnel_depth,
             "above_tunnel": {k: float(v[0][0]) for k, v in cols.items()
                              if np.asarray(v[0][0]).dtype.kind in "fb"},

@@ -119,6 +119,15 @@ class MetricsTable(ConfigTable):
     # zero-phase high-pass applied to every history before the metrics (0: none): below it the
     # finite model's quasi-static response to the train's weight is not trusted
     highpass_hz: float = option(1.0, unit="Hz", lo=0.0, hi=10.0)
+    # the record check (vtts_jax/response/record_check.py): every band's level change when the
+    # Green's records are cut to these fractions; a band that moves by more than the tolerance
+    # is flagged resolved_by_record = false in spectra.csv. Two cuts, because one alone can pass
+    # a band whose level happens to cross the full record's between the two truncations
+    # (benchmarks/record_check_skill.py: the largest error one cut at 0.75 passed was 21 dB,
+    # this pair's 3.3 dB)
+    record_check: bool = option(True, doc="superpose again with the Green's records cut short")
+    record_check_cuts: tuple = option((0.75, 0.875), lo=0.05, hi=0.95, sequence=True)
+    record_check_tol_db: float = option(1.0, unit="dB", lo=0.01, hi=20.0)
 
 
 @dataclass(frozen=True)

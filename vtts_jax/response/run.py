@@ -183,6 +183,23 @@ def scenario_metrics(rec: PassageRecord, fmax_hz: float, vlz_curve: str
     return cols, spec
 
 
+def record_checked(prep: Prepared, rec: PassageRecord, spec: dict[str, np.ndarray]
+                   ) -> dict[str, np.ndarray]:
+    """``spec`` (of :func:`scenario_metrics`) with the record check's columns,
+    ``record_change_db`` and ``resolved_by_record`` (B, n_rec, n_b): the passage superposed
+    again with the Green's records cut at ``[metrics] record_check_cuts``
+    (:mod:`vtts_jax.response.record_check`). A direct run has no Green's record to check."""
+    from vtts_jax.response.record_check import not_checked, record_check
+
+    m = prep.rc.metrics
+    if prep.greens is None or not m["record_check"]:
+        return {**spec, **not_checked(spec)}
+    return {**spec, **record_check(
+        prep.greens, rec.forces, prep.layout, prep.soil.n_line, spec,
+        highpass_hz=m["highpass_hz"], fmax_valid_hz=prep.soil.fmax_valid_hz,
+        cuts=m["record_check_cuts"], tol_db=m["record_check_tol_db"])}
+
+
 def map_peaks(rec: PassageRecord) -> dict[str, np.ndarray] | None:
     """(B, n_map, n_line) peak vertical acceleration [m/s^2] and velocity [m/s] of the map."""
     if rec.map is None:

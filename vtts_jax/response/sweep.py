@@ -17,6 +17,7 @@ from vtts_jax.response.run import (
     band_limit,
     map_peaks,
     prepare,
+    record_checked,
     scenario_list,
     scenario_metrics,
     track_force_summary,
@@ -88,6 +89,7 @@ def run_sweep(rc, stages: Stages, progress: bool = True, forces: list | None = N
             rc.response["map"] if with_map is None else with_map), rc.metrics["highpass_hz"])
         t2 = time.perf_counter()
         c, s = scenario_metrics(rec, prep.soil.fmax_valid_hz, rc.metrics["vlz_curve"])
+        s = record_checked(prep, rec, s)
         m = map_peaks(rec)
         t3 = time.perf_counter()
         t_track, t_sup, t_met = t_track + t1 - t0, t_sup + t2 - t1, t_met + t3 - t2
