@@ -1,6 +1,7 @@
 """How well the record check (vtts_jax/response/record_check.py) predicts a Green's record's error.
 
     python benchmarks/record_check_skill.py [--depth 13] [--cuts 0.75 0.75,0.875 ...]
+    python benchmarks/record_check_skill.py --runs SHORT_RUN LONG_RUN --json OUT.json
 
 The paper study's model at one depth (the configs' order-3 mesh, its cached Green's functions
 of ``benchmarks/paper_study.py``) with two record lengths, the study's 0.5 s and 1 s
@@ -51,6 +52,45 @@ def _cat(parts: list[dict]) -> dict:
             for k, v in parts[0].items()}
 
 
+def compare_runs(short_dir: Path, long_dir: Path, tol_db: float) -> dict:
+    """The same counts from two ``vtts run`` output folders of one config whose Green's records
+    differ in length: the shorter run's own ``record_change_db`` (its config's cuts) against
+    its level change to the longer run, per receiver and band of ``spectra.csv``."""
+    import csv
+    import json
+
+    from vtts_jax.response.record_check import LEVEL_COLUMNS
+
+    s, ref = (list(csv.DictReader(open(d / "spectra.csv", newline="")))
+              for d in (short_dir, long_dir))
+    if [(r["receiver"], r["f_nominal_hz"]) for r in s] != [(r["receiver"], r["f_nominal_hz"])
+                                                          for r in ref]:
+        raise SystemExit("the two runs have other receivers or bands")
+    in_band = np.array([r["valid_in_mesh_band"] == "true" for r in s])
+    err = np.array([max(abs(float(a[k]) - float(b[k])) for k in LEVEL_COLUMNS)
+                    for a, b in zip(s, ref, strict=True)])[in_band]
+    check = np.array([float(r["record_change_db"]) for r in s])[in_band]
+    f = np.array([float(r["f_nominal_hz"]) for r in s])[in_band]
+    summ = [json.loads((d / "summary.json").read_text()) for d in (short_dir, long_dir)]
+    bad, flagged = err > tol_db, check > tol_db
+    return {
+        "short_run": str(short_dir), "long_run": str(long_dir),
+        "short_record_s": summ[0]["greens"]["record_length_s"],
+        "long_record_s": summ[1]["greens"]["record_length_s"],
+        "energy_left_short": summ[0]["greens"]["energy_ratio_at_end"],
+        "energy_left_long": summ[1]["greens"]["energy_ratio_at_end"],
+        "cuts": summ[0]["record_check"]["cuts"], "tol_db": tol_db,
+        "bands_over_tol": int(bad.sum()), "bands": int(bad.size),
+        "detected": int((bad & flagged).sum()), "false_alarms": int((~bad & flagged).sum()),
+        "flagged": int(flagged.sum()),
+        "largest_missed_error_db": float(err[~flagged].max(initial=0.0)),
+        "per_band": [{"f_nominal_hz": float(fb), "error_max_db": float(err[f == fb].max()),
+                      "check_max_db": float(check[f == fb].max()),
+                      "flagged": int(flagged[f == fb].sum()), "receivers": int((f == fb).sum())}
+                     for fb in np.unique(f)],
+    }
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--depth", type=int, default=13)
@@ -63,7 +103,22 @@ def main(argv=None) -> int:
     ap.add_argument("--tol-db", type=float, default=1.0)
     ap.add_argument("--json", type=Path,
                     default=ROOT / "benchmarks/results/record_check_skill.json")
+    ap.add_argument("--runs", type=Path, nargs=2, metavar=("SHORT", "LONG"),
+                    help="instead: two vtts run output folders (see compare_runs)")
     a = ap.parse_args(argv)
+    if a.runs:
+        out = compare_runs(*a.runs, a.tol_db)
+        print(f"{a.runs[0]} ({out['short_record_s']:.3g} s) against {a.runs[1]} "
+              f"({out['long_record_s']:.3g} s): {out['bands_over_tol']} of {out['bands']} "
+              f"(receiver, band) over {a.tol_db:g} dB; the check flags {out['detected']} of them, "
+              f"{out['false_alarms']} false alarms; largest error it passes "
+              f"{out['largest_missed_error_db']:.2f} dB")
+        for p in out["per_band"]:
+            print(f"  {p['f_nominal_hz']:7g} Hz  error max {p['error_max_db']:6.2f}  check max "
+                  f"{p['check_max_db']:6.2f}  flagged {p['flagged']} / {p['receivers']}")
+        write_json(a.json, out)
+        print(f"wrote {a.json}")
+        return 0
 
     from paper_study import Variant, greens_for
     from study_report import SPEEDS, _forces_cache
