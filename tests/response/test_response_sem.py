@@ -112,3 +112,24 @@ def test_plane_weights_interpolate_polynomials_of_the_order(order):
         s = sx / h
         e = np.floor(s).astype(int)
         np.testing.assert_allclose(w[e, np.arange(sx.size)], 1 - (s - e), atol=1e-12)
+
+
+def test_an_interrupted_order_n_greens_run_resumes_after_its_finished_classes(sem_model,
+                                                                            tmp_path):
+    sem, table, materials, setup, g = sem_model
+    logs = []
+    with jax.enable_x64(True):
+        first = compute_greens(sem, table, materials, setup, progress=False, log=logs.append,
+                               parts_dir=tmp_path)
+        # every class but the last is kept: what an interruption during the last leaves
+        parts = sorted(p.name for p in tmp_path.glob("greens-*.class*.npz"))
+        assert parts == [f"greens-{g.key[:20]}.class{j}.npz" for j in range(ORDER - 1)]
+        again = compute_greens(sem, table, materials, setup, progress=False, log=logs.append,
+                               parts_dir=tmp_path)
+    assert first.info["resumed_classes"] == [] and again.info["resumed_classes"] == [0, 1]
+    assert sum("reused from" in m for m in logs) == ORDER - 1
+    for name in ("displacement", "velocity", "acceleration"):
+        np.testing.assert_array_equal(getattr(again, name), getattr(g, name))
+        np.testing.assert_array_equal(getattr(first, name), getattr(g, name))
+    assert again.info["steps"] == g.info["steps"]
+    assert again.info["energy_ratio_at_end"] == g.info["energy_ratio_at_end"]

@@ -45,7 +45,8 @@ its offset in node planes (``plane_offset = N d - j``) and in metres (``dx``), s
 superposition (:mod:`.superpose`) is the same sum over offsets for every order and exact against
 a direct moving-load run to rounding (tests/response/test_response_sem.py). Hex8 is the case
 N = 1 (one class, ``plane_offset = d``). The cost is N FE runs of the Green's record length,
-one set-up.
+one set-up. :func:`cached_greens` keeps each finished class run but the last in the cache
+folder until the whole file is saved, so an interrupted computation resumes after them.
 
 **How long.** Until the mechanical energy left in the model (kinetic + strain, checked after
 every chunk) is below ``energy_tolerance`` of its maximum, capped at ``max_record`` [s]; the
@@ -211,11 +212,62 @@ def greens_planes(mesh, absorbing_thickness: float) -> tuple[int, np.ndarray]:
     return int(planes[planes.size // 2]), planes
 
 
+def _part_path(parts_dir: Path, key: str, j: int) -> Path:
+    return parts_dir / f"greens-{key[:20]}.class{j}.npz"
+
+
+def _save_part(parts_dir: Path | None, key: str, j: int, res, history=None) -> None:
+    """One finished plane-class run of an order-N set-up, kept so that an interrupted
+    computation resumes after it (atomic write; deleted once the whole file is saved)."""
+    if parts_dir is None:
+        return
+    arrays = {name: np.asarray(getattr(res, name)) for name in ARRAYS}
+    write_npz(_part_path(parts_dir, key, j), key=key, steps_done=int(res.steps_done),
+              wall_time=float(res.wall_time), compile_time=float(res.compile_time),
+              history=np.asarray(history if history is not None else np.zeros((0, 2))),
+              **arrays)
+
+
+def _load_part(parts_dir: Path | None, key: str, j: int, log=print):
+    """The saved run of class ``j`` (a namespace with the run's arrays, steps_done, wall_time,
+    compile_time, history) or None: none saved, or unreadable or of another key (ignored)."""
+    from types import SimpleNamespace
+
+    if parts_dir is None:
+        return None
+    path = _part_path(parts_dir, key, j)
+    if not path.is_file():
+        return None
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            d = {k: z[k] for k in z.files}
+    except Exception:  # noqa: BLE001 - a part that cannot be read is recomputed
+        return None
+    if str(d.get("key")) != key or not set(ARRAYS) <= set(d):
+        return None
+    log(f"Green's functions: plane class {j} reused from {path}")
+    return SimpleNamespace(steps_done=int(d["steps_done"]), wall_time=float(d["wall_time"]),
+                           compile_time=float(d["compile_time"]), history=d["history"],
+                           **{name: d[name] for name in ARRAYS})
+
+
+def remove_parts(parts_dir: str | Path, key: str) -> None:
+    """Delete the per-class parts of ``key`` (after the whole file was saved)."""
+    for f in Path(parts_dir).expanduser().glob(f"greens-{key[:20]}.class*.npz"):
+        f.unlink(missing_ok=True)
+
+
 def compute_greens(
     mesh, materials_table, materials: dict[str, dict[str, float]], setup: GreensSetup,
-    *, progress: bool = True, log=print,
+    *, progress: bool = True, log=print, parts_dir: str | Path | None = None,
 ) -> Greens:
-    """Run the Green's-function FE model (see the module docstring)."""
+    """Run the Green's-function FE model (see the module docstring).
+
+    ``parts_dir``: where an order-N set-up keeps each finished plane-class run but the last
+    (``greens-<key>.class<j>.npz``), and where it looks for them first: a computation
+    interrupted after some classes resumes after them (the set-up is redone; the runs are the
+    same, the record length is class 0's). ``info["resumed_classes"]`` lists the classes read.
+    """
     import jax
     import jax.numpy as jnp
 
@@ -268,10 +320,27 @@ def compute_greens(
             # the hat is over after 2 T; before that the energy is still being put in
             return done * solver.dt > 3 * T and e <= setup.energy_tolerance * e_max
 
-        res = solver.run(n_max, progress=progress, stop_when=stop)
+        parts = None if parts_dir is None or n_class == 1 else Path(parts_dir).expanduser()
+        resumed = []
+        res = _load_part(parts, key, 0, log)
+        if res is None:
+            res = solver.run(n_max, progress=progress, stop_when=stop)
+            if n_class > 1:
+                _save_part(parts, key, 0, res, history)
+        else:
+            resumed.append(0)
+            history.extend(map(tuple, res.history))
         # the other classes for the same number of steps (one record length for all)
-        runs = [res] + [solver.run(int(res.steps_done), progress=progress,
-                                   loads=unit_load(j).load) for j in range(1, n_class)]
+        runs = [res]
+        for j in range(1, n_class):
+            r = _load_part(parts, key, j, log)
+            if r is None:
+                r = solver.run(int(res.steps_done), progress=progress, loads=unit_load(j).load)
+                if j < n_class - 1:
+                    _save_part(parts, key, j, r)
+            else:
+                resumed.append(j)
+            runs.append(r)
     wall = time.perf_counter() - t0
     n_rec = res.displacement.shape[1]
     shape = (dx.size, ry.size, n_rec, 3)
@@ -303,6 +372,7 @@ def compute_greens(
         "compile_s": float(res.compile_time),
         "run_s": float(sum(r.wall_time for r in runs)),
         "wall_s": wall,
+        "resumed_classes": resumed,
         "n_elements": int(mesh.n_elements),
         "n_receivers": int(pts.shape[0]),
         "half_model": bool(mesh.symmetric_y0),
@@ -406,6 +476,8 @@ def cached_greens(
         g = load_greens(path, key)
         log(f"Green's functions reused from {path}")
         return g, path, True
-    g = compute_greens(mesh, materials_table, materials, setup, progress=progress, log=log)
+    g = compute_greens(mesh, materials_table, materials, setup, progress=progress, log=log,
+                       parts_dir=path.parent)
     save_greens(path, g)
+    remove_parts(path.parent, key)
     return g, path, False
