@@ -121,6 +121,8 @@ def test_sweep_reuses_the_greens_and_writes_a_tidy_table(runs):
         assert (out / f).is_file()
     head = (out / "sweep_spectra.csv").read_text().splitlines()[0].split(",")
     assert "resolved_by_record" in head and "record_change_db" in head
+    assert s["record_check"]["checked"] is True and "Record check" in (
+        out / "report.md").read_text()
 
 
 def test_bad_input_is_refused_before_compiling(tmp_path):

@@ -11,7 +11,7 @@ def _f(v: float, fmt: str = ".3g") -> str:
     return format(float(v), fmt)
 
 
-def _record_line(rc: dict[str, Any] | None) -> str:
+def record_check_line(rc: dict[str, Any] | None) -> str:
     """The report's line on the record check (docs/response.md, "Is the record long enough?")."""
     if not rc or not rc.get("checked"):
         why = (rc or {}).get("why_not", "not run")
@@ -68,7 +68,7 @@ def run_report(summary: dict[str, Any], prep, cols: dict[str, np.ndarray],
         f"- Valid band: the mesh resolves up to **{fmax:.3g} Hz** ({why}); 1/3-octave "
         "bands above it are computed but flagged (`valid_in_mesh_band = false` in "
         "spectra.csv).",
-        _record_line(summary.get("record_check")),
+        record_check_line(summary.get("record_check")),
         "",
         "## Above the tunnel (y = 0)",
         "",

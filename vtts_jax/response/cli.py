@@ -275,6 +275,7 @@ def sweep_main(config_path, out_dir, progress: bool = True) -> dict[str, Any]:
             "config key 'response.mode' = 'direct' is not allowed for vtts sweep (one FE run of "
             "the whole passage per scenario): allowed 'superposition'"
         )
+    from vtts_jax.report.markdown import record_check_line
     from vtts_jax.response.run import Stages
     from vtts_jax.response.sweep import run_sweep, write_sweep
     t0 = time.perf_counter()
@@ -294,6 +295,7 @@ def sweep_main(config_path, out_dir, progress: bool = True) -> dict[str, Any]:
                        "record_length_s": res.prep.greens.info.get("record_length_s")},
             "fmax_valid_hz": res.prep.soil.fmax_valid_hz,
             "valid_band": res.prep.soil.valid_band_info(),
+            "record_check": record_check_summary(res.prep, res.spectra),
             "files": files["files"],
         }
         write_json(out / "summary.json", summary)
@@ -305,7 +307,9 @@ def sweep_main(config_path, out_dir, progress: bool = True) -> dict[str, Any]:
             f"`{res.prep.greens_path}`), superposition per scenario.\n\n"
             "`sweep.csv` has one row per scenario and receiver (columns as metrics.csv of "
             "vtts run, every dB column names its reference); `sweep_spectra.csv` the 1/3-octave "
-            "levels (bands above the mesh's band flagged); `sweep_map.csv` the peak maps.\n\n"
+            "levels (bands above the mesh's band flagged, and the record check's "
+            "`resolved_by_record`); `sweep_map.csv` the peak maps.\n\n"
+            + record_check_line(summary["record_check"]) + "\n\n"
             + "".join(f"![{f}]({f})\n\n" for f in files["files"] if f.endswith(".png"))
         )
     print(f"vtts sweep: done in {summary['wall_s']:.1f} s: {summary['n_scenarios']} scenarios; "

@@ -75,8 +75,8 @@ def record_check(greens: Greens, forces, layout, n_line: int, spectra: dict, *,
     superposed again (not the map), once per cut.
     """
     from vtts_jax.metrics import receiver_spectra
+    from vtts_jax.response.band_limit import band_limit
     from vtts_jax.response.passage import superpose_passage
-    from vtts_jax.response.run import band_limit
 
     change = None
     for fr in cuts:

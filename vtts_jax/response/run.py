@@ -9,6 +9,7 @@ from typing import Any
 
 import numpy as np
 
+from vtts_jax.response.band_limit import band_limit  # noqa: F401 - the stages' band limit
 from vtts_jax.response.config import RunConfig
 from vtts_jax.response.greens import Greens, cached_greens, greens_planes
 from vtts_jax.response.model import SoilModel, build_soil, parse_soil
@@ -155,20 +156,6 @@ def simulate(prep: Prepared, speeds_kmh, classes, seeds, stages: Stages,
         rec = superpose_passage(prep.greens, forces, prep.layout, float(prep.soil.mesh.dx),
                                 prep.soil.n_line, with_map and prep.rc.response["map"])
     return band_limit(rec, prep.rc.metrics["highpass_hz"])
-
-
-def band_limit(rec: PassageRecord, highpass_hz: float) -> PassageRecord:
-    """The record with every history high-passed at ``highpass_hz`` (zero phase), in place."""
-    from vtts_jax.metrics import highpass
-
-    dt = float(rec.t[1] - rec.t[0])
-    if highpass_hz > 0:
-        rec.line = {q: highpass(v, dt, highpass_hz).astype(v.dtype) for q, v in rec.line.items()}
-        if rec.map is not None:
-            rec.map = {q: highpass(v, dt, highpass_hz).astype(v.dtype)
-                       for q, v in rec.map.items()}
-    rec.info["highpass_hz"] = highpass_hz
-    return rec
 
 
 def scenario_metrics(rec: PassageRecord, fmax_hz: float, vlz_curve: str
