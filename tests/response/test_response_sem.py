@@ -132,4 +132,6 @@ def test_an_interrupted_order_n_greens_run_resumes_after_its_finished_classes(se
         np.testing.assert_array_equal(getattr(again, name), getattr(g, name))
         np.testing.assert_array_equal(getattr(first, name), getattr(g, name))
     assert again.info["steps"] == g.info["steps"]
+    assert again.info["resumed_run_s"] > 0 and first.info["resumed_run_s"] == 0
+    assert again.info["wall_s"] >= again.info["resumed_run_s"]
     assert again.info["energy_ratio_at_end"] == g.info["energy_ratio_at_end"]

@@ -266,7 +266,8 @@ def compute_greens(
     ``parts_dir``: where an order-N set-up keeps each finished plane-class run but the last
     (``greens-<key>.class<j>.npz``), and where it looks for them first: a computation
     interrupted after some classes resumes after them (the set-up is redone; the runs are the
-    same, the record length is class 0's). ``info["resumed_classes"]`` lists the classes read.
+    same, the record length is class 0's). ``info["resumed_classes"]`` lists the classes read,
+    ``info["resumed_run_s"]`` their run time, which ``info["wall_s"]`` includes.
     """
     import jax
     import jax.numpy as jnp
@@ -341,7 +342,9 @@ def compute_greens(
             else:
                 resumed.append(j)
             runs.append(r)
-    wall = time.perf_counter() - t0
+    # a resumed computation counts the run time of the classes it read (their set-up is lost)
+    resumed_run_s = float(sum(runs[j].wall_time for j in resumed))
+    wall = time.perf_counter() - t0 + resumed_run_s
     n_rec = res.displacement.shape[1]
     shape = (dx.size, ry.size, n_rec, 3)
     arrays = {
@@ -373,6 +376,7 @@ def compute_greens(
         "run_s": float(sum(r.wall_time for r in runs)),
         "wall_s": wall,
         "resumed_classes": resumed,
+        "resumed_run_s": resumed_run_s,
         "n_elements": int(mesh.n_elements),
         "n_receivers": int(pts.shape[0]),
         "half_model": bool(mesh.symmetric_y0),
