@@ -5,18 +5,18 @@ max_record``). What it leaves out is its tail, and in a layered soil the tail is
 part: the surface layer's resonance and the long waves, so the bands that lose most are the
 low ones (docs/response.md, "Is the record long enough?"). No rule in record length alone
 says which bands: the loss depends on the soil, the receiver's distance and how much of the
-passage's energy a band holds. So every run measures it: the passage is superposed a second
-time with each Green's function cut to its first ``fraction`` of samples (zero after), and each
-1/3-octave band's change
+passage's energy a band holds. So every run measures it: the passage is superposed again for
+each cut, with each Green's function cut to its first ``fraction`` of samples (zero after), and
+each 1/3-octave band's change
 
-    change = max over the level columns |L(full record) - L(record cut at fraction)|   [dB]
+    change = max over the cuts and level columns |L(full record) - L(record cut)|   [dB]
 
 is reported per scenario, receiver and band. A band whose level moves by no more than
-``tol_db`` when a quarter of the record is taken away (the default) has settled; one that
-moves more is flagged ``resolved_by_record = False`` in ``spectra.csv``. The check is a
-difference of two truncations, so it estimates the error of the full record from how the level
-is still moving; ``benchmarks/record_check_skill.py`` measures how well it predicts the error
-against a record twice as long.
+``tol_db`` when the last quarter or the last eighth of the record is taken away (the default
+cuts, 0.75 and 0.875) has settled; one that moves more is flagged ``resolved_by_record =
+False`` in ``spectra.csv``. The check measures how fast the level still moves at the record's
+end, not the error itself; ``benchmarks/record_check_skill.py`` measures how well it predicts
+the error against a longer record.
 """
 
 from __future__ import annotations
