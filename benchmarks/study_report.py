@@ -311,6 +311,39 @@ def run_study(depths, variant, greens_keys: dict | None = None,
     return 0
 
 
+def record_check_lines(results) -> list[str]:
+    """The report's record-check section: per depth and band of the valid band, the share of
+    (scenario, line receiver) whose band level the check flags (docs/response.md, "Is the
+    record long enough?"), and the bands flagged above the tunnel in any scenario."""
+    lines = ["## The record check", "",
+             "Each scenario superposed again with the Green's records cut at 0.75 and 0.875 of "
+             "their length; a band whose level moves by more than 1 dB is flagged (the defaults "
+             "of `[metrics] record_check_cuts` and `record_check_tol_db`; "
+             "`resolved_by_record = false` in `sweep_spectra.csv`). Share of the (scenario, "
+             "surface receiver) pairs flagged, per band of the valid band:", ""]
+    checked = {h: r for h, r in results.items() if "resolved_by_record" in r.spectra}
+    if not checked:
+        return lines[:2] + ["Not recorded: these metrics were computed before the record "
+                            "check (rerun the study's superposition to get it).", ""]
+    ref = next(iter(checked.values()))
+    in_band = np.asarray(ref.spectra["valid"], bool)
+    f_nom = np.asarray(ref.spectra["f_nominal_hz"])[in_band]
+    lines += ["| H [m] | " + " | ".join(f"{f:g}" for f in f_nom) + " | flagged above the "
+              "tunnel [Hz] |", "|---" * (f_nom.size + 2) + "|"]
+    for h, r in sorted(checked.items()):
+        n_line = r.prep.soil.n_line
+        ok = np.asarray(r.spectra["resolved_by_record"], bool)[:, :n_line][..., in_band]
+        share = 1.0 - ok.mean(axis=(0, 1))
+        above = f_nom[~ok[:, 0].all(axis=0)]
+        lines.append(f"| {h} | " + " | ".join(f"{x:.0%}" for x in share) + " | "
+                     + (", ".join(f"{f:g}" for f in above) or "none") + " |")
+    missing = sorted(set(results) - set(checked))
+    if missing:
+        lines += ["", f"H = {', '.join(map(str, missing))} m: not recorded (metrics from "
+                  "before the record check)."]
+    return lines + [""]
+
+
 def _write_markdown(results, claims, timings, fig11, wall, out, variant, load_note=None):
     ref = next(iter(results.values()))
     g = ref.prep.greens
@@ -392,7 +425,9 @@ def _write_markdown(results, claims, timings, fig11, wall, out, variant, load_no
     lines += ["", "Seed spread (max over speed and class of (max - min) / mean of the peak "
               "acceleration above the tunnel): " + ", ".join(
                   f"H = {h} m: {_spread(r, 'peak_a_z_m_s2', 0):.0%}" for h, r in
-                  sorted(results.items())) + ".", "", "## Figures", ""]
+                  sorted(results.items())) + ".", ""]
+    lines += record_check_lines(results)
+    lines += ["## Figures", ""]
     for h in sorted(results):
         lines.append(f"### H = {h} m")
         lines.append("")
