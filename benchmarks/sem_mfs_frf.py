@@ -7,9 +7,10 @@ run of a copy of configs/paper/mfs_benchmark.toml with ``[mesh] order`` and elem
 runs the model (unless ``--skip-run`` and the run directory exists), then writes
 benchmarks/results/sem_mfs_frf.json: per frequency 5..40 Hz (1 Hz) at A and B the model's H
 [m/N], the data's, the amplitude error [dB] and the phase error [deg], and their rms / max.
-``--stiffness-xi-max`` is ``solver.stiffness_xi_max``: with the default 0.25 the order-N soil
-elements lose their beta K (their highest frequency is ~N^2 times hex8's) and the soil is
-damped by alpha M alone; 1.0 keeps the soil's and drops the lining's (docs/soil_sem.md).
+``--stiffness-xi-max`` is ``solver.stiffness_xi_max`` (the config's default is 0.25; this
+script's, 1.0, is what produced the committed JSON): at order N only the structural concrete's
+elements whose ``beta omega_max / 2`` exceeds it lose their beta K; the soil keeps its own
+whatever the bound (docs/soil_sem.md, "Rayleigh beta K at order N").
 
 ``--damping constant_q`` runs ``[solver] damping = "constant_q"`` (the data's xi as constant Q
 over ``--q-band`` with the wave speeds the phase velocities at ``--reference-hz``;
