@@ -69,20 +69,24 @@ def test_misfit_gradient_matches_float64_central_differences():
         assert rel_rev.max() <= 1e-4 and rel_fwd.max() <= 1e-4
 
 
-def test_order_n_constant_q_misfit_gradient_matches_central_differences():
-    """The same on order-2 spectral elements with constant-Q damping: the gradient reaches
-    Cs, Cp and xi through the unrelaxed moduli and the fitted anelastic coefficients."""
+@pytest.mark.parametrize("order", [1, 2])
+def test_constant_q_misfit_gradient_matches_central_differences(order):
+    """The same with constant-Q damping on hex8 (order 1: the memory fields through the hex8
+    operator's hand-written derivatives) and on order-2 spectral elements: the gradient
+    reaches Cs, Cp and xi through the unrelaxed moduli and the fitted anelastic
+    coefficients."""
     with jax.enable_x64(True):
         cfg = tiny_config()
-        cfg["mesh"].update(order=2, fmax_hz=20.0)
+        if order > 1:
+            cfg["mesh"].update(order=order, fmax_hz=20.0)
         cfg["solver"].update(damping="constant_q", constant_q_reference_hz=30.0)
         cfg["time"]["duration"] = 0.04
         params = parse_parameters(PARAMS, ["soil"])
         freqs = np.array([35.0, 40.0, 45.0])
         m = FRFModel(cfg, params, freqs)
-        assert m.mesh.order == 2 and m.solver.arrays.attenuation is not None
+        assert getattr(m.mesh, "order", 1) == order and m.solver.arrays.attenuation is not None
         g_rev, _, fd = _gradients(m, forward=False)
     rel = np.abs(g_rev - fd) / np.abs(fd)
-    print("order 2, constant Q: grad", g_rev, "fd", fd, "relative error", rel)
+    print(f"order {order}, constant Q: grad", g_rev, "fd", fd, "relative error", rel)
     assert np.all(np.abs(fd) > 0)
     assert rel.max() <= 1e-4, (g_rev, fd, rel)

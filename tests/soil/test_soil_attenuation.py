@@ -12,7 +12,6 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from vtts_jax.config import ConfigError
 from vtts_jax.soil.fem import attenuation as at
 from vtts_jax.soil.fem import sem_system as ss
 from vtts_jax.soil.fem.materials import MaterialTable
@@ -132,16 +131,6 @@ def test_box_mode_decays_at_the_fitted_q(kind):
     # measured xi = 0.0423 (P) and 0.0407 (S); the body's Q^-1(w) / 2 there 0.0412, 0.0397
     assert abs(q_inv / (2 * xi) - 1.0) < 0.06, (kind, q_inv / 2)
     assert modal[-1] != 0 and np.abs(modal[-200:]).max() < 0.5 * np.abs(modal[:200]).max()
-
-
-def test_constant_q_on_hex8_is_a_config_error():
-    from vtts_jax.soil.run_config import SolverTable
-    from vtts_jax.soil.solver.model_setup import setup
-
-    mesh = box_mesh(4.0, 4.0, 4.0, 2.0)
-    mat = MaterialTable.from_velocities(("soil",), [CP], [CS], [RHO], [0.02])
-    with pytest.raises(ConfigError, match="solver.damping"):
-        setup(mesh, mat, SolverTable().replace(damping="constant_q"))
 
 
 def _ring_cut(order: int, lx: float, ly: float, depth: float, duration: float,

@@ -104,7 +104,7 @@ class SolverTable(ConfigTable):
     #: and rayleigh_f2_hz; "constant_q": each material's damping_ratio as a frequency-
     #: independent xi (Q^-1 = 2 xi) over [constant_q_f1_hz, constant_q_f2_hz], a generalised
     #: Maxwell body of constant_q_mechanisms relaxation mechanisms, its wave speeds the phase
-    #: velocities at constant_q_reference_hz (order-N meshes; docs/soil_attenuation.md)
+    #: velocities at constant_q_reference_hz (hex8 and order N; docs/soil_attenuation.md)
     damping: str = option("rayleigh", choices=("rayleigh", "constant_q"))
     constant_q_f1_hz: float = option(1.0, unit="Hz", positive=True)
     constant_q_f2_hz: float = option(100.0, unit="Hz", lo="constant_q_f1_hz", lo_open=True,

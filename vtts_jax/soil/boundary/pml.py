@@ -62,11 +62,14 @@ class PMLGroupArrays(eqx.Module):
         d: the stretching [1/s] of the group's elements by active direction: ``x`` (nq_g, ns_g),
             ``y`` and ``z`` (nq_g, 1).
         beta: (nq_g, ns_g) the stabilising beta [s] of its elements, or None (stiffness_xi = 0).
+        y: (L, nq_g) the constant-Q anelastic coefficients of its elements, or None (elastic
+            moduli).
     """
 
     mats: dict[str, jax.Array]
     d: dict[str, jax.Array]
     beta: jax.Array | None = None
+    y: jax.Array | None = None
 
 
 class PMLArrays(eqx.Module):
@@ -96,10 +99,13 @@ class PMLMemory(eqx.Module):
         U: nodal ``U1 = G u`` (3, n2, nxn), ``U2``, ``U3`` on ``geom.memory_rows``
             (3, n_rows, nxn), as many as the groups' largest number of stretched directions.
         psi: per group, per active direction j, the element memory ``psi_j`` (nq_g, 24, ns_g).
+        Z: with constant Q, the same filters of the soil's memory fields z_l: ``Z1 = G z_l``
+            (3 L, n2, nxn) and ``Z2 = G Z1`` on U2's rows where U2 is kept; None without.
     """
 
     U: tuple[jax.Array, ...]
     psi: tuple[tuple[jax.Array, ...], ...]
+    Z: tuple[jax.Array, ...] | None = None
 
 
 def cap_beta(groups: tuple[PMLGroupArrays, ...], geom: PMLGeometry, cap_q,
@@ -109,7 +115,7 @@ def cap_beta(groups: tuple[PMLGroupArrays, ...], geom: PMLGeometry, cap_q,
     for g, ga in zip(geom.groups, groups, strict=True):
         if ga.beta is not None:
             cap = jnp.asarray(cap_q, ga.beta.dtype)[g.quads][:, None]
-            ga = PMLGroupArrays(ga.mats, ga.d, jnp.minimum(ga.beta, cap))
+            ga = PMLGroupArrays(ga.mats, ga.d, jnp.minimum(ga.beta, cap), ga.y)
         out.append(ga)
     return tuple(out)
 
@@ -125,6 +131,7 @@ def pml_arrays(
     dtype,
     beta_cap_q: np.ndarray | None = None,
     unstretched_q: np.ndarray | None = None,
+    y_q=None,
 ) -> PMLArrays:
     """Material-dependent PML arrays (:class:`PMLArrays`; differentiable in lam_q, mu_q, cp_q).
 
@@ -134,7 +141,9 @@ def pml_arrays(
     ``unstretched_q`` (nq,) bool: section quads whose elements get no stretching (d_0 = 0;
     their nodes' mass-side d is the average over the adjacent quads as everywhere): the
     structural concrete on the fine level of local time stepping, where the stretched concrete
-    grows (docs/soil_lts.md, "Why it diverged").
+    grows (docs/soil_lts.md, "Why it diverged"). ``y_q`` (L, nq): the constant-Q anelastic
+    coefficients of each section quad (``lam_q, mu_q`` then the unrelaxed moduli), whose
+    correction forces then relax as the interior's (None: elastic).
     """
     a = spec.alpha
     # d_0 from each element's Cp, but not above the host soil's largest (the quads on the outer
@@ -163,7 +172,8 @@ def pml_arrays(
             # beta_e = 2 xi_h / omega_h, omega_h = 2 Cp / h: xi_h at the element's grid frequency
             bq = spec.stiffness_xi * jnp.asarray(g.h, dtype) / cp_q[g.quads].astype(dtype)
             beta = bq[:, None] * jnp.asarray(g.beta_prof, dtype)  # (nq_g, ns_g) [s]
-        groups.append(PMLGroupArrays(mats, {m: d[m] for m in g.active}, beta))
+        y = None if y_q is None else jnp.asarray(y_q)[:, g.quads].astype(dtype)
+        groups.append(PMLGroupArrays(mats, {m: d[m] for m in g.active}, beta, y))
     groups = tuple(groups)
     if beta_cap_q is not None:
         groups = cap_beta(groups, geom, beta_cap_q)
@@ -282,9 +292,14 @@ class PML(AbstractBoundary):
 
     explicit_terms = True
 
-    def __init__(self, mesh: ExtrudedMesh, spec: PMLSpec, geom: PMLGeometry):
+    def __init__(self, mesh: ExtrudedMesh, spec: PMLSpec, geom: PMLGeometry,
+                 mechanisms: int = 0):
         self.mesh, self.spec, self.geom = mesh, spec, geom
         self.order = max(geom.order, 1)
+        self.mechanisms = int(mechanisms)
+        # the element side reads U1 in every group and U2 in groups of two or three stretched
+        # directions; U3 is the mass side's only, which does not relax
+        self.relaxed_order = min(self.order, 2) if self.mechanisms else 0
 
     def subtract_forces(self, arrays: PMLArrays, memory: PMLMemory, r: jax.Array, u: jax.Array,
                         v: jax.Array, mass: jax.Array) -> jax.Array:
@@ -299,8 +314,9 @@ class PML(AbstractBoundary):
 
     def update_memory(self, arrays: PMLArrays, memory: PMLMemory, u: jax.Array, u_new: jax.Array,
                       dt: float, anelastic: tuple | None = None) -> PMLMemory:
-        """:meth:`update` (hex8 has no constant Q: ``anelastic`` is always None)."""
-        return self.update(arrays, memory, u, u_new, dt)
+        """:meth:`update`; ``anelastic = (z_n, z_{n+1})``, the constant-Q memory fields
+        (L, 3, n2, nxn), drive ``Z`` and relax psi's sources (None without constant Q)."""
+        return self.update(arrays, memory, u, u_new, dt, anelastic)
 
     def beta_per_quad(self, arrays: PMLArrays, n_quads: int) -> np.ndarray:
         """(nq,) largest stabilising beta [s] of each section quad over its PML slabs (numpy,
@@ -322,7 +338,27 @@ class PML(AbstractBoundary):
             tuple(jnp.zeros((g.quads.size, 24, g.slabs.size), dtype) for _ in g.active)
             for g in self.geom.groups
         )
-        return PMLMemory(nodal, psi)
+        Z = None
+        if self.relaxed_order:
+            lz = 3 * self.mechanisms
+            Z = (jnp.zeros((lz,) + self.mesh.field_shape[1:], dtype),) + tuple(
+                jnp.zeros((lz, r.size, nxn), dtype)
+                for r in self.geom.memory_rows[: self.relaxed_order - 1])
+        return PMLMemory(nodal, psi, Z)
+
+    def _relaxed(self, g: PMLGroup, ga: PMLGroupArrays, f: jax.Array, zf: jax.Array | None,
+                 rows: np.ndarray | None = None) -> jax.Array:
+        """Element columns (nq_g, 24, ns_g) of the field ``f`` (3, ...) less
+        ``sum_l Y_l,e zf_l``, ``zf`` (3 L, ...) the same field of the memory fields z_l
+        (None, or no ``ga.y``: ``f``'s); ``rows`` as :func:`_gather`'s."""
+        fe = _gather(g, f, rows)
+        if zf is None or ga.y is None:
+            return fe
+        y = ga.y.astype(fe.dtype)
+        zs = zf.reshape((self.mechanisms, 3) + zf.shape[1:])
+        for ll in range(self.mechanisms):
+            fe = fe - y[ll][:, None, None] * _gather(g, zs[ll], rows)
+        return fe
 
     def force(self, arrays: PMLArrays, mem: PMLMemory, v: jax.Array | None = None) -> jax.Array:
         """Element part of the PML force, sum of f_e (3, n2, nxn) [N] at the current step.
@@ -330,11 +366,13 @@ class PML(AbstractBoundary):
         With ``stiffness_xi > 0`` it includes the stabilising ``beta_e K_e v_e`` of the PML
         elements (``v`` the lagged velocity v_{n-1/2}, like the interior Rayleigh term).
         """
-        U = mem.U
+        U, Z = mem.U, mem.Z
         out = jnp.zeros(self.mesh.field_shape, U[0].dtype)
         for g, ga, psi in zip(self.geom.groups, arrays.groups, mem.psi, strict=True):
             mats, d = ga.mats, ga.d
-            u1 = _gather(g, U[0])
+            # constant Q: the stiffness side acts on the relaxed displacement (module
+            # docstring of sem_pml.py, "Constant Q"); the stabilising beta on v
+            u1 = self._relaxed(g, ga, U[0], None if Z is None else Z[0])
             # the per-element coefficients scale the products' outputs, not their inputs: a dot's
             # operand is materialised, so scaling it first cost one more pass over every gathered
             # column array; scaled outputs fuse into the one sum below
@@ -347,7 +385,7 @@ class PML(AbstractBoundary):
                 t = d[m][:, None, :] * _mv(mats[f"T_{m}"], u1)
                 fe = t if fe is None else fe + t
             if len(g.active) > 1:
-                u2 = _gather(g, U[1], g.u2_local)
+                u2 = self._relaxed(g, ga, U[1], None if Z is None else Z[1], g.u2_local)
                 for i, m in enumerate(g.active):
                     for nn in g.active[i + 1:]:
                         o = third_direction(m, nn)
@@ -362,7 +400,7 @@ class PML(AbstractBoundary):
         return nodal_memory_force(arrays, mem.U, self.geom.memory_rows, mass)
 
     def update(self, arrays: PMLArrays, mem: PMLMemory, u0: jax.Array, u1: jax.Array,
-               dt: float) -> PMLMemory:
+               dt: float, anelastic: tuple | None = None) -> PMLMemory:
         """Memory at t_{n+1} from memory at t_n and u_n, u_{n+1} (trapezoidal rule).
 
         ``y' + c y = z``: ``y_{n+1} = ((1 - c dt/2) y_n + dt (z_n + z_{n+1})/2) / (1 + c dt/2)``,
@@ -377,12 +415,23 @@ class PML(AbstractBoundary):
         # mid-step averages of u, U1, U2 drive the element memory
         ubar = 0.5 * (u0 + u1)
         Ubar = [0.5 * (U_old[k] + U_new[k]) for k in range(self.order)]
+        Z_new, zbar, Zbar = None, None, (None, None)
+        if self.relaxed_order:
+            if anelastic is None:
+                raise ValueError("PML with constant Q: update() needs the memory fields "
+                                 "anelastic = (z_n, z_{n+1})")
+            z0, z1n = (z.reshape((-1,) + z.shape[2:]) for z in anelastic)
+            Z_new = update_nodal_memory(mem.Z, z0, z1n, self.geom.memory_rows,
+                                        self.relaxed_order, self.spec.alpha, dt)
+            zbar = 0.5 * (z0 + z1n)
+            Zbar = tuple(0.5 * (mem.Z[k] + Z_new[k]) for k in range(len(Z_new))) + (None,)
         psi_new = []
         for g, ga, psi in zip(self.geom.groups, arrays.groups, mem.psi, strict=True):
             d = ga.d
-            zu = _gather(g, ubar)
-            z1 = _gather(g, Ubar[0]) if len(g.active) > 1 else None
-            z2 = _gather(g, Ubar[1], g.u2_local) if len(g.active) > 2 else None
+            zu = self._relaxed(g, ga, ubar, zbar)
+            z1 = (self._relaxed(g, ga, Ubar[0], Zbar[0]) if len(g.active) > 1 else None)
+            z2 = (self._relaxed(g, ga, Ubar[1], Zbar[1], g.u2_local)
+                  if len(g.active) > 2 else None)
             new = []
             for j, p in zip(g.active, psi, strict=True):
                 others = [m for m in g.active if m != j]
@@ -394,4 +443,4 @@ class PML(AbstractBoundary):
                 c = (a + d[j])[:, None, :] * h
                 new.append(((1.0 - c / 2) * p + h * z) / (1.0 + c / 2))
             psi_new.append(tuple(new))
-        return PMLMemory(U_new, tuple(psi_new))
+        return PMLMemory(U_new, tuple(psi_new), Z_new)

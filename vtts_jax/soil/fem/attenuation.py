@@ -155,6 +155,20 @@ def update_memory(att: AttenuationArrays, dt: float, z, u, u_new):
             + c.reshape(shape) * u_new[None])
 
 
+def unrelaxed_lame(materials, cq: ConstantQ, material_index, dtype):
+    """(lam, mu, attenuation) of a constant-Q run: each material's unrelaxed Lame parameters
+    [Pa] (n_mat,) (the config's moduli are those at ``cq.reference_hz``) and the
+    :class:`AttenuationArrays` of the elements whose materials ``material_index`` (nq,) gives.
+    JAX, differentiable in the material table (a
+    :class:`~vtts_jax.soil.fem.materials.MaterialTable`)."""
+    y_m = anelastic_coefficients(materials.damping_ratio, cq)  # (n_mat, L)
+    r_m = unrelaxed_factor(y_m, cq)
+    lam, mu = materials.lame()
+    att = AttenuationArrays(jnp.asarray(y_m)[material_index].T.astype(dtype),
+                            jnp.asarray(cq.omega_l, dtype))
+    return lam * r_m, mu * r_m, att
+
+
 def describe(names, damping_ratio, cq: ConstantQ, n_check: int = 200) -> dict:
     """What ``config.resolved.json`` lists of a constant-Q run: the body and, per material,
     its Y_l, M_U / M_r and the fitted xi's range over the band (numpy, float64)."""

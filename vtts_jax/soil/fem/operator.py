@@ -117,13 +117,29 @@ def _element_columns(quads: np.ndarray, dtype) -> Callable[[jax.Array], jax.Arra
     return columns
 
 
+def combined_columns(columns: Callable, v, c, field_ndim: int, dtype) -> jax.Array:
+    """``sum_j c_je columns(v_j)``: the element columns of the extra fields ``v`` weighted per
+    element. ``v`` is one field (the layout of u, ``field_ndim`` axes) with ``c`` (nq,), or a
+    stack of J fields (J, ...) with ``c`` (J, nq) (Rayleigh's v and the constant-Q memory
+    fields of one product)."""
+    c = c.astype(dtype)
+    if v.ndim == field_ndim:
+        return c[:, None, None] * columns(v)
+    out = None
+    for j in range(v.shape[0]):
+        t = c[j][:, None, None] * columns(v[j])
+        out = t if out is None else out + t
+    return out
+
+
 def _element_forces(mesh: ExtrudedMesh, quad_ids: np.ndarray | None, dtype):
     """Dense per-element product on the quads ``quad_ids`` (all if None): gather the (nq, 24, nx)
     element columns, one batched 24x24 product, pad-add along x, segment-sum over the nodes.
 
     Returns (f, nodes): ``f(u, ke, v=None, beta_q=None)`` gives the forces (3, len(nodes), nx+1)
     [N] on the section nodes ``nodes`` that those quads touch (all nodes if None), so a small
-    subset costs only its own size.
+    subset costs only its own size; ``v`` one field with ``beta_q`` (nq,) or a stack (J, ...)
+    with (J, nq) (:func:`combined_columns`).
     """
     all_quads = np.asarray(mesh.section_quads)
     ids = None if quad_ids is None else jnp.asarray(np.asarray(quad_ids), jnp.int32)
@@ -142,12 +158,13 @@ def _element_forces(mesh: ExtrudedMesh, quad_ids: np.ndarray | None, dtype):
     def f(u, ke, v=None, beta_q=None):
         if ids is not None:
             ke = ke[ids]
-            beta_q = None if beta_q is None else beta_q[ids]
+            beta_q = None if beta_q is None else beta_q[..., ids]
         ue = columns(u)
         if v is not None:
-            # per-element Rayleigh stiffness damping rides on the same product:
-            # K_e u_e + beta_e K_e v_e = K_e (u_e + beta_e v_e), one matmul and one scatter.
-            ue = ue + beta_q.astype(dtype)[:, None, None] * columns(v)
+            # per-element Rayleigh stiffness damping (and the constant-Q memory) rides on the
+            # same product: K_e u_e + beta_e K_e v_e = K_e (u_e + beta_e v_e), one matmul and
+            # one scatter
+            ue = ue + combined_columns(columns, v, beta_q, u.ndim, dtype)
         fe = jnp.einsum("qab,qbi->qai", ke.astype(dtype), ue)
         fe = fe.reshape(nq, 2, 4, 3, -1)
         fn = jnp.pad(fe[:, 0], ((0, 0), (0, 0), (0, 0), (0, 1))) + jnp.pad(
@@ -177,7 +194,10 @@ def _bilinear_derivatives(mesh: ExtrudedMesh, forward: Callable, dtype) -> Calla
     """``forward`` (any layout) with its derivatives written out instead of traced.
 
     ``f(u, Ke) = K(Ke) u`` is bilinear, and ``f(u, Ke, v, beta) = sum_e K_e (u_e + beta_e v_e)``
-    linear in each of u, v, Ke and beta. The JVP is the sum of the linear maps in each tangent,
+    linear in each of u, v, Ke and beta (v may be a stack of J fields with beta (J, nq):
+    ``sum_e K_e (u_e + sum_j beta_je v_je)``, each field's transpose its own;
+    ``f(u, Ke, memory=z, y_q=Y)`` is that stack with v_l = -z_l, beta_l = Y_l, the constant-Q
+    relaxation). The JVP is the sum of the linear maps in each tangent,
     and each map is a ``linear_call`` with its transpose given:
 
     * in u (and v): K is symmetric, so the transpose is K itself (``forward`` again; v's is
@@ -234,9 +254,16 @@ def _bilinear_derivatives(mesh: ExtrudedMesh, forward: Callable, dtype) -> Calla
             k, b = res
             return forward(x[0], k, x[1], b)
 
+        def extra_transpose(y, k, b):
+            # the map v -> sum_e b_e K_e v_e is its own transpose (K_e symmetric), per field
+            zero = jnp.zeros_like(y)
+            if b.ndim == 1:
+                return forward(zero, k, y, b)
+            return jnp.stack([forward(zero, k, y, b[j]) for j in range(b.shape[0])])
+
         def uv_t(res, y):
             k, b = res
-            return forward(y, k), forward(jnp.zeros_like(y), k, y, b)
+            return forward(y, k), extra_transpose(y, k, b)
 
         t = linear_call(uv, uv_t, (ke, beta_q), (du, dv))
 
@@ -246,24 +273,40 @@ def _bilinear_derivatives(mesh: ExtrudedMesh, forward: Callable, dtype) -> Calla
 
         def in_ke_t(res, ct):
             uu, vv, b = res
-            w = columns(uu) + b.astype(dtype)[:, None, None] * columns(vv)
+            w = columns(uu) + combined_columns(columns, vv, b, uu.ndim, dtype)
             return ke_cotangent(ct, w).astype(ke.dtype)
 
         t = t + linear_call(in_ke, in_ke_t, (u, v, beta_q), dke)
 
         def in_beta(res, db):
-            k, vv = res
-            return forward(jnp.zeros_like(vv), k, vv, db)
+            k, uu, vv = res
+            return forward(jnp.zeros_like(uu), k, vv, db)
 
         def in_beta_t(res, ct):
-            k, vv = res
-            kv = jnp.einsum("qab,qbi->qai", k.astype(dtype), columns(vv))
-            return jnp.einsum("qai,qai->q", columns(ct), kv).astype(beta_q.dtype)
+            k, uu, vv = res
+            ctc = columns(ct)
 
-        t = t + linear_call(in_beta, in_beta_t, (ke, v), dbeta)
+            def one(vj):
+                kv = jnp.einsum("qab,qbi->qai", k.astype(dtype), columns(vj))
+                return jnp.einsum("qai,qai->q", ctc, kv)
+
+            if vv.ndim == uu.ndim:
+                return one(vv).astype(beta_q.dtype)
+            return jnp.stack([one(vv[j]) for j in range(vv.shape[0])]).astype(beta_q.dtype)
+
+        t = t + linear_call(in_beta, in_beta_t, (ke, u, v), dbeta)
         return out, t
 
-    def f(u, ke, v=None, beta_q=None):
+    def f(u, ke, v=None, beta_q=None, memory=None, y_q=None):
+        if memory is not None:
+            # constant Q: K_U u - sum_l K_U^{Y_l} z_l = sum_e K_e (u_e - sum_l Y_le z_le)
+            # (fem/attenuation.py), the memory fields as extra fields of the one product
+            extra_v, extra_c = -memory, jnp.asarray(y_q)
+            if v is not None:
+                extra_v = jnp.concatenate([v[None].astype(memory.dtype), extra_v])
+                extra_c = jnp.concatenate([jnp.asarray(beta_q)[None].astype(extra_c.dtype),
+                                           extra_c])
+            return f4(u, ke, extra_v, extra_c)
         if v is None:
             return f2(u, ke)
         return f4(u, ke, v, beta_q)
@@ -325,6 +368,10 @@ def make_internal_force(
         ``f(u, Ke, v, beta_q)`` with v (3, n2, nx+1) [m/s] and beta_q (nq,) [s] adds the
         per-element Rayleigh stiffness-damping force ``sum_e beta_e K_e v`` [N] at no extra
         matmul or scatter (the element columns of u and v are combined before the product).
+        ``f(u, Ke, v=None, beta_q=None, memory=z, y_q=Y)`` with the constant-Q memory fields z
+        (L, 3, n2, nx+1) [m] and anelastic coefficients Y (L, nq) subtracts
+        ``sum_e K_e sum_l Y_le z_le`` in the same product (``fem/attenuation.py``; Ke then holds
+        the unrelaxed moduli).
     """
     if layout not in LAYOUTS:
         raise ValueError(f"layout must be one of {LAYOUTS}, got {layout!r}")

@@ -207,8 +207,9 @@ def _section_modes(g: jax.Array, o_ms: np.ndarray, o_c: jax.Array, dtype) -> jax
 def make_grid_force(mesh: ExtrudedMesh, grid: BoxGrid, dtype) -> Callable:
     """``f(u, ke, v=None, beta_q=None)``: the box cells' part of ``K u (+ sum beta_e K_e v)``.
 
-    u, v (3, n2, nx+1) in the canonical layout, ke (nq, 24, 24), beta_q (nq,); returns the nodal
-    forces of the box cells only (3, n2, nx+1) [N]. Pure, jit-able, differentiable.
+    u, v (3, n2, nx+1) in the canonical layout, ke (nq, 24, 24), beta_q (nq,) (or a stack of
+    fields v (J, 3, n2, nx+1) with beta_q (J, nq): ``sum_j beta_je K_e v_je``); returns the
+    nodal forces of the box cells only (3, n2, nx+1) [N]. Pure, jit-able, differentiable.
     """
     ny, nz = grid.shape
     nxn = mesh.n_x_nodes
@@ -240,9 +241,14 @@ def make_grid_force(mesh: ExtrudedMesh, grid: BoxGrid, dtype) -> Callable:
         # static indices (a stack of 12 separately computed modes costs XLA 12 passes and a copy)
         hs = _section_modes(to_grid(u.astype(dtype)), o_ms, o_c, dtype)
         if v is not None:
-            beta_b = jnp.concatenate([beta_q.astype(dtype)[box], jnp.zeros((1,), dtype)])
-            beta_cell = beta_b[cell_src].reshape(ny - 1, nz - 1)[None, :, :, None]
-            hs = hs + beta_cell * _section_modes(to_grid(v.astype(dtype)), o_ms, o_c, dtype)
+            # one extra field (v, beta_q (nq,)) or a stack of J (J, ..., beta_q (J, nq)): the
+            # Rayleigh velocity and the constant-Q memory fields of one product
+            vs, bs = (v[None], beta_q[None]) if v.ndim == u.ndim else (v, beta_q)
+            for vj, bj in zip(vs, bs, strict=True):
+                beta_b = jnp.concatenate([bj.astype(dtype)[box], jnp.zeros((1,), dtype)])
+                beta_cell = beta_b[cell_src].reshape(ny - 1, nz - 1)[None, :, :, None]
+                hs = hs + beta_cell * _section_modes(to_grid(vj.astype(dtype)), o_ms, o_c,
+                                                     dtype)
             # With u and v, recomputing the modes inside G (XLA's choice) reads 16 corner values
             # per mode; materialise them once instead. XLA expands optimisation barriers before
             # it fuses, but keeps a conditional on a runtime value as a fusion boundary (measured

@@ -169,11 +169,7 @@ def sem_arrays(
     if constant_q is not None:
         from vtts_jax.soil.fem import attenuation as at
 
-        y_m = at.anelastic_coefficients(materials.damping_ratio, constant_q)  # (n_mat, L)
-        r_m = at.unrelaxed_factor(y_m, constant_q)
-        lam, mu = lam * r_m, mu * r_m
-        attenuation = at.AttenuationArrays(jnp.asarray(y_m)[q].T.astype(dtype),
-                                           jnp.asarray(constant_q.omega_l, dtype))
+        lam, mu, attenuation = at.unrelaxed_lame(materials, constant_q, q, dtype)
         rayleigh_hz = None
     lam_q = jnp.asarray(lam)[q].astype(dtype)
     mu_q = jnp.asarray(mu)[q].astype(dtype)

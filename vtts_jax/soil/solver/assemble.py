@@ -46,18 +46,31 @@ def rayleigh_per_quad(mesh: ExtrudedMesh, materials: MaterialTable,
     return jnp.asarray(alpha)[q], beta_q * jnp.asarray(keep, beta_q.dtype)
 
 
+def elastic_moduli(materials: MaterialTable, constant_q, q, dtype):
+    """(lam, mu, attenuation): the materials' Lame parameters [Pa] (n_mat,) as the stiffness
+    takes them, the config's without constant Q (attenuation None), the unrelaxed ones and
+    the elements' :class:`~vtts_jax.soil.fem.attenuation.AttenuationArrays` with it."""
+    if constant_q is None:
+        lam, mu = materials.lame()
+        return lam, mu, None
+    from vtts_jax.soil.fem.attenuation import unrelaxed_lame
+
+    return unrelaxed_lame(materials, constant_q, q, dtype)
+
+
 def pml_system_arrays(mesh: ExtrudedMesh, pml: PML, materials: MaterialTable, dtype,
                       beta_cap: np.ndarray | None = None,
-                      unstretched_q: np.ndarray | None = None) -> dict:
+                      unstretched_q: np.ndarray | None = None, constant_q=None) -> dict:
     """The PML's arrays for ``materials``, with the bound ``beta_cap`` [s] per quad of its
-    stabilising beta and its unstretched quads (None: neither)."""
+    stabilising beta and its unstretched quads (None: neither); with ``constant_q`` on the
+    unrelaxed moduli, its correction forces relaxed as the interior's."""
     q = quad_material(mesh)
-    lam, mu = materials.lame()
+    lam, mu, att = elastic_moduli(materials, constant_q, q, dtype)
     cp, _ = materials.wave_speeds()
     return pml_arrays(
         mesh, pml.spec, pml.geom, jnp.asarray(lam, dtype)[q], jnp.asarray(mu, dtype)[q],
         jnp.asarray(cp, dtype)[q], jnp.asarray(materials.density, dtype)[q], dtype,
-        beta_cap, unstretched_q,
+        beta_cap, unstretched_q, y_q=None if att is None else att.y_q,
     )
 
 
@@ -76,6 +89,7 @@ def assemble(
     pml: PML | None = None,
     pml_beta_cap: np.ndarray | None = None,
     pml_unstretched_q: np.ndarray | None = None,
+    constant_q=None,
 ) -> SystemArrays:
     """Stiffness, mass and damping arrays for ``materials`` (see the module docstring).
 
@@ -83,14 +97,20 @@ def assemble(
     equal), applied on the internal force of ``u + beta v`` (one operator call, no per-element
     scaling). ``geom``: the absorbing layer's geometry
     (:func:`~vtts_jax.soil.boundary.absorbing.absorbing_geometry`) or None without one.
+    ``constant_q`` (a :class:`~vtts_jax.soil.fem.attenuation.ConstantQ`): each material's
+    damping ratio as constant Q instead of Rayleigh damping: the stiffness of the unrelaxed
+    moduli, ``attenuation`` the quads' anelastic coefficients, no alpha M and no beta K
+    (``rayleigh_hz`` and ``keep`` unused).
     """
     q = quad_material(mesh)
-    lam, mu = materials.lame()
+    lam, mu, attenuation = elastic_moduli(materials, constant_q, q, dtype)
     cp, cs = materials.wave_speeds()
     rho_q = jnp.asarray(materials.density, dtype)[q]
     lam_q, mu_q = jnp.asarray(lam, dtype)[q], jnp.asarray(mu, dtype)[q]
     alpha_q, beta_q = rayleigh_per_quad(mesh, materials, rayleigh_hz, keep)
     alpha_q, beta_q = alpha_q.astype(dtype), beta_q.astype(dtype)
+    if constant_q is not None:  # constant Q replaces Rayleigh's alpha M and beta K
+        alpha_q, beta_q = jnp.zeros_like(alpha_q), jnp.zeros_like(beta_q)
     ke = section_stiffness(mesh, lam_q, mu_q, formulation).astype(dtype)
     mass = lumped_mass(mesh, rho_q).astype(dtype)
     damping = jnp.broadcast_to(
@@ -107,8 +127,9 @@ def assemble(
         beta_per_quad, beta = None, beta_q[0]
     inv_mass = mask / mass[None]
     arrays = None if pml is None else pml_system_arrays(
-        mesh, pml, materials, dtype, pml_beta_cap, pml_unstretched_q)
-    return SystemArrays(ke, beta_per_quad, beta, inv_mass, damping * mask, mass, mask, arrays)
+        mesh, pml, materials, dtype, pml_beta_cap, pml_unstretched_q, constant_q)
+    return SystemArrays(ke, beta_per_quad, beta, inv_mass, damping * mask, mass, mask, arrays,
+                        attenuation)
 
 
 # The set-up's compiled first-pass assemblies, shared by set-ups with equal inputs (the element
@@ -121,18 +142,19 @@ _FIRST_PASS_SIZE = 16
 def first_pass_assembly(mesh: ExtrudedMesh, *, dtype, mask: jax.Array,
                         rayleigh_hz: tuple[float, float], formulation: str,
                         absorbing: AbsorbingSpec | None, geom, pml: PML | None,
-                        ) -> Callable[[MaterialTable], SystemArrays]:
+                        constant_q=None) -> Callable[[MaterialTable], SystemArrays]:
     """``f(materials) -> SystemArrays``, jitted: :func:`assemble` with every beta per element
     (keep = 1) and the PML's stabilising beta unbounded, what the set-up's first pass
     (:func:`~vtts_jax.soil.solver.scheme.step_bounds`) measures."""
-    inputs = (mesh, jnp.dtype(dtype).name, mask, rayleigh_hz, formulation, absorbing, geom, pml)
+    inputs = (mesh, jnp.dtype(dtype).name, mask, rayleigh_hz, formulation, absorbing, geom, pml,
+              constant_q)
     key = value_digest(inputs)
     hit = _FIRST_PASS.get(key)
     if hit is None:
         hit = jax.jit(lambda m: assemble(
             mesh, m, dtype=dtype, mask=mask, rayleigh_hz=rayleigh_hz, keep=1.0,
             formulation=formulation, per_element_beta=True, absorbing=absorbing, geom=geom,
-            pml=pml))
+            pml=pml, constant_q=constant_q))
         _FIRST_PASS[key] = hit
         if len(_FIRST_PASS) > _FIRST_PASS_SIZE:
             _FIRST_PASS.popitem(last=False)

@@ -27,7 +27,6 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
-from vtts_jax.config import ConfigError
 from vtts_jax.soil.boundary.absorbing import absorbing_faces, absorbing_geometry
 from vtts_jax.soil.boundary.base import DiagonalBoundary
 from vtts_jax.soil.boundary.pml import PML
@@ -113,11 +112,7 @@ def setup(
     time = TimeTable() if time is None else time
     absorbing = AbsorbingSpec() if absorbing is None else absorbing
     check_choices(solver)
-    if solver.damping != "rayleigh":
-        raise ConfigError(
-            f"config key 'solver.damping' = {solver.damping!r} needs spectral elements: "
-            "allowed 'rayleigh' with [mesh] order = 1 (hex8), or [mesh] order in [2, 6] for "
-            "'constant_q' (docs/soil_attenuation.md)")
+    constant_q = solver.constant_q()
     dtype = jnp.dtype(time.dtype)
     rayleigh_hz = (float(solver.rayleigh_f1_hz), float(solver.rayleigh_f2_hz))
     geom = (absorbing_geometry(mesh, absorbing, solver.symmetry_x0)
@@ -130,7 +125,8 @@ def setup(
             warnings.warn(unused, UserWarning, stacklevel=3)
         faces = (absorbing_faces(mesh, solver.symmetry_x0) if pml_faces is None
                  else tuple(pml_faces))
-        pml = PML(mesh, pspec, pml_geometry(mesh, pspec, faces))
+        pml = PML(mesh, pspec, pml_geometry(mesh, pspec, faces),
+                  mechanisms=0 if constant_q is None else constant_q.mechanisms)
         check_pml_strength(mesh, pml)
     mask = constraint_mask(mesh, symmetry_x0=solver.symmetry_x0,
                            fixed_bottom=solver.fixed_bottom, dtype=dtype)
@@ -140,11 +136,12 @@ def setup(
     # One compiled call (all betas, per element) gives everything the set-up needs.
     raw = first_pass_assembly(
         mesh, dtype=dtype, mask=mask, rayleigh_hz=rayleigh_hz, formulation=solver.formulation,
-        absorbing=absorbing if geom is not None else None, geom=geom, pml=pml)(materials)
+        absorbing=absorbing if geom is not None else None, geom=geom, pml=pml,
+        constant_q=constant_q)(materials)
     bounds = step_bounds(
         mesh, materials, raw, rayleigh_hz=rayleigh_hz, stiffness_damping=stiffness_damping,
         stiffness_xi_max=float(solver.stiffness_xi_max), beta_mode=solver.beta_mode, pml=pml,
-        cap_pml_beta=cap_pml_beta, dtype=dtype)
+        cap_pml_beta=cap_pml_beta, dtype=dtype, constant_q=constant_q is not None)
     fine_beta = bool(lts_fine_beta) and isinstance(stiffness_damping, str) and (
         stiffness_damping == "auto") and not bounds.uniform_beta
     substep_cfl = time.cfl if lts_substep_cfl is None else float(lts_substep_cfl)
@@ -163,7 +160,8 @@ def setup(
         if scheme.unstretched_q is not None:
             pml_arrays = jax.jit(partial(pml_system_arrays, mesh, pml, dtype=dtype,
                                          beta_cap=bounds.pml_beta_cap,
-                                         unstretched_q=scheme.unstretched_q))
+                                         unstretched_q=scheme.unstretched_q,
+                                         constant_q=constant_q))
             arrays = eqx.tree_at(lambda s: s.boundary, arrays, pml_arrays(materials))
         return scheme, arrays
 

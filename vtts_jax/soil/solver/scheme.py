@@ -70,15 +70,19 @@ class StepBounds:
 
 def step_bounds(mesh: ExtrudedMesh, materials: MaterialTable, raw: SystemArrays, *,
                 rayleigh_hz: tuple[float, float], stiffness_damping, stiffness_xi_max: float,
-                beta_mode: str, pml: PML | None, cap_pml_beta: bool, dtype) -> StepBounds:
+                beta_mode: str, pml: PML | None, cap_pml_beta: bool, dtype,
+                constant_q: bool = False) -> StepBounds:
     """The first pass from ``raw``: the assembly of ``materials`` with every beta per element
-    (keep = 1) and the PML's beta unbounded."""
+    (keep = 1) and the PML's beta unbounded; ``constant_q``: the materials carry no Rayleigh
+    beta (constant Q replaces it)."""
     ke = np.asarray(raw.ke, dtype=np.float64)
     mass = np.asarray(raw.mass, dtype=np.float64)
     rho_q = np.asarray(materials.density, dtype=np.float64)[mesh.section_material]
     omega_q = element_omega_max(mesh, ke, mass, rho_q)
     _, beta_m = rayleigh_coefficients(
         np.asarray(materials.damping_ratio, dtype=np.float64), *rayleigh_hz)
+    if constant_q:
+        beta_m = np.zeros_like(beta_m)
     beta_material_q = np.asarray(beta_m, np.float64)[mesh.section_material]
     policy = stiffness_damping_policy(mesh, materials.names, beta_material_q, omega_q,
                                       stiffness_damping, stiffness_xi_max)

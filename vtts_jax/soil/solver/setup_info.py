@@ -219,6 +219,7 @@ class SetupInfo:
             per_element_beta=per_element, absorbing=self.absorbing, geom=self.geom,
             pml=self.pml, pml_beta_cap=None if uncapped else self.pml_beta_cap,
             pml_unstretched_q=None if uncapped else self.pml_unstretched_q,
+            constant_q=self.solver.constant_q(),
         )
 
 
