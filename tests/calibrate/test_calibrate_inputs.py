@@ -166,3 +166,22 @@ def test_lbfgs_step_compiles_once_and_minimises_a_quadratic(tmp_path):
     assert [h["loss"] for h in again.history[:res.iterations]] == pytest.approx(
         [h["loss"] for h in res.history])
     np.testing.assert_allclose(again.z, 1.0, atol=1e-4)
+
+
+@pytest.mark.parametrize("name", sorted(p.name for p in (ROOT / "configs" / "calibration")
+                                        .glob("*.toml")))
+def test_every_shipped_calibration_config_passes_the_input_checks(name, tmp_path):
+    path = ROOT / "configs" / "calibration" / name
+    cfg = load_toml(path)
+    data = read_frf_csv(DATA) if "mfs" in name and DATA.exists() else None
+    if data is None:
+        data = read_frf_csv(_data(tmp_path))
+    check_setup(cfg, parse_calibration(cfg), data, path.parent)
+
+
+def test_constant_q_benchmark_box_is_the_rayleigh_one_but_for_its_damping():
+    cq = load_toml(ROOT / "configs" / "calibration" / "mfs_benchmark_70m_cq.toml")
+    ray = load_toml(ROOT / "configs" / "calibration" / "mfs_benchmark_70m.toml")
+    assert cq["solver"].pop("damping") == "constant_q"
+    assert cq["solver"].pop("constant_q_reference_hz") == pytest.approx(14.14)
+    assert cq == ray
