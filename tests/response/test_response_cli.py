@@ -161,6 +161,25 @@ def test_bad_receiver_and_forces_file_are_refused(tmp_path):
     assert not (tmp_path / "o").exists()
 
 
+def test_run_on_hex8_with_constant_q(tmp_path):
+    """`vtts run` on the hex8 mesh with constant-Q damping: the Green's run has the body (its
+    log line and the resolved config's ``derived.greens.damping`` say so), the files are
+    written."""
+    cfg = _config(tmp_path)
+    text = cfg.read_text().replace(
+        "[absorbing]", '[solver]\ndamping = "constant_q"\n\n[absorbing]', 1)
+    assert 'damping = "constant_q"' in text and "order =" not in text
+    cfg.write_text(text)
+    r = _vtts("run", str(cfg), "--out", str(tmp_path / "run"))
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert "constant-Q damping)" in r.stderr
+    res = json.loads((tmp_path / "run" / "config.resolved.json").read_text())
+    assert res["derived"]["greens"]["damping"] == "constant_q"
+    assert res["derived"]["element_order"] == 1
+    s = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert 0 < s["above_tunnel"]["peak_a_z_m_s2"] < 1.0
+
+
 def test_run_on_order_n_elements_with_constant_q(tmp_path):
     """`vtts run` on order-2 spectral elements with constant-Q damping: N = 2 Green's runs, the
     valid band of the order-2 rule, the files written."""

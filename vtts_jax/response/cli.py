@@ -76,6 +76,7 @@ def _resolved(prep) -> dict[str, Any]:
             "energy_ratio_at_end": g.info.get("energy_ratio_at_end"),
             "reach_m": g.reach, "n_dx": int(g.dx.size), "receiver_y": g.receiver_y,
             "receiver_z": g.receiver_z, "load_point": g.load_point,
+            "damping": g.info.get("damping"),
         }
     return out
 
