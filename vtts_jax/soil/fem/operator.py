@@ -196,7 +196,7 @@ def _bilinear_derivatives(mesh: ExtrudedMesh, forward: Callable, dtype) -> Calla
     ``f(u, Ke) = K(Ke) u`` is bilinear, and ``f(u, Ke, v, beta) = sum_e K_e (u_e + beta_e v_e)``
     linear in each of u, v, Ke and beta (v may be a stack of J fields with beta (J, nq):
     ``sum_e K_e (u_e + sum_j beta_je v_je)``, each field's transpose its own;
-    ``f(u, Ke, memory=z, y_q=Y)`` is that stack with v_l = -z_l, beta_l = Y_l, the constant-Q
+    ``f(u, Ke, memory=z, y_q=Y)`` is that stack with v_l = z_l, beta_l = -Y_l, the constant-Q
     relaxation). The JVP is the sum of the linear maps in each tangent,
     and each map is a ``linear_call`` with its transpose given:
 
@@ -301,7 +301,7 @@ def _bilinear_derivatives(mesh: ExtrudedMesh, forward: Callable, dtype) -> Calla
         if memory is not None:
             # constant Q: K_U u - sum_l K_U^{Y_l} z_l = sum_e K_e (u_e - sum_l Y_le z_le)
             # (fem/attenuation.py), the memory fields as extra fields of the one product
-            extra_v, extra_c = -memory, jnp.asarray(y_q)
+            extra_v, extra_c = memory, -jnp.asarray(y_q)
             if v is not None:
                 extra_v = jnp.concatenate([v[None].astype(memory.dtype), extra_v])
                 extra_c = jnp.concatenate([jnp.asarray(beta_q)[None].astype(extra_c.dtype),

@@ -67,7 +67,8 @@ class SystemArrays(eqx.Module):
             :class:`~vtts_jax.soil.boundary.pml.PMLArrays`), or None for a boundary without
             explicit terms.
         attenuation: the constant-Q body's
-            :class:`~vtts_jax.soil.fem.attenuation.AttenuationArrays` (order N), or None.
+            :class:`~vtts_jax.soil.fem.attenuation.AttenuationArrays` (hex8 or order N), or
+            None.
     """
 
     ke: jax.Array
