@@ -14,6 +14,10 @@ load on the track, surface receivers) and measures
 * with ``--time-stepping both``: the local-time-stepping and the single-rate solver in one
   process, alternating chunk by chunk, their wall time per simulated second and the ratio.
 
+* with ``--damping both``: the Rayleigh and the constant-Q solver (``[solver] damping``) in one
+  process, alternating chunk by chunk, and the ratio of their wall time per step and per
+  simulated second (the unrelaxed moduli shorten the step).
+
 * with ``--mesh halfspace|quickstart``: the small models the tests, the verification and the
   calibration run on, with their own config's loads, receivers and solver options:
   ``halfspace`` is configs/verification/lamb.toml (Lamb's quarter model) at 0.5 m elements
@@ -23,6 +27,7 @@ load on the track, surface receivers) and measures
 Usage:  python benchmarks/bench_soil.py [--mesh paper|halfspace|quickstart] [--config PATH]
         [--element-size M] [--chunk 20] [--chunks 5] [--layout LAYOUT]
         [--absorbing-kind pml|damping] [--time-stepping lts|single|both]
+        [--damping rayleigh|constant_q|both]
 Prints a summary and writes benchmarks/results/bench_soil.json. The machine is shared: quote
 medians and say when other jobs were running.
 """
@@ -71,8 +76,13 @@ def main(argv: list[str] | None = None) -> dict:
                     help="override the config's [absorbing] kind (the paper configs set pml)")
     ap.add_argument("--time-stepping", choices=("lts", "single", "both"), default="single",
                     help="solver.time_stepping; both: the two in one process, alternating")
+    ap.add_argument("--damping", choices=("rayleigh", "constant_q", "both"), default=None,
+                    help="solver.damping (default: the config's); both: the two in one "
+                         "process, alternating")
     ap.add_argument("--out", default="benchmarks/results/bench_soil.json")
     args = ap.parse_args(argv)
+    if args.damping == "both" and args.time_stepping == "both":
+        ap.error("--damping both and --time-stepping both: compare one pair at a time")
 
     import jax
     import jax.numpy as jnp
@@ -125,13 +135,21 @@ def main(argv: list[str] | None = None) -> dict:
         kw["internal_force"] = lambda u, ke, v=None, beta_q=None: jnp.zeros_like(u)
     from vtts_jax.soil.solver.explicit import make_chunk
 
-    modes = ("single", "lts") if args.time_stepping == "both" else (args.time_stepping,)
+    table = run["solver"]
+    if args.damping == "both":
+        modes = ("rayleigh", "constant_q")
+        variants = {m: (args.time_stepping, m) for m in modes}
+    else:
+        modes = ("single", "lts") if args.time_stepping == "both" else (args.time_stepping,)
+        variants = {m: (m, args.damping or table.damping) for m in modes}
     runs = {}
     for mode in modes:
         t1 = time.perf_counter()
+        stepping, damping = variants[mode]
         solver = SoilSolver(
             mesh, materials, loads=load, receivers=rec, absorbing=run["absorbing"],
-            dtype=jnp.float32, chunk_steps=args.chunk, time_stepping=mode, **kw,
+            dtype=jnp.float32, chunk_steps=args.chunk, time_stepping=stepping,
+            solver=table.replace(damping=damping), **kw,
         )
         t_setup = time.perf_counter() - t1
         rss_setup = peak_rss_gb()
@@ -171,6 +189,8 @@ def main(argv: list[str] | None = None) -> dict:
         dt = solver.dt
         steps_1s = int(np.ceil(1.0 / dt))
         per_mode[mode] = {
+            "time_stepping": variants[mode][0],
+            "damping": variants[mode][1],
             "setup_time_s": r["setup"],
             "compile_time_s": r["compile"],
             "wall_time_per_step_s": per_step,
@@ -184,7 +204,7 @@ def main(argv: list[str] | None = None) -> dict:
             "peak_rss_after_compile_gb": r["rss_after_compile"],
             "receiver_peak_uz_m": np.abs(np.asarray(r["recs"][0])[..., 2]).max(axis=0).tolist(),
         }
-    mode = modes[0] if len(modes) == 1 else "single"
+    mode = modes[0] if len(modes) == 1 or args.damping == "both" else "single"
     pm = per_mode[mode]
     solver = runs[mode]["solver"]
     per_step = pm["wall_time_per_step_s"]
@@ -229,7 +249,13 @@ def main(argv: list[str] | None = None) -> dict:
         "receiver_peak_uz_m": pm["receiver_peak_uz_m"],
         "modes": per_mode,
     }
-    if len(modes) == 2:
+    if args.damping == "both":
+        r_, q_ = per_mode["rayleigh"], per_mode["constant_q"]
+        result["constant_q_cost_ratio_per_step"] = (
+            q_["wall_time_per_step_s"] / r_["wall_time_per_step_s"])
+        result["constant_q_cost_ratio_per_simulated_second"] = (
+            q_["wall_time_per_simulated_second_s"] / r_["wall_time_per_simulated_second_s"])
+    elif len(modes) == 2:
         s_, l_ = per_mode["single"], per_mode["lts"]
         result["lts_speedup_per_simulated_second"] = (
             s_["wall_time_per_simulated_second_s"] / l_["wall_time_per_simulated_second_s"])

@@ -149,14 +149,14 @@ def test_hex8_pml_correction_forces_relax_as_the_interior():
     """A harmonic u (15 Hz) and the body's memory fields z_l in their steady state drive the
     hex8 PML with constant Q (one material, so one Y everywhere): its element forces are
     m(w) times the elastic PML's (the stretched body is the attenuating one): measured within
-    1.6e-7 of their largest value; the elastic PML's own forces are off by 0.20 (|m - 1| =
+    1.0e-7 of their largest value; the elastic PML's own forces are off by 0.20 (|m - 1| =
     0.17)."""
     from vtts_jax.soil.boundary.pml import PML, PMLSpec, pml_arrays, pml_geometry
 
     with jax.enable_x64(True):
         mesh = box_mesh(8.0, 8.0, 6.0, 1.0, y_min=0.0)
-        # alpha 2 pi 20 /s: the memories' start-up transient is e^-16 by the end
-        spec = PMLSpec(thickness=2.0, reflection=1e-3, power=2.0, alpha_hz=20.0,
+        # alpha 2 pi 40 /s: the memories' start-up transient is e^-16 by the end
+        spec = PMLSpec(thickness=2.0, reflection=1e-3, power=2.0, alpha_hz=40.0,
                        stiffness_xi=0.0, stiffness_power=0.0)
         geom = pml_geometry(mesh, spec, ("x_min", "x_max", "y_max", "z_min"))
         nq = mesh.n_section_quads
@@ -168,7 +168,7 @@ def test_hex8_pml_correction_forces_relax_as_the_interior():
         uh = jnp.asarray(rng.standard_normal(mesh.field_shape)
                          + 1j * rng.standard_normal(mesh.field_shape))
         # a quarter period is 1,000 steps
-        omega, dt, steps = 2 * np.pi * 15.0, 1.0 / (15.0 * 4000), 7500
+        omega, dt, steps = 2 * np.pi * 15.0, 1.0 / (15.0 * 4000), 3750
         wl = jnp.asarray(CQ.omega_l)
         zh = (wl / (wl + 1j * omega))[:, None, None, None] * uh[None]
 
@@ -204,7 +204,7 @@ def test_hex8_pml_correction_forces_relax_as_the_interior():
         assert off > 0.5 * abs(m_w - 1.0), (off, abs(m_w - 1.0))
 
 
-@pytest.mark.parametrize("kind", ["pml", "damping"])
+@pytest.mark.parametrize("kind", [pytest.param("pml", marks=pytest.mark.slow), "damping"])
 def test_hex8_constant_q_tunnel_under_lts_is_stable_and_decays(kind):
     """The benchmark's ring cut to a 21 x 42 x 30 m quarter model on 1.5 m hex8 elements with
     constant Q: the set-up keeps local time stepping, its stability check (memory fields
