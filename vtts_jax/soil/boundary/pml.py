@@ -254,6 +254,21 @@ def update_nodal_memory(U_old: tuple, u0: jax.Array, u1: jax.Array, memory_rows:
     return tuple(U_new)
 
 
+def update_relaxed_memory(Z: tuple, anelastic: tuple | None, memory_rows: tuple, order: int,
+                          alpha: float, dt: float) -> tuple:
+    """(Z_{n+1}, zbar, Zbar) of a PML under constant Q: the nodal filters ``Z`` of the soil's
+    memory fields (:func:`update_nodal_memory` of ``order``) from ``anelastic = (z_n,
+    z_{n+1})`` (L, 3, ...), their mid-step average zbar (3 L, ...) and the filters' mid-step
+    averages Zbar (padded with None to two), which relax the element memory's sources."""
+    if anelastic is None:
+        raise ValueError("a PML with constant Q needs the memory fields anelastic = "
+                         "(z_n, z_{n+1}) in its memory update")
+    z0, z1 = (z.reshape((-1,) + z.shape[2:]) for z in anelastic)
+    Z_new = update_nodal_memory(Z, z0, z1, memory_rows, order, alpha, dt)
+    Zbar = tuple(0.5 * (Z[k] + Z_new[k]) for k in range(len(Z_new))) + (None,)
+    return Z_new, 0.5 * (z0 + z1), Zbar
+
+
 def _gather(g: PMLGroup, f: jax.Array, rows: np.ndarray | None = None) -> jax.Array:
     """Element columns (nq_g, 24, ns_g) of field f (3, n2, nxn) for group g (dof 3*(4f+k)+c);
     ``rows``: where g's nodes are in f when f holds only some section-node rows."""
@@ -417,14 +432,8 @@ class PML(AbstractBoundary):
         Ubar = [0.5 * (U_old[k] + U_new[k]) for k in range(self.order)]
         Z_new, zbar, Zbar = None, None, (None, None)
         if self.relaxed_order:
-            if anelastic is None:
-                raise ValueError("PML with constant Q: update() needs the memory fields "
-                                 "anelastic = (z_n, z_{n+1})")
-            z0, z1n = (z.reshape((-1,) + z.shape[2:]) for z in anelastic)
-            Z_new = update_nodal_memory(mem.Z, z0, z1n, self.geom.memory_rows,
-                                        self.relaxed_order, self.spec.alpha, dt)
-            zbar = 0.5 * (z0 + z1n)
-            Zbar = tuple(0.5 * (mem.Z[k] + Z_new[k]) for k in range(len(Z_new))) + (None,)
+            Z_new, zbar, Zbar = update_relaxed_memory(mem.Z, anelastic, self.geom.memory_rows,
+                                                      self.relaxed_order, self.spec.alpha, dt)
         psi_new = []
         for g, ga, psi in zip(self.geom.groups, arrays.groups, mem.psi, strict=True):
             d = ga.d

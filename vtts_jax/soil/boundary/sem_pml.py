@@ -65,6 +65,7 @@ from vtts_jax.soil.boundary.pml import (
     mass_side_coefficients,
     nodal_memory_force,
     update_nodal_memory,
+    update_relaxed_memory,
 )
 from vtts_jax.soil.boundary.pml_geometry import (
     DIRS,
@@ -523,14 +524,8 @@ class SemPML(AbstractBoundary):
         Ubar = [0.5 * (mem.U[k] + U_new[k]) for k in range(len(U_new))]
         Z_new, zbar, Zbar = None, None, (None, None)
         if self.relaxed_order:
-            if anelastic is None:
-                raise ValueError("SemPML with constant Q: update_memory() needs the memory "
-                                 "fields anelastic = (z_n, z_{n+1})")
-            z0, z1 = (z.reshape((-1,) + z.shape[2:]) for z in anelastic)
-            Z_new = update_nodal_memory(mem.Z, z0, z1, self.geom.memory_rows,
-                                        self.relaxed_order, self.spec.alpha, dt)
-            zbar = 0.5 * (z0 + z1)
-            Zbar = tuple(0.5 * (mem.Z[k] + Z_new[k]) for k in range(len(Z_new))) + (None,)
+            Z_new, zbar, Zbar = update_relaxed_memory(mem.Z, anelastic, self.geom.memory_rows,
+                                                      self.relaxed_order, self.spec.alpha, dt)
         psi_new = []
         for k, (g, ga, psi) in enumerate(zip(self.geom.groups, arrays.groups, mem.psi,
                                               strict=True)):
