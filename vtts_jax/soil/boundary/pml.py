@@ -254,6 +254,17 @@ def update_nodal_memory(U_old: tuple, u0: jax.Array, u1: jax.Array, memory_rows:
     return tuple(U_new)
 
 
+def zero_relaxed_memory(mechanisms: int, relaxed_order: int, field_shape: tuple,
+                        memory_rows: tuple, dtype) -> tuple | None:
+    """The PML's ``Z`` at rest under constant Q: Z1 (3 L, n2, nxn) and, with ``relaxed_order``
+    2, Z2 on U2's rows (3 L, n_rows, nxn); None without constant Q (``relaxed_order`` 0)."""
+    if not relaxed_order:
+        return None
+    lz, nxn = 3 * mechanisms, field_shape[-1]
+    return (jnp.zeros((lz,) + tuple(field_shape[1:]), dtype),) + tuple(
+        jnp.zeros((lz, r.size, nxn), dtype) for r in memory_rows[: relaxed_order - 1])
+
+
 def update_relaxed_memory(Z: tuple, anelastic: tuple | None, memory_rows: tuple, order: int,
                           alpha: float, dt: float) -> tuple:
     """(Z_{n+1}, zbar, Zbar) of a PML under constant Q: the nodal filters ``Z`` of the soil's
@@ -353,12 +364,8 @@ class PML(AbstractBoundary):
             tuple(jnp.zeros((g.quads.size, 24, g.slabs.size), dtype) for _ in g.active)
             for g in self.geom.groups
         )
-        Z = None
-        if self.relaxed_order:
-            lz = 3 * self.mechanisms
-            Z = (jnp.zeros((lz,) + self.mesh.field_shape[1:], dtype),) + tuple(
-                jnp.zeros((lz, r.size, nxn), dtype)
-                for r in self.geom.memory_rows[: self.relaxed_order - 1])
+        Z = zero_relaxed_memory(self.mechanisms, self.relaxed_order, self.mesh.field_shape,
+                                self.geom.memory_rows, dtype)
         return PMLMemory(nodal, psi, Z)
 
     def _relaxed(self, g: PMLGroup, ga: PMLGroupArrays, f: jax.Array, zf: jax.Array | None,

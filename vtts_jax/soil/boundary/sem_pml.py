@@ -66,6 +66,7 @@ from vtts_jax.soil.boundary.pml import (
     nodal_memory_force,
     update_nodal_memory,
     update_relaxed_memory,
+    zero_relaxed_memory,
 )
 from vtts_jax.soil.boundary.pml_geometry import (
     DIRS,
@@ -408,12 +409,8 @@ class SemPML(AbstractBoundary):
         psi = tuple(
             tuple(jnp.zeros((3, g.quads.size, p, p, g.slabs.size, p), dtype) for _ in g.active)
             for g in self.geom.groups)
-        Z = None
-        if self.relaxed_order:
-            lz = 3 * self.mechanisms
-            Z = (jnp.zeros((lz,) + self.mesh.field_shape[1:], dtype),) + tuple(
-                jnp.zeros((lz, r.size, nxn), dtype)
-                for r in self.geom.memory_rows[: self.relaxed_order - 1])
+        Z = zero_relaxed_memory(self.mechanisms, self.relaxed_order, self.mesh.field_shape,
+                                self.geom.memory_rows, dtype)
         return SemPMLMemory(nodal, psi, Z)
 
     def beta_per_quad(self, arrays: PMLArrays, n_quads: int) -> np.ndarray:
