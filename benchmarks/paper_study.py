@@ -8,6 +8,7 @@ the CSV behind each under docs/paper_study/.
     python benchmarks/paper_study.py --depths 13 --order 4 --damping constant_q
                                                      # H = 13 m on order 4 with constant Q
     python benchmarks/paper_study.py --hex8          # on the paper's own 1 m hex8 mesh
+    python benchmarks/paper_study.py --hex8 --damping constant_q   # ... with constant Q
 
 The paper configs (configs/paper/h*.toml: order 3 at 3 m, Rayleigh damping) are used as they
 are, except: their impulse-run tables ([time], [[loads.*]], [receivers]) are dropped (the train
@@ -17,7 +18,8 @@ cost.
 
 A variant (:class:`Variant`) changes only ``[mesh] order``, ``element_size`` and ``fmax_hz``
 (which sets only the dispersion size rule), ``[solver] damping`` and ``[response] max_record``,
-or (``--hex8``) puts the paper's own mesh back; its outputs go to ``docs/paper_study<tag>/`` and
+or (``--hex8``) puts the paper's own mesh back (with which only the damping and the record may
+be given); its outputs go to ``docs/paper_study<tag>/`` and
 ``docs/paper_study<tag>.md`` beside the configs' own study, and its cached metrics to their own
 file.
 """
@@ -60,6 +62,8 @@ def _config_mesh() -> dict:
 
 
 CONFIG_MESH = _config_mesh()
+#: the Variant fields that --hex8 (the paper's own mesh) sets itself
+HEX8_FIXED = ("order", "element_size", "rule_fmax")
 DAMPING_NAMES = {None: "Rayleigh", "rayleigh": "Rayleigh", "constant_q": "constant-Q"}
 
 
@@ -78,9 +82,11 @@ class Variant:
     hex8: bool = False
 
     def __post_init__(self):
-        if self.hex8 and self._set():
+        # the paper's mesh fixes the discretisation, not the damping model or the record
+        clash = [f for f, _ in self._set() if f in HEX8_FIXED]
+        if self.hex8 and clash:
             raise SystemExit("--hex8 is the paper's own mesh: give it without "
-                             + ", ".join(f"--{VARIANT_KEYS[f][0]}" for f, _ in self._set()))
+                             + ", ".join(f"--{VARIANT_KEYS[f][0]}" for f in clash))
 
     def _set(self):
         """(field, value) of the fields given."""
@@ -88,11 +94,14 @@ class Variant:
 
     @property
     def tag(self) -> str:
-        """'' for the configs' own discretisation, '_hex8' for the paper's mesh, else e.g.
+        """'' for the configs' own discretisation, '_hex8' for the paper's mesh (with
+        '_constant_q' and '_r<s>' as given), else e.g.
         '_n4_h3_constant_q' ('_r1' appended for 1 s Green's records instead of
         STUDY_MAX_RECORD's)."""
         if self.hex8:
-            return "_hex8"
+            record = "" if self.max_record is None else f"_r{self.max_record:g}"
+            damping = "" if self.damping in (None, "rayleigh") else f"_{self.damping}"
+            return f"_hex8{damping}{record}".replace(".", "p")
         if not self._set():
             return ""
         order = self.order or CONFIG_MESH.get("order", 1)
@@ -104,25 +113,28 @@ class Variant:
     def title(self) -> str:
         """' on order-N elements (h m, damping)', or ' on the paper's hex8 mesh (...)'."""
         if self.hex8:
-            return " on the paper's hex8 mesh (1 m; 0.8 m at H = 9 m; Rayleigh damping)"
+            return (" on the paper's hex8 mesh (1 m; 0.8 m at H = 9 m; "
+                    f"{DAMPING_NAMES[self.damping]} damping)")
         order = self.order or CONFIG_MESH.get("order", 1)
         size = self.element_size or CONFIG_MESH["element_size"]
         return f" on order-{order} elements ({size:g} m, {DAMPING_NAMES[self.damping]} damping)"
 
     def changes(self) -> str:
         """The config keys the variant sets, as text ('' for none)."""
-        if self.hex8:
-            return (" on the paper's mesh ([mesh] order = 1, element_size = 1.0 (0.8 at H = 9 "
-                    "m), fmax_hz = 40; the Green's records stopped by the energy criterion)")
         keys = [f"[{VARIANT_KEYS[f][1]}] {VARIANT_KEYS[f][2]} = "
                 + (f'"{v}"' if isinstance(v, str) else f"{v}") for f, v in self._set()]
+        if self.hex8:
+            records = ("" if self.max_record is not None
+                       else "; the Green's records stopped by the energy criterion")
+            return (" on the paper's mesh ([mesh] order = 1, element_size = 1.0 (0.8 at H = 9 "
+                    f"m), fmax_hz = 40{''.join('; ' + k for k in keys)}{records})")
         return f" with {', '.join(keys)}" if keys else ""
 
     def arguments(self, depths=()) -> str:
         """The paper_study.py arguments that run this variant at ``depths`` [m] ('' for the
         configs' own)."""
-        args = ["--hex8"] if self.hex8 else [f"--{VARIANT_KEYS[f][0]} {v}"
-                                             for f, v in self._set()]
+        args = (["--hex8"] if self.hex8 else []) + [f"--{VARIANT_KEYS[f][0]} {v}"
+                                                    for f, v in self._set()]
         if args and depths:
             args.insert(0, "--depths " + " ".join(map(str, depths)))
         return "".join(" " + a for a in args)
