@@ -6,6 +6,7 @@ Reads the per-scenario CSVs that ``benchmarks/paper_study.py`` writes (``docs/<s
 sweep.csv`` and ``sweep_spectra.csv``) for the reference study and each variant, and writes
 ``docs/paper_study_sem.md`` and ``benchmarks/results/paper_study_compare.json``.
 
+    bash benchmarks/paper_study_sem.sh   # this page's studies, labels, tails and notes
     python benchmarks/paper_study_compare.py --reference docs/paper_study_hex8 \
         --every-depth docs/paper_study --every-depth-label "order 3, 3 m, Rayleigh" \
         --variants docs/paper_study docs/paper_study_n3_h3_constant_q \
@@ -241,7 +242,8 @@ def markdown(ref: dict, ref_label: str, variants: list[tuple[dict, dict, str]],
     title = ("# The Section 4 study on spectral elements" if depth_rows else
              "# The Section 4 study at H = 13 m on spectral elements")
     lines = [title, "",
-             "`python benchmarks/paper_study_compare.py` from the studies' CSVs "
+             "`bash benchmarks/paper_study_sem.sh` (`python benchmarks/paper_study_compare.py` "
+             "with this page's arguments and notes) from the studies' CSVs "
              "(`python benchmarks/paper_study.py`, whose module docstring has the variant "
              "options). Seed means of the same 36 scenarios (60/80/100 km/h, AAR classes 1-6, "
              "2 seeds), the same surface receivers (every 2 m, 0-20 m from the tunnel axis) and "
@@ -323,6 +325,9 @@ def main(argv=None) -> int:
     ap.add_argument("--note", action="append", default=[],
                     help="a paragraph on what was run, printed before the studies' table "
                          "(repeatable)")
+    ap.add_argument("--notes-file", type=Path, default=None,
+                    help="a markdown file of such paragraphs (separated by blank lines), "
+                         "printed after the --note ones")
     ap.add_argument("--every-depth", type=Path, default=None,
                     help="a study compared with --reference at every depth both have")
     ap.add_argument("--every-depth-label", default=None,
@@ -331,6 +336,9 @@ def main(argv=None) -> int:
     ap.add_argument("--json", type=Path,
                     default=ROOT / "benchmarks" / "results" / "paper_study_compare.json")
     args = ap.parse_args(argv)
+    notes = list(args.note)
+    if args.notes_file is not None:
+        notes += [p.strip() for p in args.notes_file.read_text().split("\n\n") if p.strip()]
     ref = study(args.reference.resolve())
     labels = args.labels or [p.name for p in args.variants]
     variants = []
@@ -346,7 +354,7 @@ def main(argv=None) -> int:
 
     with atomic_path(args.md) as tmp:
         Path(tmp).write_text(markdown(ref, args.reference_label, variants, [
-            t for p in args.tails for t in json.loads(p.read_text())], args.note, depth_rows))
+            t for p in args.tails for t in json.loads(p.read_text())], notes, depth_rows))
     out = {"reference": ref, "variants": [
         {"label": lab, **var, "against_reference": cmp} for var, cmp, lab in variants]}
     if depth_rows:
