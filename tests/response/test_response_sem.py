@@ -84,6 +84,40 @@ def test_order_n_superposition_equals_direct_run(sem_model, burst_forces):
         assert np.abs(b - a).max() <= 1e-5 * scale, (q, np.abs(b - a).max() / scale)
 
 
+def test_mirrored_plane_class_equals_its_run(sem_model):
+    """Order 3 on a model symmetric in x runs classes 0 and 1 and takes class 2 as class 1
+    reflected; running class 2 instead gives the same records (float64) until the absorbing
+    layers answer, at the offsets both have."""
+    sem, table, materials, setup, g = sem_model
+    assert g.info["class_runs"] == 2 and g.info["mirrored_classes"] == [2]
+    with jax.enable_x64(True):
+        run = compute_greens(sem, table, materials, setup, progress=False, log=lambda s: None,
+                             mirror=False)
+    assert run.info["class_runs"] == ORDER and run.info["mirrored_classes"] == []
+    np.testing.assert_array_equal(np.sort(g.plane_offsets % ORDER),
+                                  np.sort(run.plane_offsets % ORDER))
+    # the load 16 m from either layer, receivers within 8 m of it: no echo before 0.064 s at
+    # Cp = 376 m/s (the mirrored load and the run's sit one element apart). The explicit
+    # scheme's exponentially small precursors of the echo reach 4e-11 of the peak here by
+    # 0.04 s; after the echo the two differ by up to 6e-4 of the peak (0.1 s record)
+    n = int(0.04 / T)
+    for c in range(ORDER):
+        sel_g = np.flatnonzero((-g.plane_offsets) % ORDER == c)
+        sel_r = np.flatnonzero((-run.plane_offsets) % ORDER == c)
+        common = np.intersect1d(g.plane_offsets[sel_g], run.plane_offsets[sel_r])
+        common = common[np.abs(common) <= 4 * ORDER]
+        assert common.size >= 8
+        ig = [int(np.flatnonzero(g.plane_offsets == o)[0]) for o in common]
+        ir = [int(np.flatnonzero(run.plane_offsets == o)[0]) for o in common]
+        np.testing.assert_allclose(g.dx[ig], run.dx[ir], atol=1e-9)
+        for name in ("displacement", "velocity", "acceleration"):
+            a = getattr(run, name)[ir, ..., :n]
+            b = getattr(g, name)[ig, ..., :n]
+            scale = np.abs(a).max()
+            assert scale > 0
+            assert np.abs(b - a).max() <= 1e-9 * scale, (c, name, np.abs(b - a).max() / scale)
+
+
 def test_order_n_greens_file_round_trip(sem_model, tmp_path):
     *_, g = sem_model
     path = save_greens(tmp_path / "g.npz", g)
@@ -121,13 +155,15 @@ def test_an_interrupted_order_n_greens_run_resumes_after_its_finished_classes(se
     with jax.enable_x64(True):
         first = compute_greens(sem, table, materials, setup, progress=False, log=logs.append,
                                parts_dir=tmp_path)
-        # every class but the last is kept: what an interruption during the last leaves
+        # every class run but the last is kept: what an interruption during the last leaves
+        n_run = g.info["class_runs"]
         parts = sorted(p.name for p in tmp_path.glob("greens-*.class*.npz"))
-        assert parts == [f"greens-{g.key[:20]}.class{j}.npz" for j in range(ORDER - 1)]
+        assert parts == [f"greens-{g.key[:20]}.class{j}.npz" for j in range(n_run - 1)]
         again = compute_greens(sem, table, materials, setup, progress=False, log=logs.append,
                                parts_dir=tmp_path)
-    assert first.info["resumed_classes"] == [] and again.info["resumed_classes"] == [0, 1]
-    assert sum("reused from" in m for m in logs) == ORDER - 1
+    assert first.info["resumed_classes"] == []
+    assert again.info["resumed_classes"] == list(range(n_run - 1))
+    assert sum("reused from" in m for m in logs) == n_run - 1
     for name in ("displacement", "velocity", "acceleration"):
         np.testing.assert_array_equal(getattr(again, name), getattr(g, name))
         np.testing.assert_array_equal(getattr(first, name), getattr(g, name))

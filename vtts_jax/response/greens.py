@@ -48,6 +48,17 @@ N = 1 (one class, ``plane_offset = d``). The cost is N FE runs of the Green's re
 one set-up. :func:`cached_greens` keeps each finished class run but the last in the cache
 folder until the whole file is saved, so an interrupted computation resumes after them.
 
+**Mirror images.** The GLL points are symmetric in the element, so class N - j's load sits as
+far before an element boundary as class j's after one. A model that is its own mirror image in
+x (the section extruded on symmetric node planes, absorbing layers at both ends) therefore
+gives, for a load on plane ``L' = 2 i_m - ic - j`` (``i_m`` its middle plane; ``L'`` is of
+class N - j), exactly class j's response reflected: the receivers at offsets ``-plane_offset``
+see class j's record with u_x negated. Those are the class N - j entries, so only the classes
+j <= N / 2 are run: ``floor(N / 2) + 1`` runs instead of N (order 3: 2, order 4: 3). The
+mirrored load sits j planes from the middle where the run's class N - j would sit N - j
+planes from it; the two differ only by what the far absorbing layers return, which the
+superposition, built on shifts of one load, neglects in either case.
+
 **How long.** Until the mechanical energy left in the model (kinetic + strain, checked after
 every chunk) is below ``energy_tolerance`` of its maximum, capped at ``max_record`` [s]; the
 length used and the ratio reached are reported.
@@ -257,9 +268,20 @@ def remove_parts(parts_dir: str | Path, key: str) -> None:
         f.unlink(missing_ok=True)
 
 
+def x_mirror_symmetric(mesh, setup: GreensSetup) -> bool:
+    """Whether the model is its own mirror image about its middle x plane: node planes placed
+    symmetrically (the section is the same along x) and absorbing layers, not a symmetry plane,
+    at both x ends."""
+    x = np.asarray(mesh.x_nodes, float)
+    tol = 1e-9 * max(1.0, float(x[-1] - x[0]))
+    return (not setup.solver.get("symmetry_x0", False)
+            and bool(np.all(np.abs(x + x[::-1] - (x[0] + x[-1])) <= tol)))
+
+
 def compute_greens(
     mesh, materials_table, materials: dict[str, dict[str, float]], setup: GreensSetup,
     *, progress: bool = True, log=print, parts_dir: str | Path | None = None,
+    mirror: bool = True,
 ) -> Greens:
     """Run the Green's-function FE model (see the module docstring).
 
@@ -268,6 +290,10 @@ def compute_greens(
     interrupted after some classes resumes after them (the set-up is redone; the runs are the
     same, the record length is class 0's). ``info["resumed_classes"]`` lists the classes read,
     ``info["resumed_run_s"]`` their run time, which ``info["wall_s"]`` includes.
+
+    ``mirror``: on a model that is its own mirror image in x (:func:`x_mirror_symmetric`), run
+    only the classes j <= N / 2 and take class N - j as class j reflected (``info
+    ["mirrored_classes"]``); False runs every class.
     """
     import jax
     import jax.numpy as jnp
@@ -322,22 +348,25 @@ def compute_greens(
             return done * solver.dt > 3 * T and e <= setup.energy_tolerance * e_max
 
         parts = None if parts_dir is None or n_class == 1 else Path(parts_dir).expanduser()
+        # classes past N / 2 are the mirror images of classes below it (x_mirror_symmetric)
+        mirrored = mirror and n_class > 2 and x_mirror_symmetric(mesh, setup)
+        n_run = n_class // 2 + 1 if mirrored else n_class
         resumed = []
         res = _load_part(parts, key, 0, log)
         if res is None:
             res = solver.run(n_max, progress=progress, stop_when=stop)
-            if n_class > 1:
+            if n_run > 1:
                 _save_part(parts, key, 0, res, history)
         else:
             resumed.append(0)
             history.extend(map(tuple, res.history))
         # the other classes for the same number of steps (one record length for all)
         runs = [res]
-        for j in range(1, n_class):
+        for j in range(1, n_run):
             r = _load_part(parts, key, j, log)
             if r is None:
                 r = solver.run(int(res.steps_done), progress=progress, loads=unit_load(j).load)
-                if j < n_class - 1:
+                if j < n_run - 1:
                     _save_part(parts, key, j, r)
             else:
                 resumed.append(j)
@@ -347,16 +376,24 @@ def compute_greens(
     wall = time.perf_counter() - t0 + resumed_run_s
     n_rec = res.displacement.shape[1]
     shape = (dx.size, ry.size, n_rec, 3)
-    arrays = {
-        name: np.ascontiguousarray(np.concatenate([
-            np.transpose(getattr(r, name).reshape(shape), (0, 1, 3, 2))[..., 1:] for r in runs
-        ]))
-        for name in ARRAYS
-    }
     # class j's offsets: receiver plane ic + N d minus load plane ic + j
-    x_load = mesh.x_nodes[ic + np.arange(n_class)]
-    dx_all = np.concatenate([mesh.x_nodes[planes] - xl for xl in x_load])
-    plane_offset = np.concatenate([planes - (ic + j) for j in range(n_class)])
+    x_load = mesh.x_nodes[ic + np.arange(n_run)]
+    offsets = [planes - (ic + j) for j in range(n_run)]
+    dxs = [mesh.x_nodes[planes] - xl for xl in x_load]
+    arrays = {name: [np.transpose(getattr(r, name).reshape(shape), (0, 1, 3, 2))[..., 1:]
+                     for r in runs] for name in ARRAYS}
+    mirror_of = list(range(n_class - n_run, 0, -1)) if mirrored else []
+    for j in mirror_of:
+        # class N - j is class j reflected in x: offsets and u_x change sign
+        offsets.append(-offsets[j][::-1])
+        dxs.append(-dxs[j][::-1])
+        for name in ARRAYS:
+            a = arrays[name][j][::-1].copy()
+            a[:, :, 0] *= -1.0
+            arrays[name].append(a)
+    arrays = {name: np.ascontiguousarray(np.concatenate(a)) for name, a in arrays.items()}
+    dx_all = np.concatenate(dxs)
+    plane_offset = np.concatenate(offsets)
     energies = np.array(history)
     e_ratio = float(energies[-1, 1] / energies[:, 1].max()) if energies.size else float("nan")
     info = {
@@ -367,6 +404,9 @@ def compute_greens(
         "stopped_by": "energy" if e_ratio <= setup.energy_tolerance else "max_record",
         "steps": int(res.steps_done),
         "load_plane_classes": n_class,
+        "class_runs": n_run,
+        # the classes N - j taken as class j's mirror images, by their order in the arrays
+        "mirrored_classes": [n_class - j for j in mirror_of],
         "steps_per_sample": p,
         "dt_stable": float(solver.dt_stable),
         "dt": float(solver.dt),
@@ -396,7 +436,8 @@ def compute_greens(
         f"({info['record_length_s']:.3f} s recorded, energy left {e_ratio:.2e} of its peak, "
         f"stopped by {info['stopped_by']}; "
         f"{dict(constant_q='constant-Q', rayleigh='Rayleigh')[info['damping']]} damping)"
-        + (f", {n_class} runs (one per node-plane class of the order-{n_class} elements)"
+        + (f", {n_run} runs for the {n_class} node-plane classes of the order-{n_class} "
+           "elements" + (f" ({n_class - n_run} the mirror images of others)" if mirrored else "")
            if n_class > 1 else "") + f" in {wall:.1f} s"
     )
     return Greens(
