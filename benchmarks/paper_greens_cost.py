@@ -35,7 +35,7 @@ def one(depth: int, hex8: bool, cache_dir: str) -> dict:
     ts = info.get("time_stepping", {})
     return {"mesh": "hex8, 1 m" if hex8 else "order 3, 3 m (configs)",
             "elements": int(info["n_elements"]), "record_s": info["record_length_s"],
-            "runs": int(info.get("load_plane_classes", 1)),
+            "runs": int(info.get("class_runs", info.get("load_plane_classes", 1))),
             "steps_per_run": int(info["steps"]), "dt_s": info["dt"],
             "scheme": ts.get("scheme"), "build_s": t_build, "greens_wall_s": wall,
             "setup_s": info.get("setup_s"), "compile_s": info.get("compile_s"),
