@@ -192,7 +192,9 @@ def test_run_on_order_n_elements_with_constant_q(tmp_path):
     cfg.write_text(text)
     r = _vtts("run", str(cfg), "--out", str(tmp_path / "run"))
     assert r.returncode == 0, r.stderr[-3000:]
-    assert "2 runs (one per node-plane class" in r.stderr
+    # order 2 has no class pair to mirror: both classes run
+    assert "2 runs for the 2 node-plane classes of the order-2 elements" in r.stderr
+    assert "mirror images" not in r.stderr
     # the Green's runs have the config's constant Q: [solver] damping has no SoilSolver
     # keyword of its own, so it reaches them only in the table
     assert "constant-Q damping)" in r.stderr
