@@ -118,6 +118,55 @@ def test_mirrored_plane_class_equals_its_run(sem_model):
             assert np.abs(b - a).max() <= 1e-9 * scale, (c, name, np.abs(b - a).max() / scale)
 
 
+def test_the_model_with_its_pml_is_its_own_mirror_image_in_x():
+    """The premise of the mirrored classes on the kind of model users run (PML layers): a unit
+    load on plane L and one on its mirror plane give records that are each other's reflection
+    (u_x negated) at mirrored receivers, over the whole record, echoes included (float64)."""
+    from vtts_jax.response.greens import greens_planes, x_mirror_symmetric
+    from vtts_jax.soil.solver.simulate import SoilSolver
+    from vtts_jax.soil.sources.train_loads import fastener_loads
+
+    mesh = box_mesh(24.0, 6.0, 6.0, H, y_min=0.0)
+    mesh = dataclasses.replace(
+        mesh, symmetric_y0=True, node_sets={**mesh.node_sets, "track": mesh.node_sets["surface"]}
+    )
+    sem = ExtrudedSem.from_extruded(mesh, ORDER)
+    absorbing = AbsorbingSpec(enabled=True, thickness=4.0, kind="pml")
+    setup = GreensSetup(sample_interval=T, receiver_y=(0.0,), receiver_z=(0.0,),
+                        absorbing=absorbing, solver={}, energy_tolerance=1e-2, max_record=0.1)
+    assert x_mirror_symmetric(sem, setup)
+    ic, planes = greens_planes(sem, absorbing.thickness)
+    last = sem.x_nodes.size - 1
+    load, mirror = ic + 1, last - (ic + 1)  # class 1 and its mirror plane (class 2)
+    assert mirror % ORDER == ORDER - 1
+    pts = np.array([[sem.x_nodes[p], y, 0.0] for p in planes for y in (0.0, 2.0)])
+
+    def unit(plane):
+        return fastener_loads(sem, T * np.arange(4), np.array([[0.0, -1.0, 0.0, 0.0]]),
+                              np.array([float(sem.x_nodes[plane])]), rail_half_gauge=0.75,
+                              key="response").load
+
+    with jax.enable_x64(True):
+        table = MaterialTable.from_dicts({"soil": SOIL})
+        solver = SoilSolver(sem, table, loads=unit(load), receivers=pts, dt="auto",
+                            dt_divides=T, record_every=None, record_mean=True,
+                            absorbing=absorbing, dtype=jax.numpy.float64, chunk_steps=40)
+        n = int(0.1 / solver.dt)
+        a = solver.run(n, progress=False).displacement
+        b = solver.run(n, progress=False, loads=unit(mirror)).displacement
+    # receiver k on plane p is receiver (n_planes - 1 - k // 2) * 2 + k % 2 on plane last - p
+    k = np.arange(pts.shape[0])
+    mirrored = (planes.size - 1 - k // 2) * 2 + k % 2
+    np.testing.assert_allclose(sem.x_nodes[planes] + sem.x_nodes[planes[::-1]],
+                               sem.x_nodes[0] + sem.x_nodes[-1], atol=1e-9)
+    b = np.asarray(b)[mirrored].copy()
+    b[..., 0] *= -1.0
+    a = np.asarray(a)
+    scale = np.abs(a).max()
+    assert scale > 0
+    assert np.abs(b - a).max() <= 1e-9 * scale, np.abs(b - a).max() / scale
+
+
 def test_order_n_greens_file_round_trip(sem_model, tmp_path):
     *_, g = sem_model
     path = save_greens(tmp_path / "g.npz", g)
